@@ -1,0 +1,71 @@
+"""The batched environment interface every regrow environment implements.
+
+An environment here is a *pure* batched transition function plus the paper's
+assumptions, with no hidden per-instance state:
+
+- ``step(states, actions) -> next_states`` steps many instances at once, so the
+  policy runs once per step on the whole batch;
+- any state can be set (Assumption 1) simply by passing it to ``step``;
+- ``seed_state`` is the seed state (Assumption 2);
+- ``goal_of(states)`` is f_g (Assumption 3);
+- ``sample_uniform_states(n, rng)`` draws feasible states uniformly, for the
+  uniform baseline and for evaluation;
+- ``is_success(states, goals)`` is the membership test s in S^g of Eq. 1.
+
+Being pure, an environment needs nothing in a checkpoint, and a run's
+determinism depends only on the random generators the loop passes in.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import numpy as np
+
+
+class BatchedEnv(ABC):
+    """Batched, stateless environment. Arrays are float64 with a leading batch axis."""
+
+    name: str
+    state_dim: int
+    """Length of a full simulator state (positions and velocities)."""
+    goal_dim: int
+    """Length of a goal g = f_g(s)."""
+    action_dim: int
+    """Length of an action; actions are clipped to ``[action_low, action_high]``."""
+    obs_dim: int
+    """Length of ``observe(states)``, the policy's view of a state (without the goal)."""
+    action_low: np.ndarray
+    action_high: np.ndarray
+
+    @property
+    @abstractmethod
+    def seed_state(self) -> np.ndarray:
+        """The seed state s_seed, shape (state_dim,)."""
+
+    @abstractmethod
+    def step(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """Next states of ``states`` (n, state_dim) under ``actions`` (n, action_dim)."""
+
+    @abstractmethod
+    def goal_of(self, states: np.ndarray) -> np.ndarray:
+        """f_g: the goal representation of each state, shape (n, goal_dim)."""
+
+    @abstractmethod
+    def is_success(self, states: np.ndarray, goals: np.ndarray) -> np.ndarray:
+        """Boolean (n,): whether each state lies in S^g of its goal (Eq. 1)."""
+
+    @abstractmethod
+    def sample_uniform_states(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """n feasible states drawn uniformly over the environment's free space."""
+
+    @abstractmethod
+    def is_feasible(self, states: np.ndarray) -> np.ndarray:
+        """Boolean (n,): whether each state is physically possible (no wall overlap)."""
+
+    def observe(self, states: np.ndarray) -> np.ndarray:
+        """The policy's observation of each state; the full state by default."""
+        return states
+
+    def clip_actions(self, actions: np.ndarray) -> np.ndarray:
+        return np.clip(actions, self.action_low, self.action_high)

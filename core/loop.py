@@ -1,0 +1,290 @@
+"""Algorithm 1 (Policy Training) as a resumable iterator of iteration records.
+
+    s_old, s, r <- {s_seed}, {s_seed}, [1]
+    s <- ResampleStates(s, s_old, sigma)
+    for i <- 1 to N:
+        if i mod K = 0:
+            sigma <- UpdateVariance(sigma, r_avg)          # Eq. 2, adaptive variant only
+            s <- FilterStates(s, r, R_min, R_max)
+            s_old <- s_old U s
+            s <- ResampleStates(s, s_old, sigma)
+        s_train, g_train, r, r_avg <- Rollouts(pi_i, s, s_old)
+        pi_{i+1} <- UpdatePolicy(pi_i, s_train, g_train, r)
+
+The ``uniform`` variant skips lines 1-10 and draws every start and goal
+uniformly over the feasible states. Every ``eval.period`` iterations (and at
+the last) the policy is evaluated on fixed uniform start-goal pairs: the real
+objective, since the training reward depends on the curriculum.
+
+A ``Trainer`` holds the complete training state; ``checkpoint()`` writes it to
+bytes and ``Trainer.from_checkpoint`` restores it, after which the run yields
+exactly the records the uninterrupted run would have.
+"""
+
+from __future__ import annotations
+
+import io
+import time
+from collections.abc import Iterator
+
+import numpy as np
+import torch
+
+from core import records as M
+from core.config import TrainConfig
+from core.envs import BatchedEnv, make_env
+from core.policy import GaussianPolicy, ValueFunction
+from core.records import IterationRecord, RegionSnapshot
+from core.rollouts import collect_rollouts, evaluate_policy
+from core.sampler import (
+    closest_to_band,
+    filter_states,
+    resample_states,
+    sample_region_pairs,
+    sample_uniform_pairs,
+    update_variance,
+)
+from core.trpo import TRPO
+
+CHECKPOINT_FORMAT = 1
+
+
+def union_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a U b as sets of rows, keeping the order of first occurrence."""
+    both = np.concatenate([a, b], axis=0)
+    _, first = np.unique(both, axis=0, return_index=True)
+    return both[np.sort(first)]
+
+
+class Trainer:
+    """One run of Algorithm 1: a function of (config, seed)."""
+
+    def __init__(self, config: TrainConfig, seed: int, env: BatchedEnv | None = None):
+        self.config = config
+        self.seed = int(seed)
+        self.env = env if env is not None else make_env(config.env, **config.env_kwargs)
+        env = self.env
+        streams = np.random.SeedSequence(self.seed).spawn(4)
+        self.rng = np.random.default_rng(streams[0])
+        eval_rng = np.random.default_rng(streams[1])
+        torch_seeds = [int(s.generate_state(1, dtype=np.uint64)[0] >> 1) for s in streams[2:]]
+        self.action_generator = torch.Generator().manual_seed(torch_seeds[0])
+
+        in_dim = env.obs_dim + env.goal_dim
+        with torch.random.fork_rng(devices=[]):
+            torch.manual_seed(torch_seeds[1])
+            policy = GaussianPolicy(in_dim, env.action_dim, config.trpo.hidden,
+                                    config.trpo.init_log_std)
+            value = ValueFunction(in_dim, config.trpo.hidden)
+        self.learner = TRPO(policy, value, config.trpo,
+                            torch.Generator().manual_seed(torch_seeds[1] + 1))
+
+        seed_state = env.seed_state
+        single = config.goal_mode == "single"
+        self.single_goal = env.goal_of(seed_state[None])[0] if single else None
+        self.eval_starts, self.eval_goals = sample_uniform_pairs(
+            config.eval.n_pairs, env=env, rng=eval_rng, single_goal=self.single_goal)
+
+        self.iteration = 0
+        self.env_steps = 0
+        self.sampler_env_steps = 0
+        self.sigma = config.variant.sigma
+        self.r_avg = float("nan")
+        self.region = config.variant.sampler == "region"
+        # Line 1: s_old, s, r <- {s_seed}, {s_seed}, [1]; line 2: s <- ResampleStates(...).
+        self.s_old = seed_state[None].copy()
+        self.s = seed_state[None].copy()
+        self._reset_history()
+        self.r_sum[:] = 1.0
+        self.r_count[:] = 1
+        if self.region:
+            self._resample(self.s)
+
+    # -- sampler ---------------------------------------------------------------------
+
+    def _reset_history(self) -> None:
+        self.r_sum = np.zeros(len(self.s))
+        self.r_count = np.zeros(len(self.s), dtype=np.int64)
+
+    def r_mean(self) -> np.ndarray:
+        """Average reward of each state of s in r; NaN where no episode finished."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(self.r_count > 0, self.r_sum / np.maximum(self.r_count, 1), np.nan)
+
+    def _resample(self, retained: np.ndarray) -> None:
+        c = self.config.curriculum
+        self.s, steps = resample_states(
+            retained, self.s_old, self.sigma, env=self.env, rng=self.rng, N_new=c.N_new,
+            N_old=c.N_old, brownian_horizon=c.brownian_horizon, n_oversample=c.n_oversample,
+            n_parallel=self.config.rollout.n_envs)
+        self.sampler_env_steps += steps
+        self._reset_history()
+
+    def _update_region(self) -> None:
+        """Lines 4-10 of Algorithm 1."""
+        c = self.config.curriculum
+        if self.config.variant.adaptive:
+            self.sigma = update_variance(
+                self.sigma, self.r_avg, R_pref=c.R_pref, k_sigma=c.k_sigma,
+                delta_sigma_max=c.delta_sigma_max, sigma_min=c.sigma_min, sigma_max=c.sigma_max)
+        r_mean = self.r_mean()
+        retained = filter_states(self.s, r_mean, R_min=c.R_min, R_max=c.R_max,
+                                 inclusive=c.inclusive_bounds, keep_unvisited=c.keep_unvisited)
+        if len(retained) == 0 and c.on_empty == "closest":
+            retained = closest_to_band(self.s, r_mean, R_min=c.R_min, R_max=c.R_max)
+        if len(retained) == 0:
+            retained = self.s if c.on_empty == "all" else self.s_old
+        self.s_old = union_rows(self.s_old, retained)
+        self._resample(retained)
+
+    def _sample_pairs(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        if not self.region:
+            starts, goals = sample_uniform_pairs(n, env=self.env, rng=self.rng,
+                                                 single_goal=self.single_goal)
+            return starts, goals, np.full(n, -1, dtype=np.int64)
+        return sample_region_pairs(self.s, self.s_old, n, P_new=self.config.curriculum.P_new,
+                                   env=self.env, rng=self.rng, single_goal=self.single_goal)
+
+    # -- one iteration -----------------------------------------------------------------
+
+    def step(self) -> IterationRecord:
+        """Run iteration i = self.iteration + 1 of Algorithm 1 and report it."""
+        cfg = self.config
+        i = self.iteration + 1
+        if i > cfg.iterations:
+            raise RuntimeError(f"all {cfg.iterations} iterations are done")
+        t0 = time.perf_counter()
+        sampler_steps_before = self.sampler_env_steps
+        resampled = self.region and i % cfg.curriculum.K == 0
+        if resampled:
+            self._update_region()
+        t1 = time.perf_counter()
+
+        r = cfg.rollout
+        batch, episodes = collect_rollouts(
+            self.env, self.learner.policy, self.learner.value, self._sample_pairs,
+            batch_size=r.batch_size, n_envs=r.n_envs, horizon=r.horizon,
+            step_penalty=r.step_penalty, gamma=cfg.trpo.gamma, lam=cfg.trpo.gae_lambda,
+            generator=self.action_generator)
+        if self.region:
+            if cfg.curriculum.reward_history == "last_iteration":
+                self._reset_history()
+            from_s = episodes.start_index >= 0
+            np.add.at(self.r_sum, episodes.start_index[from_s], episodes.success[from_s])
+            np.add.at(self.r_count, episodes.start_index[from_s], 1)
+        if cfg.curriculum.r_avg_window == "since_resample" and self.region:
+            self.r_avg = float(self.r_sum.sum() / max(self.r_count.sum(), 1))
+        else:
+            self.r_avg = episodes.success_rate
+        n_train = len(batch.obs)
+        t2 = time.perf_counter()
+
+        update_stats = self.learner.update_policy(batch)
+        t3 = time.perf_counter()
+
+        metrics: dict[str, float] = {}
+        if i % cfg.eval.period == 0 or i == cfg.iterations:
+            gen = torch.Generator().manual_seed(self.seed * 1_000_003 + i)
+            reached = evaluate_policy(self.env, self.learner.policy, self.eval_starts,
+                                      self.eval_goals, horizon=r.horizon,
+                                      deterministic=cfg.eval.deterministic, generator=gen)
+            metrics[M.EVAL_SUCCESS] = float(reached.mean())
+        t4 = time.perf_counter()
+
+        self.iteration = i
+        self.env_steps += n_train
+        iteration_steps = n_train + self.sampler_env_steps - sampler_steps_before
+        metrics.update({
+            M.SUCCESS_RATE: episodes.success_rate,
+            M.EPISODE_RETURN: float(episodes.returns.mean()),
+            M.EPISODE_LENGTH: float(episodes.lengths.mean()),
+            M.EPISODES: float(len(episodes.success)),
+            M.ENV_STEPS: float(n_train),
+            M.SAMPLER_ENV_STEPS: float(self.sampler_env_steps),
+            **update_stats,
+            M.TIME_SAMPLING: t1 - t0,
+            M.TIME_ROLLOUTS: t2 - t1,
+            M.TIME_UPDATE: t3 - t2,
+            M.TIME_EVAL: t4 - t3,
+            M.STEPS_PER_SECOND: iteration_steps / max(t4 - t0, 1e-9),
+        })
+        snapshot = None
+        if self.region:
+            metrics.update({
+                M.SIGMA: float(self.sigma),
+                M.R_AVG: float(self.r_avg),
+                M.N_S: float(len(self.s)),
+                M.N_S_OLD: float(len(self.s_old)),
+                M.RESAMPLED: float(resampled),
+            })
+            snapshot = RegionSnapshot(
+                states=self.s.astype(np.float32),
+                goals=self.env.goal_of(self.s).astype(np.float32),
+                avg_reward=self.r_mean().astype(np.float32),
+            )
+        return IterationRecord(iteration=i, env_steps=self.env_steps, metrics=metrics,
+                               snapshot=snapshot)
+
+    def __iter__(self) -> Iterator[IterationRecord]:
+        while self.iteration < self.config.iterations:
+            yield self.step()
+
+    @property
+    def done(self) -> bool:
+        return self.iteration >= self.config.iterations
+
+    # -- checkpoint ------------------------------------------------------------------
+
+    def checkpoint(self) -> bytes:
+        """The complete training state after the last finished iteration, as bytes."""
+        state = {
+            "format": CHECKPOINT_FORMAT,
+            "config": self.config.to_dict(),
+            "seed": self.seed,
+            "iteration": self.iteration,
+            "env_steps": self.env_steps,
+            "sampler_env_steps": self.sampler_env_steps,
+            "sigma": float(self.sigma),
+            "r_avg": float(self.r_avg),
+            "s": torch.from_numpy(self.s),
+            "s_old": torch.from_numpy(self.s_old),
+            "r_sum": torch.from_numpy(self.r_sum),
+            "r_count": torch.from_numpy(self.r_count),
+            "rng": self.rng.bit_generator.state,
+            "action_generator": self.action_generator.get_state(),
+            "learner": self.learner.state_dict(),
+        }
+        buf = io.BytesIO()
+        torch.save(state, buf)
+        return buf.getvalue()
+
+    @classmethod
+    def from_checkpoint(cls, data: bytes, env: BatchedEnv | None = None) -> Trainer:
+        """Restore a Trainer from ``checkpoint()`` bytes.
+
+        Loaded with ``weights_only=True``: a checkpoint from elsewhere cannot run code.
+        """
+        state = torch.load(io.BytesIO(data), weights_only=True)
+        if state.get("format") != CHECKPOINT_FORMAT:
+            raise ValueError(f"unsupported checkpoint format {state.get('format')!r}")
+        config = TrainConfig.from_dict(state["config"])
+        trainer = cls(config, state["seed"], env=env)
+        trainer.iteration = state["iteration"]
+        trainer.env_steps = state["env_steps"]
+        trainer.sampler_env_steps = state["sampler_env_steps"]
+        trainer.sigma = state["sigma"]
+        trainer.r_avg = state["r_avg"]
+        trainer.s = state["s"].numpy()
+        trainer.s_old = state["s_old"].numpy()
+        trainer.r_sum = state["r_sum"].numpy()
+        trainer.r_count = state["r_count"].numpy()
+        trainer.rng.bit_generator.state = state["rng"]
+        trainer.action_generator.set_state(state["action_generator"])
+        trainer.learner.load_state_dict(state["learner"])
+        return trainer
+
+
+def train(config: TrainConfig, seed: int, env: BatchedEnv | None = None
+          ) -> Iterator[IterationRecord]:
+    """Run Algorithm 1 for ``config.iterations`` iterations, yielding one record each."""
+    yield from Trainer(config, seed, env)

@@ -1,0 +1,83 @@
+"""What one iteration of Algorithm 1 reports: fixed metric names and the region snapshot.
+
+The metric names below are used unchanged by the database, the MCAP topics and
+the web page. Timing metrics (``time/...``, ``perf/...``) depend on the machine;
+all others are a function of (config, seed).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+# Sampler (Algorithm 1, lines 4-10).
+SIGMA = "sampler/sigma"
+R_AVG = "sampler/r_avg"
+N_S = "sampler/n_s"
+N_S_OLD = "sampler/n_s_old"
+SAMPLER_ENV_STEPS = "sampler/env_steps"
+RESAMPLED = "sampler/resampled"
+# Learner rollouts (line 13).
+SUCCESS_RATE = "train/success_rate"
+EPISODE_RETURN = "train/episode_return"
+EPISODE_LENGTH = "train/episode_length"
+EPISODES = "train/episodes"
+ENV_STEPS = "train/env_steps"
+# UpdatePolicy (line 14).
+KL = "trpo/kl"
+SURROGATE_GAIN = "trpo/surrogate_gain"
+LS_ACCEPTED = "trpo/ls_accepted"
+LS_BACKTRACKS = "trpo/ls_backtracks"
+ENTROPY = "trpo/entropy"
+VALUE_LOSS = "trpo/value_loss"
+# The real objective, every E iterations.
+EVAL_SUCCESS = "eval/success_rate"
+# Machine-dependent.
+TIME_SAMPLING = "time/sampling"
+TIME_ROLLOUTS = "time/rollouts"
+TIME_UPDATE = "time/update"
+TIME_EVAL = "time/eval"
+STEPS_PER_SECOND = "perf/env_steps_per_s"
+
+TIMING_METRICS = frozenset({TIME_SAMPLING, TIME_ROLLOUTS, TIME_UPDATE, TIME_EVAL,
+                            STEPS_PER_SECOND})
+
+
+@dataclass(frozen=True)
+class RegionSnapshot:
+    """The reachability region after an iteration, for plots like the paper's Fig. 2."""
+
+    states: np.ndarray
+    """The states of s, float32 (n, state_dim)."""
+    goals: np.ndarray
+    """f_g of each state: its position in goal space, float32 (n, goal_dim)."""
+    avg_reward: np.ndarray
+    """Average reward in r of each state as a start, float32 (n,); NaN where none finished."""
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, RegionSnapshot):
+            return NotImplemented
+        return all(
+            np.array_equal(a, b, equal_nan=True)
+            for a, b in ((self.states, other.states), (self.goals, other.goals),
+                         (self.avg_reward, other.avg_reward))
+        )
+
+
+@dataclass(frozen=True)
+class IterationRecord:
+    """Iteration ``iteration`` (1-based, as in Algorithm 1) of one run."""
+
+    iteration: int
+    env_steps: int
+    """Learner env steps so far, over all iterations up to this one."""
+    metrics: dict[str, float] = field(default_factory=dict)
+    """Fixed names (this module's constants); ``eval/...`` only on evaluation iterations."""
+    snapshot: RegionSnapshot | None = None
+    """The region s; None for the uniform variant, which has none."""
+
+    def deterministic_part(self) -> tuple:
+        """Everything but timings: equal for equal (config, seed, machine)."""
+        metrics = {k: v for k, v in self.metrics.items() if k not in TIMING_METRICS}
+        return (self.iteration, self.env_steps, metrics, self.snapshot)

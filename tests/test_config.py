@@ -1,0 +1,75 @@
+import pytest
+
+from core.config import (
+    ConfigError,
+    CurriculumConfig,
+    RolloutConfig,
+    TrainConfig,
+    TRPOConfig,
+    Variant,
+)
+
+
+def test_defaults_are_the_papers_values():
+    c = CurriculumConfig()
+    assert (c.R_max, c.R_min, c.K, c.N_new, c.N_old, c.P_new) == (0.9, 0.3, 5, 135, 65, 0.6)
+    assert (c.R_pref, c.k_sigma, c.delta_sigma_max) == (0.7, 2.0, 0.5)
+    assert (c.sigma_min, c.sigma_max) == (0.1, 1.0)
+
+
+def test_configs_are_frozen():
+    with pytest.raises(AttributeError):
+        CurriculumConfig().K = 3  # type: ignore[misc]
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"curriculum": CurriculumConfig(R_min=0.95)}, "curriculum.R_min"),
+        ({"curriculum": CurriculumConfig(sigma_min=0.5, sigma_max=0.2)}, "curriculum.sigma_min"),
+        ({"curriculum": CurriculumConfig(K=0)}, "curriculum.K"),
+        ({"curriculum": CurriculumConfig(P_new=1.5)}, "curriculum.P_new"),
+        ({"variant": Variant.constant(2.0)}, "variant.sigma"),
+        ({"variant": Variant(name="u", sampler="uniform", adaptive=True)}, "variant.adaptive"),
+        ({"iterations": 0}, "iterations"),
+        ({"goal_mode": "both"}, "goal_mode"),
+        ({"trpo": TRPOConfig(ls_shrink=1.0)}, "trpo.ls_shrink"),
+        ({"trpo": TRPOConfig(max_kl=0.0)}, "trpo.max_kl"),
+        ({"rollout": RolloutConfig(horizon=0)}, "rollout.horizon"),
+    ],
+)
+def test_invalid_values_name_their_field(kwargs, field):
+    with pytest.raises(ConfigError) as err:
+        TrainConfig(**kwargs)
+    assert err.value.field == field
+
+
+def test_round_trip_through_plain_dicts():
+    cfg = TrainConfig(
+        goal_mode="single",
+        iterations=7,
+        variant=Variant.constant(0.5),
+        trpo=TRPOConfig(hidden=(32, 16)),
+        env_kwargs={"epsilon": 0.05},
+    )
+    data = cfg.to_dict()
+    assert data["trpo"]["hidden"] == [32, 16]
+    assert TrainConfig.from_dict(data) == cfg
+
+
+@pytest.mark.parametrize(
+    ("data", "field"),
+    [
+        ({"iterations": 5, "colour": "red"}, "colour"),
+        ({"curriculum": {"R_mni": 0.2}}, "curriculum.R_mni"),
+        ({"iterations": "many"}, "iterations"),
+        ({"iterations": True}, "iterations"),
+        ({"trpo": {"max_kl": "small"}}, "trpo.max_kl"),
+        ({"curriculum": {"on_empty": "panic"}}, "curriculum.on_empty"),
+        ({"trpo": {"hidden": 64}}, "trpo.hidden"),
+    ],
+)
+def test_from_dict_rejects_unknown_fields_and_wrong_types(data, field):
+    with pytest.raises(ConfigError) as err:
+        TrainConfig.from_dict(data)
+    assert err.value.field == field

@@ -1,0 +1,129 @@
+"""Algorithm 1 end to end: determinism, checkpoint/restore, and learning."""
+
+import numpy as np
+import pytest
+
+from core import records as M
+from core.config import (
+    CurriculumConfig,
+    EvalConfig,
+    RolloutConfig,
+    TrainConfig,
+    Variant,
+)
+from core.loop import Trainer, union_rows
+
+SMALL = dict(
+    rollout=RolloutConfig(batch_size=600, n_envs=20, horizon=30),
+    curriculum=CurriculumConfig(K=3, n_oversample=300),
+    eval=EvalConfig(period=4, n_pairs=20),
+)
+
+
+def small(**kw):
+    return TrainConfig(**{**SMALL, **kw})
+
+
+def test_union_rows_is_a_set_union_in_first_seen_order():
+    a = np.array([[1.0, 0.0], [1.0, 0.0], [0.0, 2.0]])
+    b = np.array([[0.0, 2.0], [3.0, 3.0]])
+    np.testing.assert_array_equal(union_rows(a, b), [[1.0, 0.0], [0.0, 2.0], [3.0, 3.0]])
+
+
+def test_record_contents_and_region_bookkeeping():
+    cfg = small(iterations=4, variant=Variant.adaptive_sigma(0.1))
+    recs = list(Trainer(cfg, seed=3))
+    assert [r.iteration for r in recs] == [1, 2, 3, 4]
+    assert all(M.EVAL_SUCCESS in r.metrics for r in recs if r.iteration % 4 == 0)
+    assert M.EVAL_SUCCESS not in recs[0].metrics
+    steps = [r.metrics[M.ENV_STEPS] for r in recs]
+    assert [r.env_steps for r in recs] == list(np.cumsum(steps))
+    for r in recs:
+        snap = r.snapshot
+        assert snap is not None and snap.states.dtype == np.float32
+        assert len(snap.states) == r.metrics[M.N_S] == 135 + 65
+        np.testing.assert_array_equal(snap.goals, snap.states[:, :2])
+        assert r.metrics[M.TIME_ROLLOUTS] > 0 and r.metrics[M.STEPS_PER_SECOND] > 0
+    assert [r.metrics[M.RESAMPLED] for r in recs] == [0.0, 0.0, 1.0, 0.0]
+    # Eq. 2 ran at i = 3 from the r_avg of iteration 2.
+    from core.sampler import update_variance
+    c = cfg.curriculum
+    want = update_variance(0.1, recs[1].metrics[M.R_AVG], R_pref=c.R_pref, k_sigma=c.k_sigma,
+                           delta_sigma_max=c.delta_sigma_max, sigma_min=c.sigma_min,
+                           sigma_max=c.sigma_max)
+    assert recs[2].metrics[M.SIGMA] == pytest.approx(want)
+    assert recs[1].metrics[M.N_S_OLD] == 1  # {s_seed} until the first filter
+
+
+def test_constant_sigma_stays_constant_and_uniform_has_no_region():
+    recs = list(Trainer(small(iterations=4, variant=Variant.constant(0.5)), seed=0))
+    assert {r.metrics[M.SIGMA] for r in recs} == {0.5}
+    recs = list(Trainer(small(iterations=2, variant=Variant.uniform()), seed=0))
+    assert all(r.snapshot is None and M.SIGMA not in r.metrics for r in recs)
+
+
+def test_same_config_and_seed_give_the_same_records():
+    cfg = small(iterations=5)
+    a = [r.deterministic_part() for r in Trainer(cfg, seed=7)]
+    b = [r.deterministic_part() for r in Trainer(cfg, seed=7)]
+    c = [r.deterministic_part() for r in Trainer(cfg, seed=8)]
+    assert a == b
+    assert a != c
+
+
+@pytest.mark.parametrize("variant", [Variant.adaptive_sigma(), Variant.uniform()])
+@pytest.mark.parametrize("history", ["since_resample", "last_iteration"])
+def test_checkpoint_restore_continues_as_the_uninterrupted_run(variant, history):
+    cfg = small(iterations=9, variant=variant,
+                curriculum=CurriculumConfig(K=3, n_oversample=300, reward_history=history))
+    full = [r.deterministic_part() for r in Trainer(cfg, seed=11)]
+
+    first = Trainer(cfg, seed=11)
+    for _ in range(4):  # stop mid-way through a K window: r must survive the restore
+        first.step()
+    blob = first.checkpoint()
+    assert isinstance(blob, bytes)
+    resumed = Trainer.from_checkpoint(blob)
+    assert resumed.iteration == 4
+    rest = [r.deterministic_part() for r in resumed]
+    assert rest == full[4:]
+
+
+def test_checkpoint_of_another_format_is_refused():
+    import io
+
+    import torch
+    buf = io.BytesIO()
+    torch.save({"format": 99}, buf)
+    with pytest.raises(ValueError, match="unsupported checkpoint format"):
+        Trainer.from_checkpoint(buf.getvalue())
+
+
+def test_single_goal_mode_trains_toward_the_seed_goal():
+    cfg = small(iterations=2, goal_mode="single")
+    t = Trainer(cfg, seed=0)
+    assert np.all(t.eval_goals == t.env.goal_of(t.env.seed_state[None]))
+    list(t)
+
+
+def test_region_growing_with_adaptive_sigma_learns_the_room():
+    """The learning criterion: >= 0.8 success on uniform start-goal pairs.
+
+    Region growing from the seed corner with adaptive sigma, paper parameters,
+    60 iterations of 5,000 steps (about 20 s on one core).
+    """
+    cfg = TrainConfig(iterations=60, variant=Variant.adaptive_sigma(),
+                      eval=EvalConfig(period=10, n_pairs=100))
+    evals = [r.metrics[M.EVAL_SUCCESS] for r in Trainer(cfg, seed=0)
+             if M.EVAL_SUCCESS in r.metrics]
+    assert max(evals) >= 0.8, evals
+    assert evals[-1] >= 0.8, evals
+    assert evals[0] < evals[-1]
+
+
+@pytest.mark.parametrize("variant", [Variant.uniform(), Variant.constant(0.5)])
+def test_baselines_run_and_improve(variant):
+    cfg = TrainConfig(iterations=30, variant=variant, eval=EvalConfig(period=5, n_pairs=100))
+    evals = [r.metrics[M.EVAL_SUCCESS] for r in Trainer(cfg, seed=0)
+             if M.EVAL_SUCCESS in r.metrics]
+    assert max(evals[1:]) > evals[0] + 0.3, evals

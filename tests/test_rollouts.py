@@ -1,0 +1,93 @@
+"""Rollouts: episodes, rewards, the bootstrap rule and evaluation."""
+
+import numpy as np
+import pytest
+import torch
+
+from core.envs import PointRoom
+from core.policy import GaussianPolicy
+from core.rollouts import collect_rollouts, evaluate_policy
+
+
+class ConstantValue(torch.nn.Module):
+    def __init__(self, c):
+        super().__init__()
+        self.c = c
+
+    def forward(self, x):
+        return torch.full((x.shape[0],), self.c)
+
+
+def zero_policy():
+    torch.manual_seed(0)
+    p = GaussianPolicy(6, 2, (8,), init_log_std=-20.0)  # effectively deterministic
+    with torch.no_grad():
+        for param in p.mean_net.parameters():
+            param.zero_()
+    return p
+
+
+def run(env, starts, goals, *, horizon, batch_size, n_envs, gamma=0.9, lam=1.0, c=0.5):
+    def pairs(n):
+        return starts[:n].copy(), goals[:n].copy(), np.arange(n)
+
+    return collect_rollouts(env, zero_policy(), ConstantValue(c), pairs, batch_size=batch_size,
+                            n_envs=n_envs, horizon=horizon, step_penalty=0.01, gamma=gamma,
+                            lam=lam, generator=torch.Generator().manual_seed(0))
+
+
+def test_horizon_bootstraps_from_the_value():
+    env = PointRoom()
+    starts = np.array([[0.0, 0.0, 0.0, 0.0]])
+    goals = np.array([[0.8, 0.8]])  # never reached by a zero action
+    batch, episodes = run(env, starts, goals, horizon=3, batch_size=3, n_envs=1)
+    assert episodes.lengths.tolist() == [3] and not episodes.success.any()
+    # lam = 1: A_t = sum_k gamma^k r_{t+k} + gamma^(T-t) V(s_T) - V(s_t), r = -0.01, V = 0.5
+    g = 0.9
+    want = [-0.01 * (1 + g + g * g) + g**3 * 0.5 - 0.5,
+            -0.01 * (1 + g) + g**2 * 0.5 - 0.5,
+            -0.01 + g * 0.5 - 0.5]
+    np.testing.assert_allclose(batch.advantages.numpy(), want, rtol=1e-6)
+    assert episodes.returns.tolist() == pytest.approx([-0.03])
+
+
+def test_success_is_terminal_and_ends_the_episode():
+    env = PointRoom()
+    starts = np.array([[0.3, 0.3, 0.0, 0.0]])
+    goals = np.array([[0.3, 0.3]])  # already there and at rest: success on the first step
+    batch, episodes = run(env, starts, goals, horizon=10, batch_size=1, n_envs=1)
+    assert episodes.lengths.tolist() == [1] and episodes.success.tolist() == [True]
+    # r = 1 - 0.01, no bootstrap: A = 0.99 - V(s_0)
+    np.testing.assert_allclose(batch.advantages.numpy(), [0.99 - 0.5], rtol=1e-6)
+    assert episodes.returns.tolist() == pytest.approx([0.99])
+
+
+def test_batch_holds_at_least_batch_size_steps_in_whole_episodes():
+    env = PointRoom()
+    rng = np.random.default_rng(0)
+    starts = env.sample_uniform_states(64, rng)
+    goals = env.goal_of(env.sample_uniform_states(64, rng))
+
+    def pairs(n):
+        i = rng.integers(64, size=n)
+        return starts[i], goals[i], i
+
+    torch.manual_seed(0)
+    policy = GaussianPolicy(6, 2, (8,), init_log_std=0.0)
+    batch, episodes = collect_rollouts(
+        env, policy, ConstantValue(0.0), pairs, batch_size=500, n_envs=8, horizon=20,
+        step_penalty=0.01, gamma=0.99, lam=0.95, generator=torch.Generator().manual_seed(1))
+    n = len(batch.obs)
+    assert 500 <= n < 500 + 8 * 20
+    assert episodes.lengths.sum() == n  # every step belongs to a finished episode
+    assert np.all(episodes.lengths <= 20)
+    assert batch.actions.shape == (n, 2) and batch.log_prob.shape == (n,)
+
+
+def test_evaluate_policy_counts_reached_goals():
+    env = PointRoom()
+    starts = np.array([[0.3, 0.3, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0]])
+    goals = np.array([[0.3, 0.3], [0.9, 0.9]])
+    reached = evaluate_policy(env, zero_policy(), starts, goals, horizon=5, deterministic=True,
+                              generator=torch.Generator())
+    assert reached.tolist() == [True, False]

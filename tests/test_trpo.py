@@ -1,0 +1,160 @@
+"""TRPO's numerical parts: CG, the Fisher-vector product, the constrained step."""
+
+import numpy as np
+import pytest
+import torch
+from torch.nn.utils import parameters_to_vector
+
+from core.config import TRPOConfig
+from core.policy import GaussianPolicy, ValueFunction, gaussian_kl
+from core.trpo import TRPO, Batch, conjugate_gradient, fisher_vector_product
+
+
+def test_conjugate_gradient_matches_a_direct_solve():
+    g = np.random.default_rng(0)
+    M = g.normal(size=(12, 12))
+    A = M @ M.T + 0.5 * np.eye(12)
+    b = g.normal(size=12)
+    At = torch.tensor(A)
+    x = conjugate_gradient(lambda v: At @ v, torch.tensor(b), iters=50)
+    np.testing.assert_allclose(x.numpy(), np.linalg.solve(A, b), rtol=1e-6, atol=1e-8)
+
+
+def test_conjugate_gradient_with_few_iterations_still_reduces_the_residual():
+    g = np.random.default_rng(1)
+    M = g.normal(size=(30, 30))
+    A = torch.tensor(M @ M.T + np.eye(30))
+    b = torch.tensor(g.normal(size=30))
+    x = conjugate_gradient(lambda v: A @ v, b, iters=5)
+    assert torch.linalg.norm(A @ x - b) < torch.linalg.norm(b)
+
+
+def tiny_policy(seed=0):
+    torch.manual_seed(seed)
+    policy = GaussianPolicy(3, 2, (4,), init_log_std=-0.3).double()
+    with torch.no_grad():
+        policy.mean_net[-1].weight.normal_()  # not the small init: a non-trivial Jacobian
+        policy.log_std.copy_(torch.tensor([-0.3, 0.2], dtype=torch.float64))
+    return policy
+
+
+def explicit_fisher(policy, obs):
+    """F = mean_s [J_s^T diag(1/std^2) J_s] for the mean's parameters, 2 I for log std.
+
+    The Fisher matrix of N(mu_theta(s), diag(std)^2) with state-independent log std;
+    its mean/log-std cross terms vanish. Blocks are laid out in the order of
+    ``policy.parameters()``, the order the flat parameter vector uses.
+    """
+    params = list(policy.parameters())
+    sizes = [p.numel() for p in params]
+    offsets = np.cumsum([0, *sizes])
+    n = offsets[-1]
+    k = next(i for i, p in enumerate(params) if p is policy.log_std)
+    mean_params = [p for p in params if p is not policy.log_std]
+    n_act = policy.log_std.numel()
+    inv_var = torch.exp(-2.0 * policy.log_std.detach())
+    F_mean = 0.0
+    for x in obs:
+        rows = []
+        for i in range(n_act):
+            grads = torch.autograd.grad(policy.mean_net(x)[i], mean_params)
+            rows.append(torch.cat([g.reshape(-1) for g in grads]))
+        J = torch.stack(rows)
+        F_mean = F_mean + J.T @ torch.diag(inv_var) @ J
+    F_mean = F_mean / len(obs)
+    mean_index = np.concatenate([np.arange(offsets[i], offsets[i + 1])
+                                 for i in range(len(params)) if i != k])
+    F = torch.zeros(n, n, dtype=torch.float64)
+    F[np.ix_(mean_index, mean_index)] = F_mean
+    ls = slice(offsets[k], offsets[k + 1])
+    F[ls, ls] = 2.0 * torch.eye(n_act, dtype=torch.float64)
+    return F
+
+
+def test_fisher_vector_product_equals_the_explicit_fisher_matrix():
+    policy = tiny_policy()
+    obs = torch.randn(6, 3, dtype=torch.float64)
+    with torch.no_grad():
+        mean_old = policy(obs)
+        log_std_old = policy.log_std.clone()
+    fvp = fisher_vector_product(policy, obs, mean_old, log_std_old, damping=0.0)
+    F = explicit_fisher(policy, obs)
+    v = torch.randn(F.shape[0], dtype=torch.float64)
+    np.testing.assert_allclose(fvp(v).numpy(), (F @ v).numpy(), rtol=1e-8, atol=1e-10)
+    damped = fisher_vector_product(policy, obs, mean_old, log_std_old, damping=0.1)
+    np.testing.assert_allclose(damped(v).numpy(), (F @ v + 0.1 * v).numpy(), rtol=1e-8)
+
+
+def fixed_batch(seed=0, n=512):
+    torch.manual_seed(seed)
+    policy = GaussianPolicy(4, 2, (16, 16), init_log_std=-0.5)
+    value = ValueFunction(4, (16, 16))
+    obs = torch.randn(n, 4)
+    gen = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        actions, logp = policy.sample(obs, gen)
+    # Advantages that reward moving the first action dimension up where obs[0] > 0.
+    adv = torch.sign(obs[:, 0]) * actions[:, 0] + 0.1 * torch.randn(n, generator=gen)
+    returns = torch.randn(n, generator=gen)
+    batch = Batch(obs=obs, actions=actions, log_prob=logp, advantages=adv, returns=returns)
+    return policy, value, batch
+
+
+def normalised(adv):
+    return (adv - adv.mean()) / (adv.std(correction=0) + 1e-8)
+
+
+def test_trpo_step_respects_the_kl_bound_and_improves_the_surrogate():
+    policy, value, batch = fixed_batch()
+    cfg = TRPOConfig(max_kl=0.01)
+    learner = TRPO(policy, value, cfg, torch.Generator().manual_seed(0))
+    with torch.no_grad():
+        mean_old = policy(batch.obs)
+        log_std_old = policy.log_std.clone()
+        before = learner.surrogate(batch, normalised(batch.advantages)).item()
+    stats = learner.update_policy(batch)
+    with torch.no_grad():
+        kl = gaussian_kl(mean_old, log_std_old, policy(batch.obs), policy.log_std).mean().item()
+        after = learner.surrogate(batch, normalised(batch.advantages)).item()
+    assert stats["trpo/ls_accepted"] == 1.0
+    assert kl <= cfg.max_kl
+    assert kl == pytest.approx(stats["trpo/kl"], rel=1e-4)
+    # The full step is scaled to the bound: accepted without backtracking, its KL is near delta.
+    if stats["trpo/ls_backtracks"] == 0:
+        assert kl > 0.5 * cfg.max_kl
+    assert after > before
+    assert after - before == pytest.approx(stats["trpo/surrogate_gain"], rel=1e-4)
+    assert stats["trpo/value_loss"] > 0.0
+
+
+def test_failed_line_search_restores_the_parameters():
+    policy, value, batch = fixed_batch(seed=1)
+    cfg = TRPOConfig(ls_tries=4)
+    learner = TRPO(policy, value, cfg, torch.Generator().manual_seed(0))
+    before = parameters_to_vector(policy.parameters()).detach().clone()
+    tried = []
+
+    def kl_always_too_large(batch, mean_old, log_std_old):
+        tried.append(parameters_to_vector(policy.parameters()).detach().clone())
+        return torch.tensor(float("inf"))
+
+    learner.mean_kl = kl_always_too_large  # every candidate step now violates the bound
+    stats = learner.update_policy(batch)
+    assert stats["trpo/ls_accepted"] == 0.0
+    assert stats["trpo/ls_backtracks"] == 4.0
+    assert len(tried) == 4 and all(not torch.equal(t, before) for t in tried)
+    # The candidates shrink geometrically by ls_shrink.
+    steps = [torch.linalg.norm(t - before).item() for t in tried]
+    assert steps[1] / steps[0] == pytest.approx(cfg.ls_shrink, rel=1e-3)
+    assert torch.equal(parameters_to_vector(policy.parameters()), before)
+
+
+def test_value_fit_reduces_the_loss():
+    policy, value, batch = fixed_batch(seed=2)
+    batch.returns = batch.obs[:, 0] * 2.0 + 1.0
+    learner = TRPO(policy, value, TRPOConfig(vf_epochs=30, vf_minibatch=64),
+                   torch.Generator().manual_seed(0))
+    with torch.no_grad():
+        loss_before = (value(batch.obs) - batch.returns).pow(2).mean().item()
+    loss_after = learner.update_policy(batch)["trpo/value_loss"]
+    assert loss_after < 0.2 * loss_before
