@@ -41,6 +41,8 @@ def _check(ok: bool, field: str, message: str) -> None:
 class CurriculumConfig:
     """The sampler agent: filtering (Sec. 4.1), Eq. 2 and resampling (Sec. 4.2)."""
 
+    __pydantic_config__ = {"extra": "forbid"}  # as API overrides: unknown keys are errors
+
     R_min: float = 0.3
     """States whose average reward is below R_min are too hard to propagate from."""
     R_max: float = 0.9
@@ -144,6 +146,8 @@ class Variant:
 class TRPOConfig:
     """The learner: TRPO (Schulman et al., 2015) with GAE (Schulman et al., 2016)."""
 
+    __pydantic_config__ = {"extra": "forbid"}  # as API overrides: unknown keys are errors
+
     max_kl: float = 0.01
     """Trust-region bound delta on the mean KL(pi_old || pi_new)."""
     cg_iters: int = 10
@@ -195,6 +199,8 @@ class TRPOConfig:
 class RolloutConfig:
     """The learner's training rollouts."""
 
+    __pydantic_config__ = {"extra": "forbid"}  # as API overrides: unknown keys are errors
+
     batch_size: int = 5000
     """Env steps collected per iteration (episodes in progress are run to their end)."""
     n_envs: int = 100
@@ -214,6 +220,8 @@ class RolloutConfig:
 @dataclass(frozen=True)
 class EvalConfig:
     """Evaluation against the real objective: uniform start-goal pairs."""
+
+    __pydantic_config__ = {"extra": "forbid"}  # as API overrides: unknown keys are errors
 
     period: int = 10
     """Evaluate every this many iterations (E), and at the last iteration."""

@@ -55,6 +55,22 @@ class RegionSnapshot:
     avg_reward: np.ndarray
     """Average reward in r of each state as a start, float32 (n,); NaN where none finished."""
 
+    def to_bytes(self) -> bytes:
+        """float32 little-endian: states, then goals, then avg_reward, each row-major."""
+        return b"".join(np.ascontiguousarray(a, dtype="<f4").tobytes()
+                        for a in (self.states, self.goals, self.avg_reward))
+
+    @classmethod
+    def from_bytes(cls, data: bytes, n: int, state_dim: int, goal_dim: int) -> RegionSnapshot:
+        expected = 4 * n * (state_dim + goal_dim + 1)
+        if len(data) != expected:
+            raise ValueError(f"snapshot of {n} states x ({state_dim} + {goal_dim} + 1) floats "
+                             f"needs {expected} bytes, got {len(data)}")
+        flat = np.frombuffer(data, dtype="<f4").astype(np.float32)
+        a, b = n * state_dim, n * (state_dim + goal_dim)
+        return cls(states=flat[:a].reshape(n, state_dim), goals=flat[a:b].reshape(n, goal_dim),
+                   avg_reward=flat[b:].copy())
+
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, RegionSnapshot):
             return NotImplemented

@@ -1,0 +1,334 @@
+"""The MCAP log of one run: format, writer, tolerant reader, segment merge, ``load_run``.
+
+Messages are JSON with JSON-Schema schemas (the convention Foxglove reads).
+Topics, each with its own schema:
+
+| topic      | when               | content                                              |
+|------------|--------------------|------------------------------------------------------|
+| ``/config``  | once, log time 0   | run identity, seed, the full TrainConfig              |
+| ``/metrics`` | every iteration    | ``iteration``, ``env_steps`` and every metric         |
+| ``/eval``    | every evaluation   | ``iteration``, ``success_rate``                       |
+| ``/region``  | every snapshot     | ``iteration``, region states, goals, average rewards  |
+
+A metric named ``group/name`` (``core.records``) is the nested field
+``group.name`` of ``/metrics``, so Foxglove's Plot panel reads it as
+``/metrics.train.success_rate``. Log time is ``iteration * 1 s``: derived from
+the iteration, never the wall clock, so segments written by different attempts
+of a resumed run line up, and merging them is a matter of choosing, per
+iteration, the newest attempt that has it.
+
+The writer flushes a chunk after every iteration; a file whose writer was
+killed is readable up to its last flush by ``read_messages``, which reads
+records linearly and stops quietly at a truncated tail.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+from mcap.records import Channel, Message, Schema
+from mcap.stream_reader import StreamReader
+from mcap.writer import CompressionType, Writer
+
+from core import records as M
+from core.records import IterationRecord, RegionSnapshot
+
+ITERATION_NS = 1_000_000_000
+"""Log time of iteration i is i * ITERATION_NS nanoseconds."""
+CONFIG, METRICS, EVAL, REGION = "/config", "/metrics", "/eval", "/region"
+TOPICS = (CONFIG, METRICS, EVAL, REGION)
+PROFILE = "regrow"
+
+_NUMBER_OR_NULL = {"type": ["number", "null"]}
+SCHEMAS: dict[str, dict[str, Any]] = {
+    CONFIG: {
+        "title": "regrow.Config",
+        "type": "object",
+        "properties": {
+            "run": {"type": "object"},
+            "seed": {"type": "integer"},
+            "config": {"type": "object"},
+        },
+    },
+    METRICS: {
+        "title": "regrow.Metrics",
+        "type": "object",
+        "properties": {"iteration": {"type": "integer"}, "env_steps": {"type": "integer"}},
+        "additionalProperties": {"type": "object", "additionalProperties": _NUMBER_OR_NULL},
+    },
+    EVAL: {
+        "title": "regrow.Eval",
+        "type": "object",
+        "properties": {"iteration": {"type": "integer"}, "success_rate": {"type": "number"}},
+    },
+    REGION: {
+        "title": "regrow.Region",
+        "type": "object",
+        "properties": {
+            "iteration": {"type": "integer"},
+            "states": {"type": "array", "items": {"type": "array", "items": {"type": "number"}}},
+            "goals": {"type": "array", "items": {"type": "array", "items": {"type": "number"}}},
+            "avg_reward": {"type": "array", "items": _NUMBER_OR_NULL},
+        },
+    },
+}
+SCHEMA_NAMES = {topic: schema["title"] for topic, schema in SCHEMAS.items()}
+
+
+def _finite_or_none(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def nest_metrics(metrics: dict[str, float]) -> dict[str, dict[str, float | None]]:
+    """``{"train/success_rate": 0.5}`` -> ``{"train": {"success_rate": 0.5}}``."""
+    nested: dict[str, dict[str, float | None]] = {}
+    for name, value in metrics.items():
+        group, _, leaf = name.partition("/")
+        nested.setdefault(group, {})[leaf] = _finite_or_none(value)
+    return nested
+
+
+def flatten_metrics(nested: dict[str, Any]) -> dict[str, float]:
+    """Inverse of ``nest_metrics`` (nulls become NaN)."""
+    return {f"{group}/{leaf}": (math.nan if v is None else float(v))
+            for group, leaves in nested.items() if isinstance(leaves, dict)
+            for leaf, v in leaves.items()}
+
+
+@contextmanager
+def _opened(target: IO[bytes] | str | Path, mode: str) -> Iterator[IO[bytes]]:
+    """A path opened (and closed after), or a stream passed through untouched."""
+    if isinstance(target, str | Path):
+        with open(target, mode) as f:
+            yield f  # type: ignore[misc]
+    else:
+        yield target
+
+
+def _rows(a: np.ndarray) -> list:
+    return [[_finite_or_none(x) for x in row] for row in a.tolist()]
+
+
+class RunLogWriter:
+    """Writes one run's (segment of a) log; ``write_iteration`` flushes each iteration."""
+
+    def __init__(self, output: str | Path | IO[bytes], *, chunk_size: int = 1 << 20):
+        self._own = isinstance(output, str | Path)
+        # Kept open across calls and closed by close(): a context manager cannot span them.
+        self._file: IO[bytes] = (
+            open(output, "wb") if self._own else output)  # type: ignore[arg-type]  # noqa: SIM115
+        self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self._writer.start(profile=PROFILE, library="regrow")
+        self._channels: dict[str, int] = {}
+        for topic in TOPICS:
+            schema_id = self._writer.register_schema(
+                name=SCHEMA_NAMES[topic], encoding="jsonschema",
+                data=json.dumps(SCHEMAS[topic]).encode())
+            self._channels[topic] = self._writer.register_channel(
+                topic=topic, message_encoding="json", schema_id=schema_id)
+        self._finished = False
+
+    def _add(self, topic: str, iteration: int, payload: dict[str, Any]) -> None:
+        t = iteration * ITERATION_NS
+        self._writer.add_message(self._channels[topic], log_time=t, publish_time=t,
+                                 data=json.dumps(payload, allow_nan=False).encode())
+
+    def write_config(self, config: dict[str, Any], *, seed: int,
+                     run: dict[str, Any] | None = None) -> None:
+        self._add(CONFIG, 0, {"run": run or {}, "seed": seed, "config": config})
+        self.flush()
+
+    def write_iteration(self, record: IterationRecord) -> None:
+        metrics = {k: v for k, v in record.metrics.items()}
+        self._add(METRICS, record.iteration, {
+            "iteration": record.iteration, "env_steps": record.env_steps,
+            **nest_metrics(metrics)})
+        if M.EVAL_SUCCESS in metrics:
+            self._add(EVAL, record.iteration, {"iteration": record.iteration,
+                                               "success_rate": metrics[M.EVAL_SUCCESS]})
+        if record.snapshot is not None:
+            snap = record.snapshot
+            self._add(REGION, record.iteration, {
+                "iteration": record.iteration, "states": _rows(snap.states),
+                "goals": _rows(snap.goals),
+                "avg_reward": [_finite_or_none(x) for x in snap.avg_reward.tolist()]})
+        self.flush()
+
+    def flush(self) -> None:
+        """Close the open chunk and hand it to the OS: a kill loses nothing written so far."""
+        self._writer.flush()
+        self._file.flush()
+
+    def close(self) -> None:
+        """Finish the file: summary, indexes and footer."""
+        if not self._finished:
+            self._finished = True
+            self._writer.finish()
+            self._file.flush()
+            if self._own:
+                self._file.close()
+
+    def __enter__(self) -> RunLogWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+@dataclass(frozen=True)
+class LogMessage:
+    topic: str
+    schema_name: str
+    schema_encoding: str
+    schema_data: bytes
+    message_encoding: str
+    log_time: int
+    publish_time: int
+    data: bytes
+
+    @property
+    def iteration(self) -> int:
+        return self.log_time // ITERATION_NS
+
+    def decode(self) -> Any:
+        return json.loads(self.data)
+
+
+def read_messages(stream: IO[bytes] | str | Path) -> Iterator[LogMessage]:
+    """Every message of an MCAP file in file order, finished or not.
+
+    Reads records linearly; a truncated tail (the chunk a killed writer had not
+    flushed) ends the iteration without an error.
+    """
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    with _opened(stream, "rb") as f:
+        records = StreamReader(f, skip_magic=False).records
+        while True:
+            try:
+                record = next(records)
+            except StopIteration:
+                return
+            except Exception:  # a truncated or torn record: the end of what was flushed
+                return
+            if isinstance(record, Schema):
+                schemas[record.id] = record
+            elif isinstance(record, Channel):
+                channels[record.id] = record
+            elif isinstance(record, Message):
+                channel = channels.get(record.channel_id)
+                if channel is None:
+                    continue
+                schema = schemas.get(channel.schema_id)
+                yield LogMessage(
+                    topic=channel.topic,
+                    schema_name=schema.name if schema else "",
+                    schema_encoding=schema.encoding if schema else "",
+                    schema_data=schema.data if schema else b"",
+                    message_encoding=channel.message_encoding,
+                    log_time=record.log_time,
+                    publish_time=record.publish_time,
+                    data=record.data,
+                )
+
+
+def merge_segments(segments: Iterable[tuple[int, IO[bytes] | str | Path]],
+                   output: IO[bytes] | str | Path) -> dict[str, int]:
+    """Merge the segments of a run's attempts into one finished, indexed MCAP.
+
+    ``segments`` are (attempt, file) pairs. Every iteration is taken from the
+    newest attempt that logged it (a resumed attempt restarts after its
+    checkpoint, so past that point it wins); ``/config`` from the newest attempt
+    that has one. Returns counts: iterations and messages written.
+    """
+    by_attempt: list[tuple[int, list[LogMessage]]] = sorted(
+        ((attempt, list(read_messages(src))) for attempt, src in segments),
+        key=lambda pair: pair[0])
+    winner: dict[int, int] = {}
+    config: LogMessage | None = None
+    for attempt, messages in by_attempt:
+        for msg in messages:
+            if msg.topic == CONFIG:
+                config = msg
+            else:
+                winner[msg.iteration] = attempt
+    chosen: list[LogMessage] = [config] if config is not None else []
+    for attempt, messages in by_attempt:
+        chosen.extend(m for m in messages
+                      if m.topic != CONFIG and winner.get(m.iteration) == attempt)
+    order = {topic: i for i, topic in enumerate(TOPICS)}
+    chosen.sort(key=lambda m: (m.log_time, order.get(m.topic, len(order))))
+
+    with _opened(output, "wb") as f:
+        writer = Writer(f, compression=CompressionType.ZSTD)
+        writer.start(profile=PROFILE, library="regrow")
+        channels: dict[str, int] = {}
+        for m in chosen:
+            if m.topic not in channels:
+                schema_id = writer.register_schema(m.schema_name, m.schema_encoding,
+                                                   m.schema_data)
+                channels[m.topic] = writer.register_channel(m.topic, m.message_encoding,
+                                                            schema_id)
+            writer.add_message(channels[m.topic], log_time=m.log_time, data=m.data,
+                               publish_time=m.publish_time)
+        writer.finish()
+    return {"iterations": len(winner), "messages": len(chosen)}
+
+
+@dataclass
+class RunLog:
+    """A run's log as arrays: what ``load_run`` returns."""
+
+    config: dict[str, Any] | None
+    """The ``/config`` message: run identity, seed, TrainConfig as a dict."""
+    iterations: np.ndarray
+    """Iterations present, ascending (int64)."""
+    env_steps: np.ndarray
+    """Learner env steps after each iteration (int64), aligned with ``iterations``."""
+    metrics: dict[str, np.ndarray] = field(default_factory=dict)
+    """Every metric by name, aligned with ``iterations``; NaN where an iteration lacks it."""
+    snapshots: dict[int, RegionSnapshot] = field(default_factory=dict)
+    """Region snapshots by iteration."""
+
+    def metric(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """(iterations, values) of one metric where it is defined (e.g. evaluations)."""
+        values = self.metrics[name]
+        keep = ~np.isnan(values)
+        return self.iterations[keep], values[keep]
+
+
+def load_run(path: str | Path | IO[bytes]) -> RunLog:
+    """Read a run's MCAP log (finished or not) into arrays by iteration."""
+    config = None
+    rows: dict[int, tuple[int, dict[str, float]]] = {}
+    snapshots: dict[int, RegionSnapshot] = {}
+    for msg in read_messages(path):
+        if msg.topic == CONFIG:
+            config = msg.decode()
+        elif msg.topic == METRICS:
+            body = msg.decode()
+            it = int(body.pop("iteration"))
+            steps = int(body.pop("env_steps"))
+            rows[it] = (steps, flatten_metrics(body))
+        elif msg.topic == REGION:
+            body = msg.decode()
+            snapshots[int(body["iteration"])] = RegionSnapshot(
+                states=np.array(body["states"], dtype=np.float32),
+                goals=np.array(body["goals"], dtype=np.float32),
+                avg_reward=np.array([np.nan if x is None else x for x in body["avg_reward"]],
+                                    dtype=np.float32),
+            )
+    iterations = np.array(sorted(rows), dtype=np.int64)
+    names = sorted({name for _, m in rows.values() for name in m})
+    metrics = {name: np.array([rows[i][1].get(name, np.nan) for i in iterations.tolist()])
+               for name in names}
+    env_steps = np.array([rows[i][0] for i in iterations.tolist()], dtype=np.int64)
+    return RunLog(config=config, iterations=iterations, env_steps=env_steps, metrics=metrics,
+                  snapshots=snapshots)

@@ -1,0 +1,165 @@
+"""The experiment spec: what a user submits, one type shared by the server, CLI and worker.
+
+An experiment is an environment, a goal mode, a number of iterations, seeds
+(six by default, as in the paper's figures), variants, and overrides of the
+training settings. The server expands it into one run per (variant, seed);
+a worker turns one run back into a ``TrainConfig`` with ``train_config``.
+
+Validation is field-level: every error names the field it is about (its
+``loc``), so the HTTP API can answer with a precise 422.
+"""
+
+from __future__ import annotations
+
+import inspect
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
+
+from core.config import (
+    ConfigError,
+    CurriculumConfig,
+    EvalConfig,
+    RolloutConfig,
+    TrainConfig,
+    TRPOConfig,
+    Variant,
+)
+from core.envs import ENVIRONMENTS
+
+MAX_ITERATIONS = 100_000
+"""Upper limit of ``iterations`` per run (the paper's longest runs were under 1,000)."""
+MAX_SEEDS = 64
+"""Upper limit of seeds per experiment."""
+MAX_VARIANTS = 16
+DEFAULT_SEEDS = [0, 1, 2, 3, 4, 5]
+
+VariantName = Annotated[str, Field(min_length=1, max_length=64,
+                                   pattern=r"^[A-Za-z0-9][A-Za-z0-9 ._+=()\-]*$")]
+
+
+class VariantSpec(BaseModel):
+    """One variant: ``uniform``, or ``region`` with a constant sigma or ``"adaptive"``.
+
+    Examples: ``{"name": "uniform", "sampler": "uniform"}``,
+    ``{"name": "sigma 0.1", "sampler": "region", "sigma": 0.1}``,
+    ``{"name": "adaptive", "sampler": "region", "sigma": "adaptive"}``.
+    """
+
+    model_config = ConfigDict(extra="forbid")
+
+    name: VariantName
+    sampler: Literal["uniform", "region"] = "region"
+    sigma: float | Literal["adaptive"] | None = Field(
+        default=None, description="region only: a constant sigma, or 'adaptive' (Eq. 2)")
+    sigma_init: float | None = Field(
+        default=None, description="adaptive only: the initial sigma (default sigma_min)")
+
+    def to_variant(self, curriculum: CurriculumConfig) -> Variant:
+        if self.sampler == "uniform":
+            return Variant.uniform(self.name)
+        if self.sigma == "adaptive":
+            init = curriculum.sigma_min if self.sigma_init is None else self.sigma_init
+            return Variant.adaptive_sigma(init, name=self.name)
+        assert isinstance(self.sigma, float)
+        return Variant.constant(self.sigma, name=self.name)
+
+
+class ExperimentSpec(BaseModel):
+    """A complete experiment, as submitted over HTTP or from a spec file."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    name: str = Field(min_length=1, max_length=200)
+    env: str = Field(description="a registered environment, e.g. 'PointRoom'")
+    env_kwargs: dict[str, Any] = Field(default_factory=dict)
+    goal_mode: Literal["multi", "single"] = "multi"
+    iterations: int = Field(gt=0, le=MAX_ITERATIONS)
+    seeds: list[Annotated[int, Field(ge=0, le=2**31 - 1)]] = Field(
+        default_factory=lambda: list(DEFAULT_SEEDS), min_length=1, max_length=MAX_SEEDS)
+    # Declared before ``variants``: the variants' sigmas are checked against its limits.
+    curriculum: CurriculumConfig = Field(default_factory=CurriculumConfig)
+    trpo: TRPOConfig = Field(default_factory=TRPOConfig)
+    rollout: RolloutConfig = Field(default_factory=RolloutConfig)
+    eval: EvalConfig = Field(default_factory=EvalConfig)
+    variants: list[VariantSpec] = Field(min_length=1, max_length=MAX_VARIANTS)
+
+    @field_validator("env")
+    @classmethod
+    def _known_env(cls, env: str) -> str:
+        if env not in ENVIRONMENTS:
+            known = ", ".join(sorted(ENVIRONMENTS))
+            raise ValueError(f"unknown environment {env!r}; known: {known}")
+        return env
+
+    @field_validator("env_kwargs")
+    @classmethod
+    def _env_kwargs_fit(cls, kwargs: dict[str, Any], info: ValidationInfo) -> dict[str, Any]:
+        factory = ENVIRONMENTS.get(info.data.get("env", ""))
+        if factory is not None:
+            try:
+                inspect.signature(factory).bind(**kwargs)
+            except TypeError as e:
+                raise ValueError(f"does not fit {info.data['env']}: {e}") from None
+        return kwargs
+
+    @field_validator("seeds")
+    @classmethod
+    def _unique_seeds(cls, seeds: list[int]) -> list[int]:
+        if len(set(seeds)) != len(seeds):
+            raise ValueError("seeds must be unique")
+        return seeds
+
+    @field_validator("curriculum", "trpo", "rollout", "eval")
+    @classmethod
+    def _consistent(cls, value: Any, info: ValidationInfo) -> Any:
+        try:
+            value.validate(prefix=info.field_name)
+        except ConfigError as e:
+            raise ValueError(str(e)) from None
+        return value
+
+    @field_validator("variants")
+    @classmethod
+    def _variants(cls, variants: list[VariantSpec], info: ValidationInfo) -> list[VariantSpec]:
+        names = [v.name for v in variants]
+        duplicates = sorted({n for n in names if names.count(n) > 1})
+        if duplicates:
+            raise ValueError(f"variant names must be unique; repeated: {', '.join(duplicates)}")
+        curriculum = info.data.get("curriculum")
+        for i, v in enumerate(variants):
+            where = f"variants[{i}] ({v.name!r})"
+            if v.sampler == "uniform":
+                if v.sigma is not None or v.sigma_init is not None:
+                    raise ValueError(f"{where}: the uniform sampler takes no sigma")
+                continue
+            if v.sigma is None:
+                raise ValueError(f"{where}: region growing needs sigma: a number or 'adaptive'")
+            if v.sigma != "adaptive" and v.sigma_init is not None:
+                raise ValueError(f"{where}: sigma_init is only for sigma 'adaptive'")
+            if curriculum is not None:
+                try:
+                    v.to_variant(curriculum).validate(curriculum, prefix=where)
+                except ConfigError as e:
+                    raise ValueError(str(e)) from None
+        return variants
+
+    def variant(self, name: str) -> VariantSpec:
+        for v in self.variants:
+            if v.name == name:
+                return v
+        raise KeyError(f"experiment {self.name!r} has no variant {name!r}")
+
+    def train_config(self, variant: str) -> TrainConfig:
+        """The TrainConfig of one variant's runs (the seed is the run's own)."""
+        return TrainConfig(
+            env=self.env,
+            env_kwargs=dict(self.env_kwargs),
+            goal_mode=self.goal_mode,
+            iterations=self.iterations,
+            variant=self.variant(variant).to_variant(self.curriculum),
+            curriculum=self.curriculum,
+            trpo=self.trpo,
+            rollout=self.rollout,
+            eval=self.eval,
+        )

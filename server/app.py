@@ -1,0 +1,72 @@
+"""The FastAPI application: routes, error handling, body limits, the static page."""
+
+from __future__ import annotations
+
+import logging
+from contextlib import asynccontextmanager
+from pathlib import Path
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from fastapi.staticfiles import StaticFiles
+
+from server import migrate
+from server.artifacts import ArtifactStore
+from server.db import Database
+from server.deps import AppState
+from server.errors import ApiError
+from server.limits import BodyLimit
+from server.routes import experiments, health, runs, worker
+from server.settings import Settings
+
+log = logging.getLogger("regrow.server")
+REPO_WEB = Path(__file__).resolve().parent.parent / "web"
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    settings = settings or Settings()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):
+        settings.data_dir.mkdir(parents=True, exist_ok=True)
+        db = Database.connect(settings.database_url)
+        migrate.upgrade(db.write_engine)
+        app.state.regrow = AppState(
+            settings=settings, db=db,
+            store=ArtifactStore(settings.data_dir, max_bytes=settings.max_artifact_bytes))
+        log.info("regrow server ready: %s, data in %s", db.dialect, settings.data_dir)
+        try:
+            yield
+        finally:
+            db.dispose()
+
+    app = FastAPI(title="regrow", version=health.VERSION, lifespan=lifespan,
+                  description="Experiments, run queue, metrics and region snapshots for "
+                              "region-growing curriculum RL.")
+
+    @app.exception_handler(ApiError)
+    async def api_error(_: Request, exc: ApiError) -> JSONResponse:
+        headers = {"WWW-Authenticate": "Bearer"} if exc.status == 401 else None
+        return JSONResponse({"detail": exc.detail}, status_code=exc.status, headers=headers)
+
+    @app.exception_handler(RequestValidationError)
+    async def invalid(_: Request, exc: RequestValidationError) -> JSONResponse:
+        errors = [{"loc": list(e.get("loc", ())), "msg": e.get("msg", ""),
+                   "type": e.get("type", "")} for e in exc.errors()]
+        return JSONResponse({"detail": errors}, status_code=422)
+
+    @app.exception_handler(Exception)
+    async def unexpected(_: Request, exc: Exception) -> JSONResponse:
+        log.exception("unhandled error")
+        return JSONResponse({"detail": f"internal error: {type(exc).__name__}"},
+                            status_code=500)
+
+    for module in (experiments, runs, worker, health):
+        app.include_router(module.router)
+    app.add_middleware(BodyLimit, json_limit=settings.max_body_bytes,
+                       artifact_limit=settings.max_artifact_bytes)
+    web = settings.web_dir or REPO_WEB
+    if web.is_dir():
+        app.mount("/", StaticFiles(directory=web, html=True), name="web")
+    return app

@@ -1,0 +1,77 @@
+"""Experiments: create (expands variants x seeds into runs), list, get, cancel; their
+runs and curves."""
+
+from __future__ import annotations
+
+import time
+from typing import Annotated
+
+from fastapi import APIRouter, Query, status
+
+from core import records as M
+from core.spec import ExperimentSpec
+from server import curves, queue, store
+from server.deps import ExperimentId, State, Writer
+from server.models import Run
+from server.schemas import CurvesOut, ExperimentDetail, ExperimentPage, MetricName, RunOut
+
+router = APIRouter(prefix="/api/v1/experiments", tags=["experiments"])
+
+DEFAULT_CURVES = [M.SUCCESS_RATE, M.EVAL_SUCCESS, M.SIGMA]
+
+
+@router.post("", status_code=status.HTTP_201_CREATED, response_model=ExperimentDetail,
+             dependencies=[Writer])
+def create_experiment(spec: ExperimentSpec, state: State) -> ExperimentDetail:
+    with state.db.write() as s:
+        exp = store.create_experiment(s, spec=spec, now=time.time())
+        return store.experiment_detail(s, exp)
+
+
+@router.get("", response_model=ExperimentPage)
+def list_experiments(state: State, limit: Annotated[int, Query(ge=1, le=200)] = 50,
+                     offset: Annotated[int, Query(ge=0, le=10**9)] = 0) -> ExperimentPage:
+    with state.db.read() as s:
+        items, total = store.list_experiments(s, limit=limit, offset=offset)
+    return ExperimentPage(items=items, total=total, limit=limit, offset=offset)
+
+
+@router.get("/{experiment_id}", response_model=ExperimentDetail)
+def get_experiment(experiment_id: ExperimentId, state: State) -> ExperimentDetail:
+    with state.db.read() as s:
+        return store.experiment_detail(s, store.get_experiment(s, experiment_id))
+
+
+@router.post("/{experiment_id}/cancel", response_model=ExperimentDetail, dependencies=[Writer])
+def cancel_experiment(experiment_id: ExperimentId, state: State) -> ExperimentDetail:
+    now = time.time()
+    with state.db.write() as s:
+        exp = store.get_experiment(s, experiment_id)
+        for run in s.query(Run).filter(Run.experiment_id == exp.id).all():
+            queue.cancel(s, run, now=now)
+        s.flush()
+        return store.experiment_detail(s, exp)
+
+
+@router.get("/{experiment_id}/runs", response_model=list[RunOut])
+def list_runs(experiment_id: ExperimentId, state: State) -> list[RunOut]:
+    with state.db.read() as s:
+        return store.list_runs(s, store.get_experiment(s, experiment_id))
+
+
+@router.get("/{experiment_id}/curves", response_model=CurvesOut)
+def get_curves(
+    experiment_id: ExperimentId, state: State,
+    metric: Annotated[list[MetricName] | None, Query(max_length=32,
+                      description="metric names; default training success, "
+                                  "evaluation success and sigma")] = None,
+    max_points: Annotated[int | None, Query(ge=2, le=100_000,
+                          description="downsample each curve to at most this many points")
+                          ] = None,
+) -> CurvesOut:
+    with state.db.read() as s:
+        store.get_experiment(s, experiment_id)
+        data = curves.experiment_curves(s, experiment_id=experiment_id,
+                                        metrics=metric or DEFAULT_CURVES,
+                                        max_points=max_points)
+    return CurvesOut(experiment_id=experiment_id, metrics=data)

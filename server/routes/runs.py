@@ -1,0 +1,111 @@
+"""Runs as users see them: get, cancel, retry, region snapshots, the merged MCAP log."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import time
+from typing import Annotated
+
+import numpy as np
+from fastapi import APIRouter, Path
+from fastapi.responses import FileResponse
+from sqlalchemy import select
+
+from core.mcap_log import merge_segments
+from core.records import RegionSnapshot
+from server import queue, store
+from server.artifacts import merged_log_name
+from server.deps import RunId, State, Writer
+from server.errors import NotFound
+from server.models import Artifact, SnapshotRow
+from server.schemas import RunOut, SnapshotList, SnapshotOut
+
+router = APIRouter(prefix="/api/v1/runs", tags=["runs"])
+
+
+@router.get("/{run_id}", response_model=RunOut)
+def get_run(run_id: RunId, state: State) -> RunOut:
+    with state.db.read() as s:
+        return store.run_out(s, queue.get_run(s, run_id))
+
+
+@router.post("/{run_id}/cancel", response_model=RunOut, dependencies=[Writer])
+def cancel_run(run_id: RunId, state: State) -> RunOut:
+    with state.db.write() as s:
+        run = queue.get_run(s, run_id, lock=True)
+        queue.cancel(s, run, now=time.time())
+        return store.run_out(s, run)
+
+
+@router.post("/{run_id}/retry", response_model=RunOut, dependencies=[Writer])
+def retry_run(run_id: RunId, state: State) -> RunOut:
+    with state.db.write() as s:
+        run = queue.retry(s, queue.get_run(s, run_id, lock=True), now=time.time())
+        return store.run_out(s, run)
+
+
+@router.get("/{run_id}/snapshots", response_model=SnapshotList)
+def list_snapshots(run_id: RunId, state: State) -> SnapshotList:
+    with state.db.read() as s:
+        queue.get_run(s, run_id)
+        its = s.execute(select(SnapshotRow.iteration).where(SnapshotRow.run_id == run_id)
+                        .order_by(SnapshotRow.iteration)).scalars().all()
+    return SnapshotList(run_id=run_id, iterations=list(its))
+
+
+def _columns(a: np.ndarray) -> list[list[float]]:
+    return [[round(float(x), 6) for x in col] for col in a.T]
+
+
+@router.get("/{run_id}/snapshots/{iteration}", response_model=SnapshotOut)
+def get_snapshot(run_id: RunId, iteration: Annotated[int, Path(ge=0, le=10**9)],
+                 state: State, states: bool = False) -> SnapshotOut:
+    """The region at an iteration, column-major so the page plots it directly: goals[0]
+    are the x coordinates, goals[1] the y coordinates, avg_reward the colours (null: no
+    episode finished from that state). ``iteration=0`` or a missing one gives the latest
+    snapshot at or before it."""
+    with state.db.read() as s:
+        queue.get_run(s, run_id)
+        stmt = select(SnapshotRow).where(SnapshotRow.run_id == run_id)
+        if iteration > 0:
+            stmt = stmt.where(SnapshotRow.iteration <= iteration)
+        row = s.execute(stmt.order_by(SnapshotRow.iteration.desc()).limit(1)).scalar_one_or_none()
+        if row is None:
+            raise NotFound(f"run {run_id} has no region snapshot at or before {iteration}")
+    snap = RegionSnapshot.from_bytes(row.data, row.n, row.state_dim, row.goal_dim)
+    return SnapshotOut(
+        run_id=run_id, iteration=row.iteration, n=row.n, state_dim=row.state_dim,
+        goal_dim=row.goal_dim, goals=_columns(snap.goals),
+        avg_reward=[None if np.isnan(x) else round(float(x), 6) for x in snap.avg_reward],
+        states=_columns(snap.states) if states else None)
+
+
+@router.get("/{run_id}/log.mcap", response_class=FileResponse,
+            responses={200: {"content": {"application/octet-stream": {}}}})
+def download_log(run_id: RunId, state: State) -> FileResponse:
+    """The run's MCAP log: every logged part of every attempt merged, each iteration once
+    (the newest attempt wins past its checkpoint). Supports HTTP Range."""
+    with state.db.read() as s:
+        run = queue.get_run(s, run_id)
+        parts = s.execute(select(Artifact).where(Artifact.run_id == run_id,
+                                                 Artifact.kind == "mcap")
+                          .order_by(Artifact.attempt, Artifact.iteration)).scalars().all()
+    if not parts:
+        raise NotFound(f"run {run_id} has no log yet (a worker uploads it with each checkpoint "
+                       "and at the end)")
+    key = hashlib.sha256("|".join(f"{p.attempt}:{p.iteration}:{p.sha256}" for p in parts)
+                        .encode()).hexdigest()[:16]
+    relative = merged_log_name(run_id, key)
+    path = state.store.path(relative)
+    if not path.exists():
+        tmp = path.with_suffix(f".tmp{os.getpid()}")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        merge_segments([(p.attempt, state.store.path(p.path)) for p in parts], tmp)
+        os.replace(tmp, path)
+        for old in path.parent.glob("merged-*.mcap"):
+            if old != path:
+                old.unlink(missing_ok=True)
+    return FileResponse(path, media_type="application/octet-stream",
+                        filename=f"run-{run.id}-{run.variant}-seed{run.seed}.mcap"
+                        .replace(" ", "_"))

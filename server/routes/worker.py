@@ -1,0 +1,179 @@
+"""The worker side: claim, heartbeat, iteration records, checkpoints, log parts, and the
+end of an attempt (complete, fail, release). Every write names (run, attempt)."""
+
+from __future__ import annotations
+
+import time
+from typing import Annotated
+
+from fastapi import APIRouter, Header, Query, Request, Response, status
+from fastapi.concurrency import run_in_threadpool
+from fastapi.responses import FileResponse
+from sqlalchemy import select
+
+from core.spec import MAX_ITERATIONS
+from server import queue, store
+from server.artifacts import checkpoint_name, log_part_name
+from server.deps import AppState, RunId, State, Writer
+from server.errors import NotFound
+from server.models import Artifact, Experiment
+from server.schemas import (
+    AttemptIn,
+    CheckpointInfo,
+    ClaimIn,
+    ClaimOut,
+    FailIn,
+    HeartbeatIn,
+    HeartbeatOut,
+    IngestOut,
+    IterationBatch,
+    RunOut,
+)
+
+router = APIRouter(prefix="/api/v1", tags=["worker"])
+AttemptQ = Annotated[int, Query(ge=1, le=1_000_000)]
+IterationQ = Annotated[int, Query(ge=0, le=MAX_ITERATIONS)]
+Sha256H = Annotated[str | None, Header(alias="X-Content-SHA256")]
+
+
+@router.post("/worker/claim", response_model=ClaimOut, dependencies=[Writer],
+             responses={204: {"description": "the queue is empty"}})
+def claim(body: ClaimIn, state: State) -> ClaimOut | Response:
+    cfg = state.settings
+    now = time.time()
+    with state.db.write() as s:
+        run = queue.claim(s, worker=body.worker, now=now, lease_seconds=cfg.lease_seconds,
+                          max_attempts=cfg.max_attempts)
+        if run is None:
+            return Response(status_code=status.HTTP_204_NO_CONTENT)
+        exp = s.get(Experiment, run.experiment_id)
+        assert exp is not None
+        ckpt = queue.latest_checkpoint(s, run.id)
+        return ClaimOut(
+            run=store.run_out(s, run, iterations=exp.iterations), spec=store.experiment_spec(exp),
+            attempt=run.attempt, lease_seconds=cfg.lease_seconds,
+            lease_until=run.lease_until or now,
+            checkpoint=CheckpointInfo(iteration=ckpt.iteration, sha256=ckpt.sha256,
+                                      size=ckpt.size) if ckpt else None)
+
+
+@router.post("/runs/{run_id}/heartbeat", response_model=HeartbeatOut, dependencies=[Writer])
+def heartbeat(run_id: RunId, body: HeartbeatIn, state: State) -> HeartbeatOut:
+    with state.db.write() as s:
+        run, cancel = queue.heartbeat(s, run_id, body.attempt, now=time.time(),
+                                      lease_seconds=state.settings.lease_seconds)
+        return HeartbeatOut(cancel=cancel, lease_until=run.lease_until)
+
+
+@router.post("/runs/{run_id}/iterations", response_model=IngestOut, dependencies=[Writer])
+def post_iterations(run_id: RunId, body: IterationBatch, state: State) -> IngestOut:
+    with state.db.write() as s:
+        run = queue.fence(s, run_id, body.attempt)
+        limit = s.scalar(select(Experiment.iterations)
+                         .where(Experiment.id == run.experiment_id)) or 0
+        n = store.store_iterations(s, run=run, attempt=body.attempt, iterations_limit=limit,
+                                   records=body.records, now=time.time())
+        return IngestOut(stored=n, iteration=run.iteration)
+
+
+async def _store_artifact(request: Request, state: AppState, *, run_id: int, attempt: int,
+                          kind: str, iteration: int, relative: str, sha256: str | None
+                          ) -> Artifact:
+    """Fence, stream the body to disk, fence again and record the file."""
+    def check() -> None:
+        with state.db.read() as s:
+            queue.fence(s, run_id, attempt)
+
+    await run_in_threadpool(check)
+    tmp, size, digest = await state.store.receive(request.stream(), sha256=sha256)
+
+    def record() -> tuple[Artifact, list[str]]:
+        with state.db.write() as s:
+            queue.fence(s, run_id, attempt)
+            art = s.execute(select(Artifact).where(
+                Artifact.run_id == run_id, Artifact.kind == kind, Artifact.attempt == attempt,
+                Artifact.iteration == iteration)).scalar_one_or_none()
+            if art is None:
+                art = Artifact(run_id=run_id, kind=kind, attempt=attempt, iteration=iteration)
+                s.add(art)
+            art.path, art.size, art.sha256, art.created_at = relative, size, digest, time.time()
+            s.flush()
+            state.store.place(tmp, relative)
+            stale = queue.drop_older_checkpoints(s, run_id, art) if kind == "checkpoint" else []
+            return art, stale
+
+    try:
+        art, stale = await run_in_threadpool(record)
+    finally:
+        tmp.unlink(missing_ok=True)
+    for old in stale:
+        if old != relative:
+            state.store.remove(old)
+    return art
+
+
+@router.put("/runs/{run_id}/checkpoint", status_code=201, response_model=CheckpointInfo,
+            dependencies=[Writer],
+            openapi_extra={"requestBody": {"content": {"application/octet-stream": {}}}})
+async def put_checkpoint(run_id: RunId, request: Request, state: State, attempt: AttemptQ,
+                         iteration: IterationQ, sha256: Sha256H = None) -> CheckpointInfo:
+    """Store the run's checkpoint after ``iteration`` (replacing older ones); the body is
+    the raw bytes, ``X-Content-SHA256`` their digest."""
+    art = await _store_artifact(request, state, run_id=run_id, attempt=attempt,
+                                kind="checkpoint", iteration=iteration,
+                                relative=checkpoint_name(run_id, attempt, iteration),
+                                sha256=sha256)
+    return CheckpointInfo(iteration=art.iteration, sha256=art.sha256, size=art.size)
+
+
+@router.get("/runs/{run_id}/checkpoint", response_class=FileResponse,
+            responses={200: {"content": {"application/octet-stream": {}}}})
+def get_checkpoint(run_id: RunId, state: State) -> FileResponse:
+    with state.db.read() as s:
+        queue.get_run(s, run_id)
+        ckpt = queue.latest_checkpoint(s, run_id)
+    if ckpt is None:
+        raise NotFound(f"run {run_id} has no checkpoint")
+    return FileResponse(state.store.path(ckpt.path), media_type="application/octet-stream",
+                        headers={"X-Content-SHA256": ckpt.sha256,
+                                 "X-Regrow-Iteration": str(ckpt.iteration)})
+
+
+@router.put("/runs/{run_id}/log-parts", status_code=201, response_model=CheckpointInfo,
+            dependencies=[Writer],
+            openapi_extra={"requestBody": {"content": {"application/octet-stream": {}}}})
+async def put_log_part(run_id: RunId, request: Request, state: State, attempt: AttemptQ,
+                       first_iteration: IterationQ, sha256: Sha256H = None) -> CheckpointInfo:
+    """Store one finished MCAP part of an attempt's log, starting at ``first_iteration``
+    (uploading the same part again replaces it)."""
+    art = await _store_artifact(request, state, run_id=run_id, attempt=attempt, kind="mcap",
+                                iteration=first_iteration,
+                                relative=log_part_name(run_id, attempt, first_iteration),
+                                sha256=sha256)
+    return CheckpointInfo(iteration=art.iteration, sha256=art.sha256, size=art.size)
+
+
+@router.post("/runs/{run_id}/complete", response_model=RunOut, dependencies=[Writer])
+def complete(run_id: RunId, body: AttemptIn, state: State) -> RunOut:
+    with state.db.write() as s:
+        run = queue.get_run(s, run_id, lock=True)
+        exp = s.get(Experiment, run.experiment_id)
+        assert exp is not None
+        run = queue.complete(s, run_id, body.attempt, now=time.time(),
+                             iterations=exp.iterations,
+                             stored=store.stored_iterations(s, run_id))
+        return store.run_out(s, run, iterations=exp.iterations)
+
+
+@router.post("/runs/{run_id}/fail", response_model=RunOut, dependencies=[Writer])
+def fail(run_id: RunId, body: FailIn, state: State) -> RunOut:
+    with state.db.write() as s:
+        return store.run_out(s, queue.fail(s, run_id, body.attempt, now=time.time(),
+                                           error=body.error))
+
+
+@router.post("/runs/{run_id}/release", response_model=RunOut, dependencies=[Writer])
+def release(run_id: RunId, body: AttemptIn, state: State) -> RunOut:
+    """A stopping worker gives the run back to the queue without using up an attempt."""
+    with state.db.write() as s:
+        return store.run_out(s, queue.release(s, run_id, body.attempt, now=time.time()))

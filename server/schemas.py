@@ -1,0 +1,173 @@
+"""Request and response bodies of the HTTP API (the experiment spec itself is core.spec)."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from core.spec import MAX_ITERATIONS, ExperimentSpec
+
+MetricName = Annotated[str, Field(pattern=r"^[a-z][a-z0-9_]*/[a-z][a-z0-9_]*$", max_length=64)]
+Attempt = Annotated[int, Field(ge=1, le=1_000_000)]
+IterationNo = Annotated[int, Field(ge=1, le=MAX_ITERATIONS)]
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class RunCounts(BaseModel):
+    queued: int = 0
+    running: int = 0
+    succeeded: int = 0
+    failed: int = 0
+    cancelled: int = 0
+
+
+class ExperimentOut(BaseModel):
+    id: int
+    name: str
+    env: str
+    goal_mode: str
+    iterations: int
+    created_at: float
+    runs: int
+    counts: RunCounts
+    iterations_done: int
+    iterations_total: int
+    progress: float = Field(description="stored iterations / all iterations, 0..1")
+
+
+class ExperimentDetail(ExperimentOut):
+    spec: ExperimentSpec
+    variants: list[str]
+    seeds: list[int]
+
+
+class ExperimentPage(BaseModel):
+    items: list[ExperimentOut]
+    total: int
+    limit: int
+    offset: int
+
+
+class RunOut(BaseModel):
+    id: int
+    experiment_id: int
+    variant: str
+    seed: int
+    state: str
+    attempt: int
+    iteration: int
+    iterations: int
+    worker: str | None
+    claimed_at: float | None
+    heartbeat_at: float | None
+    lease_until: float | None
+    finished_at: float | None
+    error: str | None
+    checkpoint_iteration: int | None
+    log_parts: int
+
+
+class ClaimIn(Strict):
+    worker: str = Field(default="worker", min_length=1, max_length=200)
+
+
+class CheckpointInfo(BaseModel):
+    iteration: int
+    sha256: str
+    size: int
+
+
+class ClaimOut(BaseModel):
+    run: RunOut
+    spec: ExperimentSpec
+    attempt: int
+    lease_seconds: float
+    lease_until: float
+    checkpoint: CheckpointInfo | None
+
+
+class AttemptIn(Strict):
+    attempt: Attempt
+
+
+class HeartbeatIn(Strict):
+    attempt: Attempt
+    iteration: Annotated[int, Field(ge=0, le=MAX_ITERATIONS)] | None = None
+
+
+class HeartbeatOut(BaseModel):
+    cancel: bool
+    lease_until: float | None
+
+
+class FailIn(Strict):
+    attempt: Attempt
+    error: str = Field(max_length=200_000)
+
+
+class SnapshotIn(Strict):
+    n: int = Field(ge=0, le=100_000)
+    state_dim: int = Field(ge=1, le=1024)
+    goal_dim: int = Field(ge=1, le=64)
+    data: str = Field(description="base64 of float32 LE states | goals | avg_reward",
+                      max_length=50_000_000)
+
+
+class IterationIn(Strict):
+    iteration: IterationNo
+    env_steps: int = Field(ge=0, le=2**62)
+    metrics: dict[MetricName, Annotated[float, Field(allow_inf_nan=False)] | None] = Field(
+        default_factory=dict, max_length=256)
+    snapshot: SnapshotIn | None = None
+
+
+class IterationBatch(Strict):
+    attempt: Attempt
+    records: list[IterationIn] = Field(min_length=1, max_length=1000)
+
+
+class IngestOut(BaseModel):
+    stored: int
+    iteration: int
+
+
+class CurveOut(BaseModel):
+    iteration: list[int]
+    env_steps: list[float | None]
+    mean: list[float]
+    std: list[float | None]
+    min: list[float]
+    max: list[float]
+    n: list[int]
+
+
+class CurvesOut(BaseModel):
+    experiment_id: int
+    metrics: dict[str, dict[str, CurveOut]]
+
+
+class SnapshotOut(BaseModel):
+    run_id: int
+    iteration: int
+    n: int
+    state_dim: int
+    goal_dim: int
+    goals: list[list[float]] = Field(description="column-major: goals[d] is dimension d")
+    avg_reward: list[float | None]
+    states: list[list[float]] | None = Field(default=None, description="column-major")
+
+
+class SnapshotList(BaseModel):
+    run_id: int
+    iterations: list[int]
+
+
+class Health(BaseModel):
+    status: str
+    database: str
+    version: str
+    details: dict[str, Any] = Field(default_factory=dict)

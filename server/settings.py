@@ -1,0 +1,51 @@
+"""Server settings, from ``REGROW_*`` environment variables (one pydantic-settings object)."""
+
+from __future__ import annotations
+
+import ipaddress
+from pathlib import Path
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="REGROW_", extra="ignore")
+
+    database_url: str = Field(
+        default="sqlite:///regrow.db",
+        description="SQLAlchemy URL; default an SQLite file in the working directory")
+    data_dir: Path = Field(default=Path("regrow-data"),
+                           description="where checkpoints and MCAP segments are kept")
+    token: str | None = Field(default=None,
+                              description="if set, write endpoints need 'Bearer <token>'")
+    host: str = "127.0.0.1"
+    port: int = Field(default=8000, ge=0, le=65535)
+    lease_seconds: float = Field(default=60.0, gt=0,
+                                 description="a claimed run returns to the queue this long "
+                                             "after its last heartbeat")
+    max_attempts: int = Field(default=3, ge=1,
+                              description="attempts (claims) per run before it fails")
+    max_body_bytes: int = Field(default=16 << 20, description="JSON request bodies")
+    max_artifact_bytes: int = Field(default=1 << 30, description="one checkpoint or segment")
+    web_dir: Path | None = Field(default=None, description="static page; default ./web")
+
+    @property
+    def is_sqlite(self) -> bool:
+        return self.database_url.startswith("sqlite")
+
+
+def is_loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def check_bind(settings: Settings) -> None:
+    """Refuse to listen beyond this machine without a token."""
+    if not is_loopback(settings.host) and not settings.token:
+        raise SystemExit(
+            f"refusing to bind {settings.host}: set REGROW_TOKEN to serve beyond loopback")

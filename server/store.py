@@ -1,0 +1,189 @@
+"""Experiments, runs and iteration records in the database: keyword-only service functions.
+
+Routes stay thin: they validate, open a session and call these.
+"""
+
+from __future__ import annotations
+
+import base64
+import binascii
+
+from sqlalchemy import func, select
+from sqlalchemy.dialects import postgresql, sqlite
+from sqlalchemy.orm import Session
+
+from core.spec import ExperimentSpec
+from server import queue
+from server.errors import BadRequest, NotFound
+from server.models import (
+    Artifact,
+    Experiment,
+    IterationRow,
+    MetricRow,
+    Run,
+    RunState,
+    SnapshotRow,
+)
+from server.schemas import (
+    ExperimentDetail,
+    ExperimentOut,
+    IterationIn,
+    RunCounts,
+    RunOut,
+)
+
+
+def create_experiment(session: Session, *, spec: ExperimentSpec, now: float) -> Experiment:
+    """Store the spec and expand it into runs, seed-major so every variant starts early."""
+    exp = Experiment(name=spec.name, env=spec.env, goal_mode=spec.goal_mode,
+                     iterations=spec.iterations, spec=spec.model_dump_json(), created_at=now)
+    session.add(exp)
+    session.flush()
+    session.add_all(Run(experiment_id=exp.id, variant=v.name, seed=seed, state=RunState.QUEUED,
+                        attempt=0, released=0, iteration=0, created_at=now)
+                    for seed in spec.seeds for v in spec.variants)
+    session.flush()
+    return exp
+
+
+def get_experiment(session: Session, experiment_id: int) -> Experiment:
+    exp = session.get(Experiment, experiment_id)
+    if exp is None:
+        raise NotFound(f"experiment {experiment_id} not found")
+    return exp
+
+
+def experiment_spec(exp: Experiment) -> ExperimentSpec:
+    return ExperimentSpec.model_validate_json(exp.spec)
+
+
+def _summaries(session: Session, experiment_ids: list[int]) -> dict[int, tuple[dict, int, int]]:
+    """Per experiment: counts by state, stored iterations (capped per run), run count."""
+    out: dict[int, tuple[dict, int, int]] = {i: ({}, 0, 0) for i in experiment_ids}
+    if not experiment_ids:
+        return out
+    rows = session.execute(
+        select(Run.experiment_id, Run.state, func.count(), func.sum(Run.iteration))
+        .where(Run.experiment_id.in_(experiment_ids))
+        .group_by(Run.experiment_id, Run.state)).all()
+    for exp_id, state, count, done in rows:
+        counts, total_done, runs = out[exp_id]
+        counts[state] = count
+        out[exp_id] = (counts, total_done + int(done or 0), runs + count)
+    return out
+
+
+def experiment_out(exp: Experiment, summary: tuple[dict, int, int]) -> ExperimentOut:
+    counts, done, runs = summary
+    total = runs * exp.iterations
+    return ExperimentOut(
+        id=exp.id, name=exp.name, env=exp.env, goal_mode=exp.goal_mode,
+        iterations=exp.iterations, created_at=exp.created_at, runs=runs,
+        counts=RunCounts(**counts), iterations_done=done, iterations_total=total,
+        progress=(done / total) if total else 0.0)
+
+
+def list_experiments(session: Session, *, limit: int, offset: int
+                     ) -> tuple[list[ExperimentOut], int]:
+    total = session.scalar(select(func.count()).select_from(Experiment)) or 0
+    exps = session.execute(select(Experiment).order_by(Experiment.id.desc())
+                           .limit(limit).offset(offset)).scalars().all()
+    summaries = _summaries(session, [e.id for e in exps])
+    return [experiment_out(e, summaries[e.id]) for e in exps], total
+
+
+def experiment_detail(session: Session, exp: Experiment) -> ExperimentDetail:
+    spec = experiment_spec(exp)
+    base = experiment_out(exp, _summaries(session, [exp.id])[exp.id])
+    return ExperimentDetail(**base.model_dump(), spec=spec,
+                            variants=[v.name for v in spec.variants], seeds=spec.seeds)
+
+
+def run_out(session: Session, run: Run, *, iterations: int | None = None) -> RunOut:
+    if iterations is None:
+        iterations = session.scalar(select(Experiment.iterations)
+                                    .where(Experiment.id == run.experiment_id)) or 0
+    checkpoint = queue.latest_checkpoint(session, run.id)
+    parts = session.scalar(select(func.count()).select_from(Artifact)
+                           .where(Artifact.run_id == run.id, Artifact.kind == "mcap")) or 0
+    return RunOut(
+        id=run.id, experiment_id=run.experiment_id, variant=run.variant, seed=run.seed,
+        state=run.state, attempt=run.attempt, iteration=run.iteration, iterations=iterations,
+        worker=run.worker, claimed_at=run.claimed_at, heartbeat_at=run.heartbeat_at,
+        lease_until=run.lease_until, finished_at=run.finished_at, error=run.error,
+        checkpoint_iteration=checkpoint.iteration if checkpoint else None, log_parts=parts)
+
+
+def list_runs(session: Session, exp: Experiment) -> list[RunOut]:
+    runs = session.execute(select(Run).where(Run.experiment_id == exp.id)
+                           .order_by(Run.id)).scalars().all()
+    if not runs:
+        return []
+    ids = [r.id for r in runs]
+    checkpoints: dict[int, int] = dict(session.execute(
+        select(Artifact.run_id, func.max(Artifact.iteration))
+        .where(Artifact.run_id.in_(ids), Artifact.kind == "checkpoint")
+        .group_by(Artifact.run_id)).all())
+    parts: dict[int, int] = dict(session.execute(
+        select(Artifact.run_id, func.count())
+        .where(Artifact.run_id.in_(ids), Artifact.kind == "mcap")
+        .group_by(Artifact.run_id)).all())
+    return [RunOut(
+        id=r.id, experiment_id=r.experiment_id, variant=r.variant, seed=r.seed, state=r.state,
+        attempt=r.attempt, iteration=r.iteration, iterations=exp.iterations, worker=r.worker,
+        claimed_at=r.claimed_at, heartbeat_at=r.heartbeat_at, lease_until=r.lease_until,
+        finished_at=r.finished_at, error=r.error, checkpoint_iteration=checkpoints.get(r.id),
+        log_parts=parts.get(r.id, 0)) for r in runs]
+
+
+def _upsert(session: Session, model: type, rows: list[dict], keys: list[str]) -> None:
+    if not rows:
+        return
+    dialect = session.get_bind().dialect.name
+    insert = postgresql.insert if dialect == "postgresql" else sqlite.insert
+    stmt = insert(model)
+    updates = {c: stmt.excluded[c] for c in rows[0] if c not in keys}
+    session.execute(stmt.on_conflict_do_update(index_elements=keys, set_=updates), rows)
+
+
+def store_iterations(session: Session, *, run: Run, attempt: int, iterations_limit: int,
+                     records: list[IterationIn], now: float) -> int:
+    """Upsert iteration records keyed by (run, iteration): a repeated post is harmless,
+    and a resumed attempt's records replace those it recomputes."""
+    its, metrics, snaps = [], [], []
+    seen: set[int] = set()
+    for rec in records:
+        if rec.iteration > iterations_limit:
+            raise BadRequest(f"iteration {rec.iteration} is beyond the run's "
+                             f"{iterations_limit} iterations")
+        if rec.iteration in seen:
+            raise BadRequest(f"iteration {rec.iteration} appears twice in one batch")
+        seen.add(rec.iteration)
+        its.append({"run_id": run.id, "iteration": rec.iteration, "attempt": attempt,
+                    "env_steps": rec.env_steps, "created_at": now})
+        metrics.extend({"run_id": run.id, "name": name, "iteration": rec.iteration,
+                        "value": value} for name, value in rec.metrics.items()
+                       if value is not None)
+        if rec.snapshot is not None:
+            s = rec.snapshot
+            try:
+                data = base64.b64decode(s.data, validate=True)
+            except (binascii.Error, ValueError):
+                raise BadRequest(f"iteration {rec.iteration}: snapshot data is not base64"
+                                 ) from None
+            expected = 4 * s.n * (s.state_dim + s.goal_dim + 1)
+            if len(data) != expected:
+                raise BadRequest(f"iteration {rec.iteration}: snapshot of {s.n} states needs "
+                                 f"{expected} bytes, got {len(data)}")
+            snaps.append({"run_id": run.id, "iteration": rec.iteration, "n": s.n,
+                          "state_dim": s.state_dim, "goal_dim": s.goal_dim, "data": data})
+    _upsert(session, IterationRow, its, ["run_id", "iteration"])
+    _upsert(session, MetricRow, metrics, ["run_id", "name", "iteration"])
+    _upsert(session, SnapshotRow, snaps, ["run_id", "iteration"])
+    run.iteration = max(run.iteration, max(seen))
+    return len(its)
+
+
+def stored_iterations(session: Session, run_id: int) -> int:
+    return session.scalar(select(func.count()).select_from(IterationRow)
+                          .where(IterationRow.run_id == run_id)) or 0
