@@ -1,0 +1,201 @@
+"""Artifacts (checksums, limits, traversal, Range), the merged MCAP log, tokens, limits."""
+
+import io
+
+import pytest
+from api_helpers import claim, create, record, sha
+
+from core.config import CurriculumConfig, RolloutConfig, TrainConfig
+from core.loop import Trainer
+from core.mcap_log import RunLogWriter, load_run, read_messages
+from server.settings import Settings, check_bind, is_loopback
+
+
+def _job(client, **kw):
+    create(client, seeds=[0], variants=[{"name": "u", "sampler": "uniform"}], **kw)
+    job = claim(client)
+    return job["run"]["id"], job["attempt"]
+
+
+def test_checkpoint_upload_download_and_checksum(client):
+    rid, attempt = _job(client)
+    blob = b"checkpoint-bytes" * 1000
+    bad = client.put(f"/api/v1/runs/{rid}/checkpoint", params={"attempt": attempt, "iteration": 2},
+                     content=blob, headers={"X-Content-SHA256": sha(b"other")})
+    assert bad.status_code == 400 and "mismatch" in bad.json()["detail"]
+    assert client.get(f"/api/v1/runs/{rid}/checkpoint").status_code == 404
+    ok = client.put(f"/api/v1/runs/{rid}/checkpoint", params={"attempt": attempt, "iteration": 2},
+                    content=blob, headers={"X-Content-SHA256": sha(blob)})
+    assert ok.status_code == 201 and ok.json() == {"iteration": 2, "sha256": sha(blob),
+                                                   "size": len(blob)}
+    newer = blob + b"!"
+    client.put(f"/api/v1/runs/{rid}/checkpoint", params={"attempt": attempt, "iteration": 4},
+               content=newer, headers={"X-Content-SHA256": sha(newer)})
+    got = client.get(f"/api/v1/runs/{rid}/checkpoint")
+    assert got.content == newer and got.headers["x-regrow-iteration"] == "4"
+    part = client.get(f"/api/v1/runs/{rid}/checkpoint", headers={"Range": "bytes=0-9"})
+    assert part.status_code == 206 and part.content == newer[:10]
+    data = client.app.state.regrow.store.root
+    assert len(list(data.glob("runs/*/checkpoint-*"))) == 1  # the older one was removed
+    assert not list((data / "tmp").iterdir())
+    # a re-claim sees the checkpoint
+    assert client.get(f"/api/v1/runs/{rid}").json()["checkpoint_iteration"] == 4
+
+
+def test_stale_attempt_cannot_upload(make_client, sqlite_url):
+    import time
+    c = make_client(sqlite_url, lease_seconds=0.2)
+    rid, _ = _job(c)
+    time.sleep(0.3)
+    assert claim(c)["attempt"] == 2
+    r = c.put(f"/api/v1/runs/{rid}/checkpoint", params={"attempt": 1, "iteration": 1},
+              content=b"x", headers={"X-Content-SHA256": sha(b"x")})
+    assert r.status_code == 409
+
+
+def test_artifact_size_limit(make_client, sqlite_url):
+    c = make_client(sqlite_url, max_artifact_bytes=1000)
+    rid, attempt = _job(c)
+    big = b"x" * 1001
+    r = c.put(f"/api/v1/runs/{rid}/checkpoint", params={"attempt": attempt, "iteration": 1},
+              content=big)
+    assert r.status_code == 413
+
+    def chunks():  # no Content-Length: counted as it streams
+        for _ in range(11):
+            yield b"y" * 100
+
+    r = c.put(f"/api/v1/runs/{rid}/checkpoint", params={"attempt": attempt, "iteration": 1},
+              content=chunks())
+    assert r.status_code == 413
+    assert not list((c.app.state.regrow.store.root / "tmp").iterdir())
+
+
+def test_json_body_limit(make_client, sqlite_url):
+    c = make_client(sqlite_url, max_body_bytes=2000)
+    r = c.post("/api/v1/experiments", content=b"{" + b" " * 5000 + b"}",
+               headers={"content-type": "application/json"})
+    assert r.status_code == 413
+
+
+@pytest.mark.parametrize("path", [
+    "/api/v1/runs/..%2F..%2Fetc%2Fpasswd",
+    "/api/v1/runs/../../etc/passwd",
+    "/api/v1/runs/1%2F..%2F2/checkpoint",
+    "/api/v1/runs/%2e%2e/log.mcap",
+    "/api/v1/runs/1/snapshots/..%2F..%2F1",
+    "/api/v1/experiments/..%2F1/curves",
+    "/api/v1/runs/-1/checkpoint",
+])
+def test_path_traversal_is_refused(client, path):
+    _job(client)
+    for method in ("GET", "PUT", "POST"):
+        r = client.request(method, path, content=b"x")
+        assert r.status_code in (404, 405, 422), (method, path, r.status_code)
+
+
+def test_traversal_in_query_parameters_is_refused(client):
+    rid, attempt = _job(client)
+    for params in ({"attempt": attempt, "iteration": "../../x"},
+                   {"attempt": "../1", "iteration": 1}):
+        r = client.put(f"/api/v1/runs/{rid}/checkpoint", params=params, content=b"x")
+        assert r.status_code == 422
+    r = client.put(f"/api/v1/runs/{rid}/log-parts",
+                   params={"attempt": attempt, "first_iteration": "/etc/passwd"}, content=b"x")
+    assert r.status_code == 422
+    root = client.app.state.regrow.store.root
+    assert all(root in p.resolve().parents for p in root.rglob("*"))
+
+
+def _log_part(records, config, start, stop) -> bytes:
+    buf = io.BytesIO()
+    w = RunLogWriter(buf)
+    if start == 1:
+        w.write_config(config.to_dict(), seed=0)
+    for rec in records[start - 1:stop]:
+        w.write_iteration(rec)
+    w.close()
+    return buf.getvalue()
+
+
+def test_mcap_merge_of_two_attempts_has_each_iteration_once(make_client, sqlite_url):
+    import time
+    cfg = TrainConfig(iterations=6, rollout=RolloutConfig(batch_size=200, n_envs=10),
+                      curriculum=CurriculumConfig(K=2, n_oversample=100))
+    records = list(Trainer(cfg, seed=0))
+    c = make_client(sqlite_url, lease_seconds=0.3)
+    rid, a1 = _job(c, iterations=6)
+    # attempt 1 logged iterations 1-2 (one part) and 3-4 (another), then died
+    for start, stop in ((1, 2), (3, 4)):
+        data = _log_part(records, cfg, start, stop)
+        r = c.put(f"/api/v1/runs/{rid}/log-parts", params={"attempt": a1, "first_iteration": start},
+                  content=data, headers={"X-Content-SHA256": sha(data)})
+        assert r.status_code == 201
+    time.sleep(0.4)
+    a2 = claim(c)["attempt"]
+    assert a2 == 2
+    # attempt 2 resumed from a checkpoint at 2 and logged 3-6
+    data = _log_part(records, cfg, 3, 6)
+    assert c.put(f"/api/v1/runs/{rid}/log-parts", params={"attempt": a2, "first_iteration": 3},
+                 content=data, headers={"X-Content-SHA256": sha(data)}).status_code == 201
+    r = c.get(f"/api/v1/runs/{rid}/log.mcap")
+    assert r.status_code == 200
+    msgs = list(read_messages(io.BytesIO(r.content)))
+    metric_its = [m.iteration for m in msgs if m.topic == "/metrics"]
+    assert metric_its == [1, 2, 3, 4, 5, 6]
+    assert sum(m.topic == "/config" for m in msgs) == 1
+    run = load_run(io.BytesIO(r.content))
+    assert run.iterations.tolist() == [1, 2, 3, 4, 5, 6]
+    assert run.config["config"] == cfg.to_dict()
+    ranged = c.get(f"/api/v1/runs/{rid}/log.mcap", headers={"Range": "bytes=0-7"})
+    assert ranged.status_code == 206 and ranged.content == r.content[:8]
+    assert c.get(f"/api/v1/runs/{rid + 1}/log.mcap").status_code == 404
+
+
+def test_token_enforcement(make_client, sqlite_url):
+    c = make_client(sqlite_url, token="s3cret")
+    from api_helpers import spec
+    assert c.post("/api/v1/experiments", json=spec()).status_code == 401
+    assert c.post("/api/v1/experiments", json=spec(),
+                  headers={"Authorization": "Bearer wrong"}).status_code == 401
+    assert c.post("/api/v1/experiments", json=spec(),
+                  headers={"Authorization": "Basic s3cret"}).status_code == 401
+    assert c.post("/api/v1/experiments", json=spec(),
+                  headers={"Authorization": "Bearer ünïcode".encode()}).status_code == 401
+    good = {"Authorization": "Bearer s3cret"}
+    assert c.post("/api/v1/experiments", json=spec(), headers=good).status_code == 201
+    assert c.post("/api/v1/worker/claim", json={}).status_code == 401
+    assert c.post("/api/v1/worker/claim", json={}, headers=good).status_code == 200
+    for path in ("/api/v1/runs/1/heartbeat", "/api/v1/runs/1/cancel", "/api/v1/runs/1/retry",
+                 "/api/v1/runs/1/complete", "/api/v1/runs/1/release",
+                 "/api/v1/experiments/1/cancel"):
+        assert c.post(path, json={"attempt": 1}).status_code == 401, path
+    assert c.put("/api/v1/runs/1/checkpoint?attempt=1&iteration=1",
+                 content=b"x").status_code == 401
+    # reads stay open
+    assert c.get("/api/v1/experiments").status_code == 200
+    assert c.get("/api/v1/runs/1").status_code == 200
+
+
+def test_non_loopback_bind_needs_a_token():
+    assert is_loopback("127.0.0.1") and is_loopback("::1") and is_loopback("localhost")
+    assert not is_loopback("0.0.0.0") and not is_loopback("example.org")
+    with pytest.raises(SystemExit, match="REGROW_TOKEN"):
+        check_bind(Settings(host="0.0.0.0"))
+    check_bind(Settings(host="0.0.0.0", token="t"))
+    check_bind(Settings(host="127.0.0.1"))
+
+
+def test_record_upsert_replaces_a_resumed_attempts_values(make_client, sqlite_url):
+    import time
+    c = make_client(sqlite_url, lease_seconds=0.2)
+    exp = create(c, seeds=[0], variants=[{"name": "u", "sampler": "uniform"}])
+    rid = claim(c)["run"]["id"]
+    c.post(f"/api/v1/runs/{rid}/iterations", json={"attempt": 1, "records": [record(1, 0.1),
+                                                                             record(2, 0.2)]})
+    time.sleep(0.3)
+    claim(c)
+    c.post(f"/api/v1/runs/{rid}/iterations", json={"attempt": 2, "records": [record(2, 0.7)]})
+    u = c.get(f"/api/v1/experiments/{exp['id']}/curves",
+              params={"metric": "train/success_rate"}).json()["metrics"]["train/success_rate"]["u"]
+    assert u["mean"] == [0.1, 0.7]

@@ -1,0 +1,29 @@
+"""Migrations: applied at start, idempotent, keep data, and match the models."""
+
+from alembic.autogenerate import compare_metadata
+from alembic.migration import MigrationContext
+from api_helpers import create
+from sqlalchemy import inspect
+
+from server.db import Database
+from server.migrate import upgrade
+from server.models import Base
+
+
+def test_migrations_match_the_models(db_url):
+    db = Database.connect(db_url)
+    upgrade(db.write_engine)
+    with db.write_engine.connect() as conn:
+        diff = compare_metadata(MigrationContext.configure(conn), Base.metadata)
+    assert diff == []
+    assert "alembic_version" in inspect(db.write_engine).get_table_names()
+    db.dispose()
+
+
+def test_restart_keeps_the_data(make_client, sqlite_url):
+    first = make_client(sqlite_url)
+    exp = create(first, name="keep me")
+    first.__exit__(None, None, None)
+    second = make_client(sqlite_url)  # runs the migrations again on start
+    got = second.get(f"/api/v1/experiments/{exp['id']}").json()
+    assert got["name"] == "keep me" and got["runs"] == 4

@@ -1,0 +1,216 @@
+"""Queue semantics on SQLite and PostgreSQL: expansion, claiming, leases, fencing."""
+
+import threading
+import time
+
+from api_helpers import claim, create, record
+from sqlalchemy import func, select
+
+from server import queue
+from server.db import Database
+from server.migrate import upgrade
+from server.models import Experiment, Run
+
+
+def test_experiment_expands_into_variant_x_seed_runs_seed_major(make_client, db_url):
+    c = make_client(db_url)
+    exp = create(c, seeds=[3, 4, 5])
+    assert exp["runs"] == 6 and exp["counts"]["queued"] == 6
+    runs = c.get(f"/api/v1/experiments/{exp['id']}/runs").json()
+    assert [(r["seed"], r["variant"]) for r in runs] == [
+        (s, v) for s in (3, 4, 5) for v in ("uniform", "adaptive")]
+    assert all(r["state"] == "queued" and r["attempt"] == 0 for r in runs)
+
+
+def test_sixteen_concurrent_claimers_take_every_run_exactly_once(db_url):
+    db = Database.connect(db_url)
+    upgrade(db.write_engine)
+    with db.write() as s:
+        exp = Experiment(name="e", env="PointRoom", goal_mode="multi", iterations=1, spec="{}",
+                         created_at=0.0)
+        s.add(exp)
+        s.flush()
+        s.add_all(Run(experiment_id=exp.id, variant="v", seed=i, state="queued", attempt=0,
+                      released=0, iteration=0, created_at=0.0) for i in range(200))
+    claimed: list[tuple[int, int]] = []
+    errors: list[BaseException] = []
+    lock = threading.Lock()
+    start = threading.Barrier(16)
+
+    def claimer(k: int) -> None:
+        try:
+            start.wait()
+            while True:
+                with db.write() as s:
+                    run = queue.claim(s, worker=f"w{k}", now=time.time(), lease_seconds=60,
+                                      max_attempts=3)
+                    got = None if run is None else (run.id, run.attempt)
+                if got is None:
+                    return
+                with lock:
+                    claimed.append(got)
+        except BaseException as e:  # noqa: BLE001 - reported below
+            errors.append(e)
+
+    threads = [threading.Thread(target=claimer, args=(k,)) for k in range(16)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert not errors, errors[:3]
+    ids = [rid for rid, _ in claimed]
+    assert len(ids) == 200 and len(set(ids)) == 200
+    assert {a for _, a in claimed} == {1}
+    with db.read() as s:
+        assert s.scalar(select(func.count()).where(Run.state == "running")) == 200
+    db.dispose()
+
+
+def test_expired_lease_requeues_with_next_attempt_and_fences_the_stale_one(make_client,
+                                                                           db_url):
+    c = make_client(db_url, lease_seconds=0.3)
+    create(c, seeds=[0], variants=[{"name": "u", "sampler": "uniform"}])
+    first = claim(c, "old")
+    rid = first["run"]["id"]
+    assert first["attempt"] == 1
+    ok = c.post(f"/api/v1/runs/{rid}/iterations",
+                json={"attempt": 1, "records": [record(1, 0.25)]})
+    assert ok.status_code == 200
+    assert claim(c, "other") is None  # the lease still holds
+    time.sleep(0.45)
+    second = claim(c, "new")
+    assert second["run"]["id"] == rid and second["attempt"] == 2
+    assert second["run"]["worker"] == "new"
+
+    stale_hb = c.post(f"/api/v1/runs/{rid}/heartbeat", json={"attempt": 1})
+    stale_post = c.post(f"/api/v1/runs/{rid}/iterations",
+                        json={"attempt": 1, "records": [record(1, 0.99), record(2, 0.99)]})
+    stale_done = c.post(f"/api/v1/runs/{rid}/complete", json={"attempt": 1})
+    stale_fail = c.post(f"/api/v1/runs/{rid}/fail", json={"attempt": 1, "error": "x"})
+    assert [r.status_code for r in (stale_hb, stale_post, stale_done, stale_fail)] == [409] * 4
+    run = c.get(f"/api/v1/runs/{rid}").json()
+    assert run["state"] == "running" and run["attempt"] == 2 and run["iteration"] == 1
+    curve = c.get(f"/api/v1/experiments/{run['experiment_id']}/curves",
+                  params={"metric": "train/success_rate"}).json()
+    assert curve["metrics"]["train/success_rate"]["u"]["mean"] == [0.25]
+
+
+def test_attempt_limit_fails_the_run_with_the_reason(make_client, db_url):
+    c = make_client(db_url, lease_seconds=0.2, max_attempts=2)
+    create(c, seeds=[0], variants=[{"name": "u", "sampler": "uniform"}])
+    assert claim(c)["attempt"] == 1
+    time.sleep(0.3)
+    assert claim(c)["attempt"] == 2
+    time.sleep(0.3)
+    assert claim(c) is None
+    run = c.get("/api/v1/runs/1").json()
+    assert run["state"] == "failed" and "lease expired" in run["error"]
+    assert "2 attempts" in run["error"]
+
+
+def test_heartbeat_extends_the_lease(make_client, db_url):
+    c = make_client(db_url, lease_seconds=0.4)
+    create(c, seeds=[0], variants=[{"name": "u", "sampler": "uniform"}])
+    rid = claim(c)["run"]["id"]
+    for _ in range(4):
+        time.sleep(0.2)
+        hb = c.post(f"/api/v1/runs/{rid}/heartbeat", json={"attempt": 1})
+        assert hb.status_code == 200 and hb.json()["cancel"] is False
+    assert claim(c) is None  # 0.8 s later the run is still held
+
+
+def test_repeated_iteration_posts_are_idempotent(make_client, db_url):
+    c = make_client(db_url)
+    exp = create(c, seeds=[0], variants=[{"name": "u", "sampler": "uniform"}])
+    rid = claim(c)["run"]["id"]
+    batch = {"attempt": 1, "records": [record(1, 0.1, snapshot=True), record(2, 0.2)]}
+    for _ in range(3):
+        r = c.post(f"/api/v1/runs/{rid}/iterations", json=batch)
+        assert r.status_code == 200 and r.json()["stored"] == 2
+    curve = c.get(f"/api/v1/experiments/{exp['id']}/curves",
+                  params={"metric": "train/success_rate"}).json()
+    u = curve["metrics"]["train/success_rate"]["u"]
+    assert u["iteration"] == [1, 2] and u["mean"] == [0.1, 0.2] and u["n"] == [1, 1]
+    assert c.get(f"/api/v1/runs/{rid}/snapshots").json()["iterations"] == [1]
+
+
+def test_release_requeues_without_using_an_attempt(make_client, db_url):
+    c = make_client(db_url, max_attempts=1)
+    create(c, seeds=[0], variants=[{"name": "u", "sampler": "uniform"}])
+    rid = claim(c)["run"]["id"]
+    r = c.post(f"/api/v1/runs/{rid}/release", json={"attempt": 1})
+    assert r.status_code == 200
+    assert r.json()["state"] == "queued" and r.json()["attempt"] == 1
+    again = claim(c)  # with max_attempts=1 this works only because the release was free
+    assert again is not None and again["attempt"] == 2
+    assert c.post(f"/api/v1/runs/{rid}/heartbeat", json={"attempt": 1}).status_code == 409
+
+
+def test_complete_needs_every_iteration(make_client, db_url):
+    c = make_client(db_url)
+    create(c, iterations=3, seeds=[0], variants=[{"name": "u", "sampler": "uniform"}])
+    rid = claim(c)["run"]["id"]
+    c.post(f"/api/v1/runs/{rid}/iterations", json={"attempt": 1, "records": [record(1)]})
+    r = c.post(f"/api/v1/runs/{rid}/complete", json={"attempt": 1})
+    assert r.status_code == 409 and "1 of 3" in r.json()["detail"]
+    c.post(f"/api/v1/runs/{rid}/iterations",
+           json={"attempt": 1, "records": [record(2), record(3)]})
+    r = c.post(f"/api/v1/runs/{rid}/complete", json={"attempt": 1})
+    assert r.status_code == 200 and r.json()["state"] == "succeeded"
+    bad = c.post(f"/api/v1/runs/{rid}/iterations", json={"attempt": 1, "records": [record(4)]})
+    assert bad.status_code == 409  # a finished run takes no more writes
+
+
+def test_iterations_beyond_the_spec_are_refused(client):
+    create(client, iterations=2, seeds=[0], variants=[{"name": "u", "sampler": "uniform"}])
+    rid = claim(client)["run"]["id"]
+    r = client.post(f"/api/v1/runs/{rid}/iterations",
+                    json={"attempt": 1, "records": [record(3)]})
+    assert r.status_code == 400 and "beyond" in r.json()["detail"]
+
+
+def test_cancel_and_retry(make_client, db_url):
+    c = make_client(db_url)
+    exp = create(c, seeds=[0, 1], variants=[{"name": "u", "sampler": "uniform"}])
+    running = claim(c)
+    rid = running["run"]["id"]
+    other = 2 if rid == 1 else 1
+    r = c.post(f"/api/v1/runs/{rid}/cancel")
+    assert r.status_code == 200 and r.json()["state"] == "cancelled"
+    hb = c.post(f"/api/v1/runs/{rid}/heartbeat", json={"attempt": 1})
+    assert hb.status_code == 200 and hb.json()["cancel"] is True
+    assert c.post(f"/api/v1/runs/{rid}/iterations",
+                  json={"attempt": 1, "records": [record(1)]}).status_code == 409
+    r = c.post(f"/api/v1/runs/{other}/retry")
+    assert r.status_code == 409  # queued runs cannot be retried
+    r = c.post(f"/api/v1/runs/{rid}/retry")
+    assert r.status_code == 200 and r.json()["state"] == "queued"
+    c2 = claim(c)
+    assert c2["run"]["id"] in (rid, other)
+    r = c.post(f"/api/v1/experiments/{exp['id']}/cancel")
+    assert r.json()["counts"]["cancelled"] == 2
+    assert claim(c) is None
+    # a failed run can be retried too, and keeps what it had stored
+    r = c.post(f"/api/v1/runs/{rid}/retry")
+    assert r.json()["state"] == "queued"
+    again = claim(c)
+    assert c.post(f"/api/v1/runs/{again['run']['id']}/fail",
+                  json={"attempt": again["attempt"], "error": "Traceback: boom"}).json()[
+        "error"] == "Traceback: boom"
+    assert c.post(f"/api/v1/runs/{again['run']['id']}/retry").json()["state"] == "queued"
+
+
+def test_unknown_ids_are_404(client):
+    assert client.get("/api/v1/experiments/999").status_code == 404
+    assert client.get("/api/v1/runs/999").status_code == 404
+    assert client.post("/api/v1/runs/999/heartbeat", json={"attempt": 1}).status_code == 404
+    assert client.get("/api/v1/runs/999/snapshots").status_code == 404
+    assert client.get("/api/v1/experiments/999/curves").status_code == 404
+
+
+def test_experiments_list_is_paginated(client):
+    for i in range(5):
+        create(client, name=f"e{i}")
+    page = client.get("/api/v1/experiments", params={"limit": 2, "offset": 1}).json()
+    assert page["total"] == 5 and [e["name"] for e in page["items"]] == ["e3", "e2"]
+    assert client.get("/api/v1/experiments", params={"limit": 0}).status_code == 422

@@ -1,0 +1,58 @@
+"""Every validation case of the spec, answered by the API as a field-level 422."""
+
+import pytest
+from api_helpers import spec
+
+
+@pytest.mark.parametrize(
+    ("patch", "loc", "words"),
+    [
+        ({"env": "Nope"}, ["body", "env"], "unknown environment"),
+        ({"variants": []}, ["body", "variants"], "at least 1"),
+        ({"variants": [{"name": "a", "sigma": 0.1}, {"name": "a", "sigma": 0.5}]},
+         ["body", "variants"], "unique"),
+        ({"curriculum": {"R_min": 0.95}}, ["body", "curriculum"], "R_min"),
+        ({"curriculum": {"sigma_min": 0.6, "sigma_max": 0.2}}, ["body", "curriculum"],
+         "sigma_min"),
+        ({"variants": [{"name": "c", "sigma": 1.5}]}, ["body", "variants"], "sigma"),
+        ({"variants": [{"name": "c", "sigma": 0.05}]}, ["body", "variants"], "sigma"),
+        ({"iterations": 0}, ["body", "iterations"], "greater than 0"),
+        ({"iterations": 100_001}, ["body", "iterations"], "less than or equal"),
+        ({"seeds": list(range(65))}, ["body", "seeds"], "at most 64"),
+        ({"seeds": [1, 1]}, ["body", "seeds"], "unique"),
+        ({"colour": "red"}, ["body", "colour"], "Extra inputs"),
+        ({"curriculum": {"R_mni": 0.2}}, ["body", "curriculum", "R_mni"], "Unexpected"),
+        ({"variants": [{"name": "u", "sampler": "uniform", "sigma": 0.3}]},
+         ["body", "variants"], "takes no sigma"),
+        ({"variants": [{"name": "r", "sampler": "region"}]}, ["body", "variants"],
+         "needs sigma"),
+        ({"iterations": "many"}, ["body", "iterations"], "integer"),
+        ({"env_kwargs": {"nope": 1}}, ["body", "env_kwargs"], "does not fit"),
+        ({"trpo": {"max_kl": -1}}, ["body", "trpo"], "max_kl"),
+    ],
+)
+def test_invalid_spec_gets_a_field_level_422(client, patch, loc, words):
+    r = client.post("/api/v1/experiments", json=spec(**patch))
+    assert r.status_code == 422, r.text
+    errors = r.json()["detail"]
+    assert any(e["loc"] == loc and words in e["msg"] for e in errors), errors
+
+
+def test_malformed_json_and_wrong_types_are_422_not_500(client):
+    r = client.post("/api/v1/experiments", content=b"{not json",
+                    headers={"content-type": "application/json"})
+    assert r.status_code == 422 and r.json()["detail"][0]["type"] == "json_invalid"
+    r = client.post("/api/v1/experiments", json=[1, 2, 3])
+    assert r.status_code == 422
+
+
+def test_valid_spec_with_overrides_round_trips(client):
+    r = client.post("/api/v1/experiments", json=spec(
+        curriculum={"K": 3, "N_new": 50}, trpo={"hidden": [32, 32]},
+        variants=[{"name": "adaptive", "sigma": "adaptive", "sigma_init": 0.5}]))
+    assert r.status_code == 201, r.text
+    body = r.json()
+    assert body["spec"]["curriculum"]["K"] == 3 and body["spec"]["trpo"]["hidden"] == [32, 32]
+    from core.spec import ExperimentSpec
+    cfg = ExperimentSpec.model_validate(body["spec"]).train_config("adaptive")
+    assert cfg.variant.adaptive and cfg.variant.sigma == 0.5 and cfg.curriculum.N_new == 50
