@@ -7,25 +7,11 @@ the seeds that reached it, and ``n`` says how many did.
 from __future__ import annotations
 
 import numpy as np
-from sqlalchemy import select
+from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from server.models import IterationRow, MetricRow, Run
 from server.schemas import CurveOut
-
-
-def aggregate(iterations: np.ndarray, values: np.ndarray) -> dict[str, np.ndarray]:
-    """Group ``values`` by ``iterations``: mean, sample std (ddof 1; NaN for n < 2), min, max, n."""
-    order = np.argsort(iterations, kind="stable")
-    it, v = iterations[order], values[order].astype(np.float64)
-    keys, start, n = np.unique(it, return_index=True, return_counts=True)
-    total = np.add.reduceat(v, start)
-    mean = total / n
-    sq = np.add.reduceat((v - np.repeat(mean, n)) ** 2, start)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        std = np.where(n > 1, np.sqrt(sq / np.maximum(n - 1, 1)), np.nan)
-    return {"iteration": keys, "mean": mean, "std": std,
-            "min": np.minimum.reduceat(v, start), "max": np.maximum.reduceat(v, start), "n": n}
 
 
 def downsample_index(length: int, max_points: int | None) -> np.ndarray:
@@ -35,38 +21,46 @@ def downsample_index(length: int, max_points: int | None) -> np.ndarray:
     return np.unique(np.round(np.linspace(0, length - 1, max_points)).astype(np.int64))
 
 
+def _grouped(session: Session, value, *where) -> dict[str, dict[str, np.ndarray]]:
+    """Per variant, per iteration: sum, sum of squares, min, max, count, in one query."""
+    rows = session.execute(
+        select(Run.variant, value.table.c.iteration, func.sum(value), func.sum(value * value),
+               func.min(value), func.max(value), func.count(value))
+        .join(Run, Run.id == value.table.c.run_id)
+        .where(*where)
+        .group_by(Run.variant, value.table.c.iteration)
+        .order_by(Run.variant, value.table.c.iteration)).all()
+    out: dict[str, dict[str, np.ndarray]] = {}
+    if not rows:
+        return out
+    variants = [r[0] for r in rows]
+    cols = np.array([r[1:] for r in rows], dtype=np.float64)
+    bounds = [0] + [i for i in range(1, len(rows)) if variants[i] != variants[i - 1]] + [len(rows)]
+    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+        it, total, sq, lo, hi, n = cols[a:b].T
+        mean = total / n
+        with np.errstate(invalid="ignore", divide="ignore"):
+            var = np.maximum(sq - total * mean, 0.0) / np.maximum(n - 1, 1)
+            std = np.where(n > 1, np.sqrt(var), np.nan)
+        out[variants[a]] = {"iteration": it.astype(np.int64), "mean": mean, "std": std,
+                            "min": lo, "max": hi, "n": n.astype(np.int64)}
+    return out
+
+
 def experiment_curves(session: Session, *, experiment_id: int, metrics: list[str],
                       max_points: int | None) -> dict[str, dict[str, CurveOut]]:
-    steps_rows = session.execute(
-        select(Run.variant, IterationRow.iteration, IterationRow.env_steps)
-        .join(Run, Run.id == IterationRow.run_id)
-        .where(Run.experiment_id == experiment_id)).all()
-    steps: dict[str, dict[int, float]] = {}
-    if steps_rows:
-        variants = np.array([r[0] for r in steps_rows])
-        its = np.array([r[1] for r in steps_rows])
-        vals = np.array([r[2] for r in steps_rows], dtype=np.float64)
-        for variant in np.unique(variants).tolist():
-            mask = variants == variant
-            agg = aggregate(its[mask], vals[mask])
-            steps[variant] = dict(zip(agg["iteration"].tolist(), agg["mean"].tolist(),
-                                      strict=True))
-
+    """Aggregated in SQL (sums, sums of squares, extremes, counts per variant and
+    iteration), so the rows that travel are one per point, not one per seed."""
+    steps = {
+        variant: dict(zip(agg["iteration"].tolist(), agg["mean"].tolist(), strict=True))
+        for variant, agg in _grouped(session, IterationRow.__table__.c.env_steps,
+                                     Run.experiment_id == experiment_id).items()}
     out: dict[str, dict[str, CurveOut]] = {}
     for metric in metrics:
-        rows = session.execute(
-            select(Run.variant, MetricRow.iteration, MetricRow.value)
-            .join(Run, Run.id == MetricRow.run_id)
-            .where(Run.experiment_id == experiment_id, MetricRow.name == metric)).all()
         out[metric] = {}
-        if not rows:
-            continue
-        variants = np.array([r[0] for r in rows])
-        its = np.array([r[1] for r in rows])
-        vals = np.array([r[2] for r in rows], dtype=np.float64)
-        for variant in np.unique(variants).tolist():
-            mask = variants == variant
-            agg = aggregate(its[mask], vals[mask])
+        grouped = _grouped(session, MetricRow.__table__.c.value,
+                           Run.experiment_id == experiment_id, MetricRow.name == metric)
+        for variant, agg in grouped.items():
             keep = downsample_index(len(agg["iteration"]), max_points)
             iteration = agg["iteration"][keep].tolist()
             out[metric][variant] = CurveOut(

@@ -5,14 +5,18 @@ starts with ``BEGIN IMMEDIATE``: a deferred transaction that reads and then
 writes gets SQLITE_BUSY at once whatever the timeout, which is the "database
 is locked" error users of other experiment trackers know. Reads use a second
 engine with deferred transactions, so a long curves query never holds the
-write lock. PostgreSQL needs neither: one engine serves both.
+write lock. Within the server process, writers also queue on a lock: SQLite's
+busy handler waits by sleeping in growing steps, which turns a short queue of
+writers into a long latency tail, while a lock hands over at once. PostgreSQL
+needs none of this: one engine serves both, with row locks.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from threading import Lock
 
 from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.orm import Session, sessionmaker
@@ -46,12 +50,13 @@ class Database:
     url: str
     write_engine: Engine
     read_engine: Engine
+    _write_lock: Lock | None = field(default=None, repr=False)
 
     @classmethod
     def connect(cls, url: str) -> Database:
         if url.startswith("sqlite"):
             return cls(url, _sqlite_engine(url, immediate=True),
-                       _sqlite_engine(url, immediate=False))
+                       _sqlite_engine(url, immediate=False), Lock())
         engine = create_engine(url, pool_pre_ping=True, pool_size=10, max_overflow=20)
         return cls(url, engine, engine)
 
@@ -66,7 +71,11 @@ class Database:
     @contextmanager
     def write(self) -> Iterator[Session]:
         """A write transaction: committed on success, rolled back on error."""
-        with self._write() as session, session.begin():
+        if self._write_lock is None:
+            with self._write() as session, session.begin():
+                yield session
+            return
+        with self._write_lock, self._write() as session, session.begin():
             yield session
 
     @contextmanager

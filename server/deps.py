@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 import hmac
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Annotated
 
 from fastapi import Depends, Header, Path, Request
+from sqlalchemy.orm import Session
 
+from core.spec import ExperimentSpec
 from server.artifacts import ArtifactStore
 from server.db import Database
-from server.errors import ApiError
+from server.errors import ApiError, NotFound
+from server.models import Experiment
 from server.settings import Settings
 
 MAX_ID = 2**53  # ids beyond this cannot be stored: answer 404-free 422 instead of overflowing
@@ -21,6 +24,26 @@ class AppState:
     settings: Settings
     db: Database
     store: ArtifactStore
+    _specs: dict[int, tuple[int, ExperimentSpec]] = field(default_factory=dict)
+    _last_sweep: float = 0.0
+
+    def sweep_due(self, now: float, period: float = 1.0) -> bool:
+        """Whether to look for runs past their attempt limit (at most once a period)."""
+        if now - self._last_sweep < period:
+            return False
+        self._last_sweep = now
+        return True
+
+    def experiment(self, session: Session, experiment_id: int) -> tuple[int, ExperimentSpec]:
+        """(iterations, spec) of an experiment, parsed once: specs never change."""
+        hit = self._specs.get(experiment_id)
+        if hit is None:
+            exp = session.get(Experiment, experiment_id)
+            if exp is None:
+                raise NotFound(f"experiment {experiment_id} not found")
+            hit = (exp.iterations, ExperimentSpec.model_validate_json(exp.spec))
+            self._specs[experiment_id] = hit
+        return hit
 
 
 def get_state(request: Request) -> AppState:

@@ -41,8 +41,11 @@ def fail_exhausted(session: Session, *, now: float, max_attempts: int) -> int:
 
 def claim(session: Session, *, worker: str, now: float, lease_seconds: float,
           max_attempts: int) -> Run | None:
-    """Take the oldest queued run, or one whose lease expired; None if there is none."""
-    fail_exhausted(session, now=now, max_attempts=max_attempts)
+    """Take the oldest queued run, or one whose lease expired; None if there is none.
+
+    Runs past the attempt limit are never taken (the WHERE clause); marking them failed
+    is ``fail_exhausted``'s job, which the caller runs first.
+    """
     candidate = (
         select(Run.id)
         .where(or_(Run.state == RunState.QUEUED,

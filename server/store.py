@@ -99,13 +99,22 @@ def experiment_detail(session: Session, exp: Experiment) -> ExperimentDetail:
                             variants=[v.name for v in spec.variants], seeds=spec.seeds)
 
 
-def run_out(session: Session, run: Run, *, iterations: int | None = None) -> RunOut:
+_UNSET = object()
+
+
+def run_out(session: Session, run: Run, *, iterations: int | None = None,
+            checkpoint: Artifact | None | object = _UNSET, log_parts: int | None = None
+            ) -> RunOut:
+    """The public view of a run; what the caller already knows it passes in."""
     if iterations is None:
         iterations = session.scalar(select(Experiment.iterations)
                                     .where(Experiment.id == run.experiment_id)) or 0
-    checkpoint = queue.latest_checkpoint(session, run.id)
-    parts = session.scalar(select(func.count()).select_from(Artifact)
-                           .where(Artifact.run_id == run.id, Artifact.kind == "mcap")) or 0
+    if checkpoint is _UNSET:
+        checkpoint = queue.latest_checkpoint(session, run.id)
+    assert checkpoint is None or isinstance(checkpoint, Artifact)
+    parts = log_parts if log_parts is not None else session.scalar(
+        select(func.count()).select_from(Artifact)
+        .where(Artifact.run_id == run.id, Artifact.kind == "mcap")) or 0
     return RunOut(
         id=run.id, experiment_id=run.experiment_id, variant=run.variant, seed=run.seed,
         state=run.state, attempt=run.attempt, iteration=run.iteration, iterations=iterations,

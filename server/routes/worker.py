@@ -39,22 +39,27 @@ Sha256H = Annotated[str | None, Header(alias="X-Content-SHA256")]
 @router.post("/worker/claim", response_model=ClaimOut, dependencies=[Writer],
              responses={204: {"description": "the queue is empty"}})
 def claim(body: ClaimIn, state: State) -> ClaimOut | Response:
+    """Lease the next run. The answer carries the run, its experiment's spec, the attempt
+    number every later write must name, and the checkpoint to resume from, if any."""
     cfg = state.settings
     now = time.time()
     with state.db.write() as s:
+        if state.sweep_due(now):
+            queue.fail_exhausted(s, now=now, max_attempts=cfg.max_attempts)
         run = queue.claim(s, worker=body.worker, now=now, lease_seconds=cfg.lease_seconds,
                           max_attempts=cfg.max_attempts)
         if run is None:
+            queue.fail_exhausted(s, now=now, max_attempts=cfg.max_attempts)
             return Response(status_code=status.HTTP_204_NO_CONTENT)
-        exp = s.get(Experiment, run.experiment_id)
-        assert exp is not None
-        ckpt = queue.latest_checkpoint(s, run.id)
-        return ClaimOut(
-            run=store.run_out(s, run, iterations=exp.iterations), spec=store.experiment_spec(exp),
-            attempt=run.attempt, lease_seconds=cfg.lease_seconds,
-            lease_until=run.lease_until or now,
-            checkpoint=CheckpointInfo(iteration=ckpt.iteration, sha256=ckpt.sha256,
-                                      size=ckpt.size) if ckpt else None)
+        iterations, spec = state.experiment(s, run.experiment_id)
+        ckpt = queue.latest_checkpoint(s, run.id) if run.attempt > 1 else None
+        out = store.run_out(s, run, iterations=iterations, checkpoint=ckpt,
+                            log_parts=None if run.attempt > 1 else 0)
+    return ClaimOut(
+        run=out, spec=spec, attempt=run.attempt, lease_seconds=cfg.lease_seconds,
+        lease_until=run.lease_until or now,
+        checkpoint=CheckpointInfo(iteration=ckpt.iteration, sha256=ckpt.sha256,
+                                  size=ckpt.size) if ckpt else None)
 
 
 @router.post("/runs/{run_id}/heartbeat", response_model=HeartbeatOut, dependencies=[Writer])

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from api_helpers import claim, create, record
 
-from server.curves import aggregate, downsample_index
+from server.curves import downsample_index
 
 
 def test_curves_match_numpy_with_seeds_of_different_lengths(make_client, db_url):
@@ -44,12 +44,7 @@ def test_curves_match_numpy_with_seeds_of_different_lengths(make_client, db_url)
             [0.3] * len(curve["iteration"]))
 
 
-def test_aggregate_and_downsample():
-    agg = aggregate(np.array([2, 1, 2, 1, 3]), np.array([1.0, 2.0, 3.0, 4.0, 5.0]))
-    assert agg["iteration"].tolist() == [1, 2, 3] and agg["n"].tolist() == [2, 2, 1]
-    assert agg["mean"].tolist() == [3.0, 2.0, 5.0]
-    assert agg["std"][:2] == pytest.approx([np.std([2, 4], ddof=1), np.std([1, 3], ddof=1)])
-    assert np.isnan(agg["std"][2])
+def test_downsample_index():
     idx = downsample_index(1000, 50)
     assert len(idx) <= 50 and idx[0] == 0 and idx[-1] == 999
     assert downsample_index(10, 50).tolist() == list(range(10))

@@ -42,6 +42,7 @@ def test_sixteen_concurrent_claimers_take_every_run_exactly_once(db_url):
             start.wait()
             while True:
                 with db.write() as s:
+                    queue.fail_exhausted(s, now=time.time(), max_attempts=3)
                     run = queue.claim(s, worker=f"w{k}", now=time.time(), lease_seconds=60,
                                       max_attempts=3)
                     got = None if run is None else (run.id, run.attempt)

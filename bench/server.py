@@ -1,0 +1,196 @@
+"""Server throughput with concurrent clients, on SQLite and (when reachable) PostgreSQL.
+
+A real server process (uvicorn, loopback) is started per database. Measured:
+
+- ingest: N client threads each claim runs of a 48-run experiment (8 variants x 6 seeds,
+  500 iterations) and post their iteration records in batches of 10, every record with
+  a 200-state region snapshot; records per second over the whole phase;
+- claim latency: N threads claim the 400 runs of a second experiment; p50 / p99;
+- curves: the experiment's curves endpoint (3 metrics, 48 runs x 500 iterations);
+  median of 10 calls;
+- the reference, in the same run: GET /api/v1/health latency (the HTTP floor).
+
+Targets (issue 4): >= 1,000 records/s on SQLite with 8 clients, claim p99 <= 50 ms,
+curves <= 200 ms, and no "database is locked" error. Usage:
+
+    python bench/server.py [--clients 8] [--iterations 500] [--no-postgres]
+"""
+
+from __future__ import annotations
+
+import argparse
+import base64
+import statistics
+import sys
+import tempfile
+import threading
+import time
+import uuid
+from pathlib import Path
+
+import httpx
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+from live_server import LiveServer  # noqa: E402
+
+PG_URL = "postgresql+psycopg://postgres@127.0.0.1:5432/test"
+
+
+def snapshot(rng: np.random.Generator, n: int = 200) -> dict:
+    data = rng.normal(size=n * (4 + 2 + 1)).astype("<f4").tobytes()
+    return {"n": n, "state_dim": 4, "goal_dim": 2, "data": base64.b64encode(data).decode()}
+
+
+def records(rng: np.random.Generator, iterations: int) -> list[dict]:
+    snap = snapshot(rng)
+    names = ["train/success_rate", "train/episode_return", "train/episode_length",
+             "sampler/sigma", "sampler/r_avg", "trpo/kl", "trpo/entropy", "trpo/value_loss",
+             "time/rollouts", "time/update", "perf/env_steps_per_s", "sampler/n_s"]
+    return [{"iteration": i, "env_steps": 5000 * i, "snapshot": snap,
+             "metrics": {n: float(v) for n, v in zip(names, rng.uniform(size=len(names)),
+                                                    strict=True)}}
+            for i in range(1, iterations + 1)]
+
+
+def percentile(xs: list[float], q: float) -> float:
+    return float(np.percentile(np.array(xs), q))
+
+
+def bench(server: LiveServer, clients: int, iterations: int) -> dict:
+    base = f"{server.url}/api/v1"
+    errors: list[str] = []
+    variants = [{"name": "uniform", "sampler": "uniform"}] + [
+        {"name": f"sigma {s}", "sampler": "region", "sigma": s}
+        for s in (0.1, 0.25, 0.5, 0.75, 1.0)] + [
+        {"name": "adaptive", "sampler": "region", "sigma": "adaptive"},
+        {"name": "adaptive 0.5", "sampler": "region", "sigma": "adaptive", "sigma_init": 0.5}]
+    spec = {"name": "bench ingest", "env": "PointRoom", "iterations": iterations,
+            "variants": variants}
+    exp = httpx.post(f"{base}/experiments", json=spec, timeout=30).json()
+    body = records(np.random.default_rng(0), iterations)
+    posted = [0]
+    lock = threading.Lock()
+
+    def ingest(k: int) -> None:
+        with httpx.Client(timeout=60) as c:
+            while True:
+                r = c.post(f"{base}/worker/claim", json={"worker": f"bench{k}"})
+                if r.status_code == 204:
+                    return
+                job = r.json()
+                rid, attempt = job["run"]["id"], job["attempt"]
+                for start in range(0, iterations, 10):
+                    r = c.post(f"{base}/runs/{rid}/iterations",
+                               json={"attempt": attempt, "records": body[start:start + 10]})
+                    if r.status_code != 200:
+                        errors.append(f"{r.status_code} {r.text[:200]}")
+                        return
+                    with lock:
+                        posted[0] += len(body[start:start + 10])
+
+    t0 = time.perf_counter()
+    threads = [threading.Thread(target=ingest, args=(k,)) for k in range(clients)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    ingest_s = time.perf_counter() - t0
+
+    curves_ms = []
+    with httpx.Client(timeout=60) as c:
+        for _ in range(10):
+            t = time.perf_counter()
+            r = c.get(f"{base}/experiments/{exp['id']}/curves")
+            curves_ms.append(1000 * (time.perf_counter() - t))
+            if r.status_code != 200:
+                errors.append(f"curves {r.status_code}")
+        health_ms = []
+        for _ in range(50):
+            t = time.perf_counter()
+            c.get(f"{base}/health")
+            health_ms.append(1000 * (time.perf_counter() - t))
+
+    claim_spec = {"name": "bench claims", "env": "PointRoom", "iterations": 1,
+                  "seeds": list(range(50)), "variants": variants}
+    httpx.post(f"{base}/experiments", json=claim_spec, timeout=30).raise_for_status()
+    latencies: list[float] = []
+
+    def claimer(k: int) -> None:
+        with httpx.Client(timeout=60) as c:
+            while True:
+                t = time.perf_counter()
+                r = c.post(f"{base}/worker/claim", json={"worker": f"c{k}"})
+                dt = 1000 * (time.perf_counter() - t)
+                if r.status_code == 204:
+                    return
+                if r.status_code != 200:
+                    errors.append(f"claim {r.status_code} {r.text[:200]}")
+                    return
+                with lock:
+                    latencies.append(dt)
+
+    threads = [threading.Thread(target=claimer, args=(k,)) for k in range(clients)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    log = server.log.read_text()
+    locked = log.count("database is locked")
+    return {
+        "records": posted[0], "ingest_s": ingest_s, "records_per_s": posted[0] / ingest_s,
+        "claims": len(latencies), "claim_p50": percentile(latencies, 50),
+        "claim_p99": percentile(latencies, 99), "curves_ms": statistics.median(curves_ms),
+        "health_ms": statistics.median(health_ms), "errors": errors, "locked": locked}
+
+
+def report(name: str, res: dict) -> bool:
+    ok = (res["claim_p99"] <= 50 and res["curves_ms"] <= 200 and not res["errors"]
+          and not res["locked"] and (name != "sqlite" or res["records_per_s"] >= 1000))
+    print(f"{name}:")
+    print(f"  ingest: {res['records']} records with 200-state snapshots in "
+          f"{res['ingest_s']:.1f} s = {res['records_per_s']:,.0f} records/s (target >= 1,000)")
+    print(f"  claim latency over {res['claims']} claims: p50 {res['claim_p50']:.1f} ms, "
+          f"p99 {res['claim_p99']:.1f} ms (target p99 <= 50 ms)")
+    print(f"  curves, 48 runs x 500 iterations, 3 metrics: median {res['curves_ms']:.1f} ms "
+          f"(target <= 200 ms)")
+    print(f"  reference GET /health: median {res['health_ms']:.2f} ms; "
+          f"curves / health = {res['curves_ms'] / res['health_ms']:.1f}, "
+          f"claim p50 / health = {res['claim_p50'] / res['health_ms']:.1f}")
+    print(f"  errors: {len(res['errors'])}, 'database is locked' in the log: {res['locked']}"
+          + (f"; first: {res['errors'][0]}" if res["errors"] else ""))
+    print(f"  {'meets' if ok else 'MISSES'} the targets")
+    return ok
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--clients", type=int, default=8)
+    parser.add_argument("--iterations", type=int, default=500)
+    parser.add_argument("--no-postgres", action="store_true")
+    args = parser.parse_args()
+    print(f"{args.clients} concurrent clients, 48 runs x {args.iterations} iterations")
+    with tempfile.TemporaryDirectory() as d, LiveServer(Path(d)) as server:
+        report("sqlite", bench(server, args.clients, args.iterations))
+    if args.no_postgres:
+        return
+    try:
+        from sqlalchemy import create_engine, text
+        admin = create_engine(PG_URL, connect_args={"connect_timeout": 3})
+        schema = f"regrow_bench_{uuid.uuid4().hex[:8]}"
+        with admin.begin() as c:
+            c.execute(text(f'CREATE SCHEMA "{schema}"'))
+    except Exception as e:
+        print(f"postgresql: skipped ({type(e).__name__}: {e})")
+        return
+    try:
+        url = f"{PG_URL}?options=-csearch_path%3D{schema}"
+        with tempfile.TemporaryDirectory() as d, LiveServer(Path(d), database_url=url) as server:
+            report("postgresql", bench(server, args.clients, args.iterations))
+    finally:
+        with admin.begin() as c:
+            c.execute(text(f'DROP SCHEMA "{schema}" CASCADE'))
+
+
+if __name__ == "__main__":
+    main()
