@@ -8,7 +8,8 @@ import sys
 
 def main(argv: list[str] | None = None) -> None:
     argv = list(sys.argv[1:] if argv is None else argv)
-    usage = "usage: regrow {serve} [options]   (regrow COMMAND --help for its options)"
+    usage = ("usage: regrow {serve,worker} [options]   "
+             "(regrow COMMAND --help for its options)")
     if not argv or argv[0] in ("-h", "--help"):
         print(usage)
         return
@@ -17,6 +18,10 @@ def main(argv: list[str] | None = None) -> None:
         from server.__main__ import main as serve
 
         serve(rest)
+    elif command == "worker":
+        from worker.main import main as work
+
+        raise SystemExit(work(rest))
     else:
         print(f"regrow: unknown command {command!r}\n{usage}", file=sys.stderr)
         raise SystemExit(2)

@@ -150,6 +150,15 @@ class CurvesOut(BaseModel):
     metrics: dict[str, dict[str, CurveOut]]
 
 
+class RunMetricsOut(BaseModel):
+    run_id: int
+    iteration: list[int]
+    env_steps: list[int]
+    attempt: list[int] = Field(description="the attempt that stored each iteration")
+    metrics: dict[str, list[float | None]] = Field(
+        description="aligned with ``iteration``; null where an iteration lacks the metric")
+
+
 class SnapshotOut(BaseModel):
     run_id: int
     iteration: int

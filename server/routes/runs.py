@@ -8,7 +8,7 @@ import time
 from typing import Annotated
 
 import numpy as np
-from fastapi import APIRouter, Path
+from fastapi import APIRouter, Path, Query
 from fastapi.responses import FileResponse
 from sqlalchemy import select
 
@@ -18,8 +18,8 @@ from server import queue, store
 from server.artifacts import merged_log_name
 from server.deps import RunId, State, Writer
 from server.errors import NotFound
-from server.models import Artifact, SnapshotRow
-from server.schemas import RunOut, SnapshotList, SnapshotOut
+from server.models import Artifact, IterationRow, MetricRow, SnapshotRow
+from server.schemas import MetricName, RunMetricsOut, RunOut, SnapshotList, SnapshotOut
 
 router = APIRouter(prefix="/api/v1/runs", tags=["runs"])
 
@@ -43,6 +43,33 @@ def retry_run(run_id: RunId, state: State) -> RunOut:
     with state.db.write() as s:
         run = queue.retry(s, queue.get_run(s, run_id, lock=True), now=time.time())
         return store.run_out(s, run)
+
+
+@router.get("/{run_id}/metrics", response_model=RunMetricsOut)
+def run_metrics(run_id: RunId, state: State,
+                metric: Annotated[list[MetricName] | None, Query(max_length=64)] = None
+                ) -> RunMetricsOut:
+    """One run's stored records by iteration: every metric, or the ones named."""
+    with state.db.read() as s:
+        queue.get_run(s, run_id)
+        its = s.execute(select(IterationRow.iteration, IterationRow.env_steps,
+                               IterationRow.attempt)
+                        .where(IterationRow.run_id == run_id)
+                        .order_by(IterationRow.iteration)).all()
+        stmt = select(MetricRow.name, MetricRow.iteration, MetricRow.value).where(
+            MetricRow.run_id == run_id)
+        if metric:
+            stmt = stmt.where(MetricRow.name.in_(metric))
+        rows = s.execute(stmt).all()
+    index = {it: k for k, (it, _, _) in enumerate(its)}
+    metrics: dict[str, list[float | None]] = {}
+    for name, it, value in rows:
+        column = metrics.setdefault(name, [None] * len(its))
+        if it in index:
+            column[index[it]] = value
+    return RunMetricsOut(run_id=run_id, iteration=[r[0] for r in its],
+                         env_steps=[r[1] for r in its], attempt=[r[2] for r in its],
+                         metrics=dict(sorted(metrics.items())))
 
 
 @router.get("/{run_id}/snapshots", response_model=SnapshotList)

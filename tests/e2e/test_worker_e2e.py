@@ -1,0 +1,200 @@
+"""The worker against a real server: completion, kill -9, SIGTERM, cancel, server restart,
+a stale worker, and MCAP logs that match the database."""
+
+from __future__ import annotations
+
+import io
+import signal
+import time
+
+import numpy as np
+import pytest
+from conftest import Api, log_of, spec
+
+from core.loop import Trainer
+from core.mcap_log import load_run, read_messages
+from core.records import TIMING_METRICS
+from core.spec import ExperimentSpec
+
+
+def uninterrupted(body: dict, variant: str, seed: int) -> dict[int, dict[str, float]]:
+    cfg = ExperimentSpec.model_validate(body).train_config(variant)
+    return {r.iteration: r.metrics for r in Trainer(cfg, seed=seed)}
+
+
+def assert_matches(api: Api, run_id: int, expected: dict[int, dict[str, float]],
+                   from_iteration: int = 1) -> None:
+    stored = api.http.get(f"/runs/{run_id}/metrics").json()
+    assert stored["iteration"] == sorted(expected)
+    for name, values in stored["metrics"].items():
+        if name in TIMING_METRICS:
+            continue
+        for it, v in zip(stored["iteration"], values, strict=True):
+            if it >= from_iteration:
+                want = expected[it].get(name)
+                assert (v is None and want is None) or v == pytest.approx(want, rel=1e-9,
+                                                                           abs=1e-12), \
+                    (name, it, v, want)
+
+
+def test_two_variants_two_seeds_complete_with_logs_matching_the_database(server_factory,
+                                                                         workers):
+    server = server_factory()
+    api = Api(server.url)
+    body = spec(iterations=8, seeds=(0, 1), variants=[
+        {"name": "adaptive", "sigma": "adaptive"}, {"name": "uniform", "sampler": "uniform"}])
+    exp = api.submit(body)
+    w = workers(server.url)
+    procs = [w.start("--burst", "--checkpoint-every", "3", name=f"w{k}") for k in range(2)]
+    for p in procs:
+        assert p.wait(timeout=300) == 0, log_of(p)
+    runs = api.runs(exp["id"])
+    assert [r["state"] for r in runs] == ["succeeded"] * 4
+    curves = api.http.get(f"/experiments/{exp['id']}/curves",
+                          params={"metric": ["train/success_rate", "sampler/sigma"]}).json()
+    for variant in ("adaptive", "uniform"):
+        c = curves["metrics"]["train/success_rate"][variant]
+        assert c["iteration"] == list(range(1, 9)) and set(c["n"]) == {2}
+    assert set(curves["metrics"]["sampler/sigma"]) == {"adaptive"}
+    for r in runs:
+        log = api.http.get(f"/runs/{r['id']}/log.mcap")
+        assert log.status_code == 200
+        run = load_run(io.BytesIO(log.content))
+        stored = api.http.get(f"/runs/{r['id']}/metrics").json()
+        assert run.iterations.tolist() == stored["iteration"] == list(range(1, 9))
+        assert run.env_steps.tolist() == stored["env_steps"]
+        for name, values in stored["metrics"].items():
+            np.testing.assert_allclose(run.metrics[name],
+                                       [np.nan if v is None else v for v in values])
+        assert run.config["config"]["variant"]["name"] == r["variant"]
+        assert (len(run.snapshots) == 8) == (r["variant"] == "adaptive")
+        if r["variant"] == "adaptive":
+            snap = api.http.get(f"/runs/{r['id']}/snapshots/8").json()
+            np.testing.assert_allclose(snap["goals"][0], run.snapshots[8].goals[:, 0],
+                                       atol=1e-5)
+    # and they are the same records the core loop gives for that seed
+    assert_matches(api, runs[0]["id"], uninterrupted(body, runs[0]["variant"], runs[0]["seed"]))
+
+
+def test_kill_9_mid_run_another_worker_resumes_from_the_checkpoint(server_factory, workers):
+    server = server_factory(REGROW_LEASE_SECONDS=2)
+    api = Api(server.url)
+    body = spec(iterations=24)
+    exp = api.submit(body)
+    run_id = api.runs(exp["id"])[0]["id"]
+    w = workers(server.url)
+    first = w.start("--checkpoint-every", "4", name="doomed")
+    api.wait(lambda: api.run(run_id)["iteration"] >= 10, what="iteration 10")
+    first.send_signal(signal.SIGKILL)
+    first.wait()
+    killed_at = api.run(run_id)
+    assert killed_at["state"] == "running" and killed_at["checkpoint_iteration"] >= 8
+    time.sleep(2.5)  # the dead worker's lease runs out
+    second = w.start("--burst", "--checkpoint-every", "4", name="rescuer")
+    assert second.wait(timeout=300) == 0, log_of(second)
+    done = api.run(run_id)
+    assert done["state"] == "succeeded" and done["attempt"] == 2
+    assert f"resumes after iteration {killed_at['checkpoint_iteration']}" in log_of(second)
+    stored = api.http.get(f"/runs/{run_id}/metrics").json()
+    assert stored["iteration"] == list(range(1, 25))  # every iteration exactly once
+    assert max(stored["attempt"]) == 2
+    assert_matches(api, run_id, uninterrupted(body, "adaptive", 0))
+    log = api.http.get(f"/runs/{run_id}/log.mcap").content
+    its = [m.iteration for m in read_messages(io.BytesIO(log)) if m.topic == "/metrics"]
+    assert its == list(range(1, 25))
+
+
+def test_sigterm_gives_the_run_back_without_using_an_attempt(server_factory, workers):
+    server = server_factory(REGROW_LEASE_SECONDS=30)
+    api = Api(server.url)
+    body = spec(iterations=24)
+    exp = api.submit(body)
+    run_id = api.runs(exp["id"])[0]["id"]
+    w = workers(server.url)
+    first = w.start(name="polite")
+    api.wait(lambda: api.run(run_id)["iteration"] >= 5, what="iteration 5")
+    first.send_signal(signal.SIGTERM)
+    assert first.wait(timeout=60) == 0, log_of(first)
+    back = api.run(run_id)
+    assert back["state"] == "queued" and back["attempt"] == 1
+    assert back["checkpoint_iteration"] == back["iteration"]
+    assert "released after iteration" in log_of(first)
+    second = w.start("--burst", name="next")
+    assert second.wait(timeout=300) == 0, log_of(second)
+    done = api.run(run_id)
+    assert done["state"] == "succeeded" and done["attempt"] == 2
+    assert_matches(api, run_id, uninterrupted(body, "adaptive", 0))
+
+
+def test_cancel_stops_the_worker_within_a_heartbeat(server_factory, workers):
+    lease = 3.0
+    server = server_factory(REGROW_LEASE_SECONDS=lease)
+    api = Api(server.url)
+    exp = api.submit(spec(iterations=500))
+    run_id = api.runs(exp["id"])[0]["id"]
+    w = workers(server.url)
+    proc = w.start("--max-jobs", "1", name="cancelled")
+    api.wait(lambda: api.run(run_id)["iteration"] >= 3, what="iteration 3")
+    t0 = time.monotonic()
+    assert api.http.post(f"/runs/{run_id}/cancel").json()["state"] == "cancelled"
+    assert proc.wait(timeout=30) == 0
+    elapsed = time.monotonic() - t0
+    # one heartbeat interval (lease / 3) plus the iteration in flight
+    assert elapsed < lease / 3 + 1.5, elapsed
+    assert "was cancelled" in log_of(proc)
+    assert api.run(run_id)["state"] == "cancelled"
+
+
+def test_worker_rides_out_a_server_restart(server_factory, workers):
+    server = server_factory(REGROW_LEASE_SECONDS=20)
+    api = Api(server.url)
+    body = spec(iterations=30)
+    exp = api.submit(body)
+    run_id = api.runs(exp["id"])[0]["id"]
+    w = workers(server.url)
+    proc = w.start("--burst", "--checkpoint-every", "5", name="steady")
+    api.wait(lambda: api.run(run_id)["iteration"] >= 6, what="iteration 6")
+    server.stop(kill=True)
+    time.sleep(3.0)
+    server.start()
+    assert proc.wait(timeout=300) == 0, log_of(proc)
+    done = api.run(run_id)
+    assert done["state"] == "succeeded" and done["attempt"] == 1
+    assert "retrying" in log_of(proc)
+    assert_matches(api, run_id, uninterrupted(body, "adaptive", 0))
+
+
+def test_a_stale_worker_cannot_change_the_run(server_factory, workers):
+    server = server_factory(REGROW_LEASE_SECONDS=2)
+    api = Api(server.url)
+    body = spec(iterations=20)
+    exp = api.submit(body)
+    run_id = api.runs(exp["id"])[0]["id"]
+    w = workers(server.url)
+    stale = w.start("--burst", "--checkpoint-every", "100", name="stale")
+    api.wait(lambda: api.run(run_id)["iteration"] >= 3, what="iteration 3")
+    stale.send_signal(signal.SIGSTOP)  # frozen past its lease, like a long GC pause
+    time.sleep(2.5)
+    fresh = w.start("--burst", name="fresh")
+    assert fresh.wait(timeout=300) == 0, log_of(fresh)
+    done = api.run(run_id)
+    assert done["state"] == "succeeded" and done["attempt"] == 2
+    before = api.http.get(f"/runs/{run_id}/metrics").json()
+    stale.send_signal(signal.SIGCONT)
+    assert stale.wait(timeout=60) == 0, log_of(stale)
+    assert "lease lost" in log_of(stale) or "leaving it to its new holder" in log_of(stale)
+    assert api.http.get(f"/runs/{run_id}/metrics").json() == before
+    assert api.run(run_id)["state"] == "succeeded"
+
+
+def test_training_error_fails_the_run_with_the_traceback(server_factory, workers):
+    server = server_factory()
+    api = Api(server.url)
+    # a valid spec whose environment cannot be built: the seed position lies in a wall
+    exp = api.submit(spec(iterations=3, env_kwargs={"walls": [[-1, -1, 0, 0]]}))
+    w = workers(server.url)
+    proc = w.start("--burst", name="unlucky")
+    assert proc.wait(timeout=120) == 1
+    run = api.runs(exp["id"])[0]
+    assert run["state"] == "failed"
+    assert "Traceback" in run["error"] and "not in free space" in run["error"]

@@ -1,0 +1,138 @@
+"""The worker's HTTP client: every call retried with backoff and jitter on network
+errors and 5xx answers (a restarting server), never on 4xx (the server said no)."""
+
+from __future__ import annotations
+
+import base64
+import hashlib
+import logging
+import random
+import time
+from collections.abc import Callable
+from typing import Any
+
+import httpx
+
+from core.records import IterationRecord
+
+log = logging.getLogger("regrow.worker")
+
+
+class LeaseLost(Exception):
+    """409: this attempt no longer holds the run (expired and re-claimed, cancelled, done)."""
+
+
+class ServerError(Exception):
+    """A 4xx answer other than 409: a bug or a bad request, not worth retrying."""
+
+    def __init__(self, status: int, detail: Any):
+        super().__init__(f"server answered {status}: {detail}")
+        self.status = status
+        self.detail = detail
+
+
+class GaveUp(Exception):
+    """The server stayed unreachable for longer than the retry budget."""
+
+
+def record_json(record: IterationRecord) -> dict[str, Any]:
+    """An iteration record as the API takes it (the snapshot as base64 float32)."""
+    metrics = {k: (v if v == v and abs(v) != float("inf") else None)
+               for k, v in record.metrics.items()}
+    body: dict[str, Any] = {"iteration": record.iteration, "env_steps": record.env_steps,
+                            "metrics": metrics}
+    snap = record.snapshot
+    if snap is not None:
+        body["snapshot"] = {"n": int(snap.states.shape[0]), "state_dim": int(snap.states.shape[1]),
+                            "goal_dim": int(snap.goals.shape[1]),
+                            "data": base64.b64encode(snap.to_bytes()).decode()}
+    return body
+
+
+class ServerClient:
+    def __init__(self, url: str, *, token: str | None = None, timeout: float = 30.0,
+                 retry_for: float = 600.0, backoff_max: float = 5.0,
+                 sleep: Callable[[float], None] = time.sleep,
+                 rng: random.Random | None = None):
+        self.base = url.rstrip("/") + "/api/v1"
+        headers = {"Authorization": f"Bearer {token}"} if token else {}
+        self.http = httpx.Client(timeout=timeout, headers=headers)
+        self.retry_for = retry_for
+        self.backoff_max = backoff_max
+        self.sleep = sleep
+        self.rng = rng or random.Random()
+
+    def close(self) -> None:
+        self.http.close()
+
+    def _request(self, method: str, path: str, **kwargs) -> httpx.Response:
+        """One call, retried with exponential backoff and full jitter until it gets an
+        answer that is not a 5xx, or ``retry_for`` seconds have passed."""
+        deadline = time.monotonic() + self.retry_for
+        delay = 0.2
+        while True:
+            try:
+                r = self.http.request(method, self.base + path, **kwargs)
+                if r.status_code < 500:
+                    break
+                problem = f"{r.status_code} {r.text[:200]}"
+            except httpx.TransportError as e:
+                problem = f"{type(e).__name__}: {e}"
+            if time.monotonic() + delay > deadline:
+                raise GaveUp(f"{method} {path}: {problem}")
+            log.warning("%s %s failed (%s); retrying", method, path, problem)
+            self.sleep(self.rng.uniform(0, delay))
+            delay = min(2 * delay, self.backoff_max)
+        if r.status_code == 409:
+            raise LeaseLost(_detail(r))
+        if r.status_code >= 400:
+            raise ServerError(r.status_code, _detail(r))
+        return r
+
+    def claim(self, worker: str) -> dict | None:
+        r = self._request("POST", "/worker/claim", json={"worker": worker})
+        return None if r.status_code == 204 else r.json()
+
+    def heartbeat(self, run_id: int, attempt: int, iteration: int | None = None) -> bool:
+        """Extend the lease; True when the user cancelled the run."""
+        r = self._request("POST", f"/runs/{run_id}/heartbeat",
+                          json={"attempt": attempt, "iteration": iteration})
+        return bool(r.json()["cancel"])
+
+    def post_iterations(self, run_id: int, attempt: int, records: list[dict]) -> None:
+        self._request("POST", f"/runs/{run_id}/iterations",
+                      json={"attempt": attempt, "records": records})
+
+    def put_checkpoint(self, run_id: int, attempt: int, iteration: int, blob: bytes) -> None:
+        self._request("PUT", f"/runs/{run_id}/checkpoint", content=blob,
+                      params={"attempt": attempt, "iteration": iteration},
+                      headers={"X-Content-SHA256": hashlib.sha256(blob).hexdigest()})
+
+    def get_checkpoint(self, run_id: int, sha256: str) -> bytes:
+        blob = self._request("GET", f"/runs/{run_id}/checkpoint").content
+        actual = hashlib.sha256(blob).hexdigest()
+        if actual != sha256:
+            raise ServerError(200, f"checkpoint sha256 {actual} != expected {sha256}")
+        return blob
+
+    def put_log_part(self, run_id: int, attempt: int, first_iteration: int, data: bytes) -> None:
+        self._request("PUT", f"/runs/{run_id}/log-parts", content=data,
+                      params={"attempt": attempt, "first_iteration": first_iteration},
+                      headers={"X-Content-SHA256": hashlib.sha256(data).hexdigest()})
+
+    def complete(self, run_id: int, attempt: int) -> None:
+        self._request("POST", f"/runs/{run_id}/complete", json={"attempt": attempt})
+
+    def fail(self, run_id: int, attempt: int, error: str) -> None:
+        self._request("POST", f"/runs/{run_id}/fail",
+                      json={"attempt": attempt, "error": error[-190_000:]})
+
+    def release(self, run_id: int, attempt: int) -> None:
+        self._request("POST", f"/runs/{run_id}/release", json={"attempt": attempt})
+
+
+def _detail(r: httpx.Response) -> Any:
+    try:
+        return r.json().get("detail", r.text)
+    except ValueError:
+        return r.text

@@ -1,0 +1,299 @@
+"""One claimed run, trained to its end (or to a stop) with core's Trainer.
+
+The training loop is the core iterator; around it the job:
+
+- writes every iteration to a local MCAP part, flushed each iteration;
+- queues every record for a sender thread that posts them in batches (idempotent
+  upserts, retried until they land: none is lost, a duplicate is harmless);
+- heartbeats from a thread every lease/3; a ``cancel`` answer or a lost lease stops
+  the loop at the next iteration boundary;
+- every ``checkpoint_every`` iterations waits until the records so far are stored,
+  closes and uploads the log part, then uploads the checkpoint (in that order, so a
+  checkpoint never runs ahead of the records and log it resumes after);
+- on a stop request finishes the iteration, checkpoints and releases the run; on an
+  exception fails the run with the traceback.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import enum
+import logging
+import queue
+import threading
+import time
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+
+from core import records as M
+from core.loop import Trainer
+from core.mcap_log import RunLogWriter
+from core.records import IterationRecord
+from core.spec import ExperimentSpec
+from worker.client import GaveUp, LeaseLost, ServerClient, record_json
+
+log = logging.getLogger("regrow.worker")
+
+
+class Outcome(enum.StrEnum):
+    COMPLETED = "completed"
+    FAILED = "failed"
+    RELEASED = "released"
+    CANCELLED = "cancelled"
+    LOST = "lost"
+    """The lease went to another attempt (or the server was gone too long): stop writing."""
+
+
+@dataclass(frozen=True)
+class JobOptions:
+    log_dir: Path = Path("regrow-worker")
+    """Where the local MCAP parts are written before upload."""
+    checkpoint_every: int = 10
+    """Upload a checkpoint (and the log part) every this many iterations."""
+    post_batch: int = 20
+    """Most records in one post."""
+
+
+class _Stopped(Exception):
+    def __init__(self, outcome: Outcome):
+        self.outcome = outcome
+
+
+class Sender(threading.Thread):
+    """Posts queued records in batches; ``drain`` waits until all queued ones are stored."""
+
+    def __init__(self, client: ServerClient, run_id: int, attempt: int, batch: int,
+                 lost: threading.Event):
+        super().__init__(daemon=True, name=f"sender-{run_id}")
+        self.client, self.run_id, self.attempt, self.batch = client, run_id, attempt, batch
+        self.queue: queue.Queue[dict | None] = queue.Queue()
+        self.lost = lost
+        self.error: BaseException | None = None
+
+    def run(self) -> None:
+        while True:
+            item = self.queue.get()
+            if item is None:
+                self.queue.task_done()
+                return
+            batch = [item]
+            while len(batch) < self.batch:
+                try:
+                    nxt = self.queue.get_nowait()
+                except queue.Empty:
+                    break
+                if nxt is None:
+                    self.queue.task_done()
+                    self.queue.put(None)
+                    break
+                batch.append(nxt)
+            try:
+                if not self.lost.is_set():
+                    self.client.post_iterations(self.run_id, self.attempt, batch)
+            except (LeaseLost, GaveUp) as e:
+                self.error = e
+                self.lost.set()
+            except BaseException as e:  # noqa: BLE001 - surfaced by drain()
+                self.error = e
+                self.lost.set()
+            finally:
+                for _ in batch:
+                    self.queue.task_done()
+
+    def put(self, record: IterationRecord) -> None:
+        self.queue.put(record_json(record))
+
+    def drain(self) -> None:
+        self.queue.join()
+        if self.lost.is_set():
+            raise _Stopped(Outcome.LOST)
+
+    def close(self) -> None:
+        self.queue.put(None)
+        self.join(timeout=60)
+
+
+class Heartbeat(threading.Thread):
+    def __init__(self, client: ServerClient, run_id: int, attempt: int, interval: float,
+                 progress: list[int]):
+        super().__init__(daemon=True, name=f"heartbeat-{run_id}")
+        self.client, self.run_id, self.attempt, self.interval = client, run_id, attempt, interval
+        self.progress = progress
+        self.cancelled = threading.Event()
+        self.lost = threading.Event()
+        self.done = threading.Event()
+
+    def run(self) -> None:
+        while not self.done.wait(self.interval):
+            try:
+                if self.client.heartbeat(self.run_id, self.attempt, self.progress[0]):
+                    self.cancelled.set()
+                    return
+            except (LeaseLost, GaveUp):
+                self.lost.set()
+                return
+            except Exception:  # a bug on either side: keep trying, the lease decides
+                log.exception("heartbeat of run %s failed", self.run_id)
+
+
+class LogPart:
+    """One part of an attempt's MCAP log: iterations first..last, finished on close."""
+
+    def __init__(self, directory: Path, run_id: int, attempt: int, first: int,
+                 trainer: Trainer, run_info: dict):
+        directory.mkdir(parents=True, exist_ok=True)
+        self.first = first
+        self.path = directory / f"run{run_id}-a{attempt}-i{first}.mcap"
+        self.writer = RunLogWriter(self.path)
+        self.writer.write_config(trainer.config.to_dict(), seed=trainer.seed, run=run_info)
+        self.count = 0
+
+    def write(self, record: IterationRecord) -> None:
+        self.writer.write_iteration(record)
+        self.count += 1
+
+    def finish(self) -> bytes:
+        self.writer.close()
+        return self.path.read_bytes()
+
+
+class Job:
+    def __init__(self, client: ServerClient, claim: dict, options: JobOptions,
+                 stop: threading.Event):
+        self.client = client
+        self.claim = claim
+        self.options = options
+        self.stop = stop
+        self.run = claim["run"]
+        self.run_id: int = self.run["id"]
+        self.attempt: int = claim["attempt"]
+        self.spec = ExperimentSpec.model_validate(claim["spec"])
+        self.name = f"run {self.run_id} ({self.run['variant']}, seed {self.run['seed']})"
+
+    def _trainer(self) -> Trainer:
+        ckpt = self.claim.get("checkpoint")
+        if ckpt:
+            blob = self.client.get_checkpoint(self.run_id, ckpt["sha256"])
+            trainer = Trainer.from_checkpoint(blob)
+            log.info("%s attempt %d resumes after iteration %d", self.name, self.attempt,
+                     trainer.iteration)
+            return trainer
+        config = self.spec.train_config(self.run["variant"])
+        return Trainer(config, seed=self.run["seed"])
+
+    def execute(self) -> Outcome:
+        lost = threading.Event()
+        sender = Sender(self.client, self.run_id, self.attempt, self.options.post_batch, lost)
+        progress = [0]
+        beat = Heartbeat(self.client, self.run_id, self.attempt,
+                         max(self.claim["lease_seconds"] / 3.0, 0.05), progress)
+        sender.start()
+        beat.start()
+        part: LogPart | None = None
+        trainer: Trainer | None = None
+        try:
+            trainer = self._trainer()
+            part = self._new_part(trainer)
+            while not trainer.done:
+                self._check(beat, lost)
+                if self.stop.is_set():
+                    self._checkpoint(trainer, part, sender)
+                    part = None
+                    self.client.release(self.run_id, self.attempt)
+                    log.info("%s released after iteration %d", self.name, trainer.iteration)
+                    return Outcome.RELEASED
+                record = trainer.step()
+                progress[0] = record.iteration
+                part.write(record)
+                sender.put(record)
+                self._log(record, trainer)
+                if record.iteration % self.options.checkpoint_every == 0 and not trainer.done:
+                    self._checkpoint(trainer, part, sender)
+                    part = self._new_part(trainer)
+            sender.drain()
+            data = part.finish()
+            self.client.put_log_part(self.run_id, self.attempt, part.first, data)
+            part.path.unlink(missing_ok=True)
+            part = None
+            self.client.complete(self.run_id, self.attempt)
+            log.info("%s completed", self.name)
+            return Outcome.COMPLETED
+        except _Stopped as s:
+            return s.outcome
+        except (LeaseLost, GaveUp) as e:
+            log.warning("%s: %s; leaving it to its new holder", self.name, e)
+            return Outcome.LOST
+        except Exception:
+            error = traceback.format_exc()
+            log.error("%s failed:\n%s", self.name, error)
+            return self._fail(error, sender, part, lost)
+        finally:
+            beat.done.set()
+            sender.close()
+            if part is not None:
+                part.writer.close()
+
+    def _check(self, beat: Heartbeat, lost: threading.Event) -> None:
+        if not beat.cancelled.is_set() and (beat.lost.is_set() or lost.is_set()):
+            # A refused write means cancelled or re-claimed; the heartbeat tells which.
+            with contextlib.suppress(LeaseLost, GaveUp):
+                if self.client.heartbeat(self.run_id, self.attempt):
+                    beat.cancelled.set()
+        if beat.cancelled.is_set():
+            log.info("%s was cancelled", self.name)
+            raise _Stopped(Outcome.CANCELLED)
+        if beat.lost.is_set() or lost.is_set():
+            log.warning("%s: lease lost", self.name)
+            raise _Stopped(Outcome.LOST)
+
+    def _new_part(self, trainer: Trainer) -> LogPart:
+        return LogPart(self.options.log_dir, self.run_id, self.attempt, trainer.iteration + 1,
+                       trainer, run_info={"run_id": self.run_id, "attempt": self.attempt,
+                                          "experiment": self.spec.name,
+                                          "variant": self.run["variant"],
+                                          "seed": self.run["seed"]})
+
+    def _checkpoint(self, trainer: Trainer, part: LogPart, sender: Sender) -> None:
+        sender.drain()
+        data = part.finish()
+        if part.count:
+            self.client.put_log_part(self.run_id, self.attempt, part.first, data)
+        part.path.unlink(missing_ok=True)
+        self.client.put_checkpoint(self.run_id, self.attempt, trainer.iteration,
+                                   trainer.checkpoint())
+
+    def _fail(self, error: str, sender: Sender, part: LogPart | None,
+              lost: threading.Event) -> Outcome:
+        try:
+            sender.drain()
+            if part is not None and part.count:
+                self.client.put_log_part(self.run_id, self.attempt, part.first, part.finish())
+            self.client.fail(self.run_id, self.attempt, error)
+        except (_Stopped, LeaseLost, GaveUp):
+            return Outcome.LOST
+        return Outcome.FAILED
+
+    def _log(self, record: IterationRecord, trainer: Trainer) -> None:
+        m = record.metrics
+        parts = [f"{self.name} iter {record.iteration}/{trainer.config.iterations}",
+                 f"success {m[M.SUCCESS_RATE]:.2f}", f"return {m[M.EPISODE_RETURN]:.3f}"]
+        if M.SIGMA in m:
+            parts.append(f"sigma {m[M.SIGMA]:.2f}")
+        if M.EVAL_SUCCESS in m:
+            parts.append(f"eval {m[M.EVAL_SUCCESS]:.2f}")
+        parts.append(f"{m[M.STEPS_PER_SECOND]:,.0f} steps/s")
+        log.info("  ".join(parts))
+
+
+def claim_and_run(client: ServerClient, worker_name: str, options: JobOptions,
+                  stop: threading.Event) -> Outcome | None:
+    """run_once: claim one run and execute it; None when the queue is empty."""
+    claim = client.claim(worker_name)
+    if claim is None:
+        return None
+    log.info("claimed run %s (attempt %s)", claim["run"]["id"], claim["attempt"])
+    started = time.monotonic()
+    outcome = Job(client, claim, options, stop).execute()
+    log.info("run %s %s in %.1f s", claim["run"]["id"], outcome, time.monotonic() - started)
+    return outcome

@@ -1,0 +1,169 @@
+"""``regrow worker``: the driver loop around ``claim_and_run``, signals, and --procs.
+
+Two-stage shutdown: the first SIGTERM or SIGINT lets the current iteration finish,
+checkpoints and gives the run back to the queue; a second one exits at once.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import logging
+import os
+import random
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import torch
+
+from worker.client import GaveUp, ServerClient
+from worker.job import JobOptions, Outcome, claim_and_run
+
+log = logging.getLogger("regrow.worker")
+
+
+@contextlib.contextmanager
+def graceful_signals(stop: threading.Event) -> Iterator[None]:
+    """First SIGTERM/SIGINT sets ``stop``; the second exits the process immediately.
+    The previous handlers are restored on exit."""
+    def handler(signum, _frame):
+        if stop.is_set():
+            log.warning("second %s: exiting now", signal.Signals(signum).name)
+            os._exit(128 + signum)
+        log.warning("%s: finishing the current iteration, then giving the run back "
+                    "(send it again to exit at once)", signal.Signals(signum).name)
+        stop.set()
+
+    previous = {s: signal.signal(s, handler) for s in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        yield
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+
+
+class Worker:
+    """Claims and runs jobs until told to stop, ``max_jobs`` are done, or (``burst``) the
+    queue is empty; waits with backoff while the queue is empty."""
+
+    def __init__(self, client: ServerClient, *, name: str, options: JobOptions,
+                 max_jobs: int | None = None, burst: bool = False, idle_max: float = 10.0,
+                 stop: threading.Event | None = None):
+        self.client = client
+        self.name = name
+        self.options = options
+        self.max_jobs = max_jobs
+        self.burst = burst
+        self.idle_max = idle_max
+        self.stop = stop or threading.Event()
+        self.outcomes: list[Outcome] = []
+
+    def run_once(self) -> Outcome | None:
+        return claim_and_run(self.client, self.name, self.options, self.stop)
+
+    def loop(self) -> list[Outcome]:
+        idle = 0.5
+        while not self.stop.is_set():
+            if self.max_jobs is not None and len(self.outcomes) >= self.max_jobs:
+                break
+            try:
+                outcome = self.run_once()
+            except GaveUp as e:
+                log.error("server unreachable: %s", e)
+                if self.burst:
+                    break
+                outcome = None
+            if outcome is None:
+                if self.burst:
+                    log.info("queue empty: stopping (--burst)")
+                    break
+                self.stop.wait(random.uniform(0.5, 1.0) * idle)
+                idle = min(2 * idle, self.idle_max)
+                continue
+            idle = 0.5
+            self.outcomes.append(outcome)
+            if outcome is Outcome.RELEASED:
+                break
+        return self.outcomes
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="regrow worker",
+                                description="Pull runs from a regrow server and train them.")
+    p.add_argument("--server", default=os.environ.get("REGROW_SERVER", "http://127.0.0.1:8000"),
+                   help="server URL (default $REGROW_SERVER or http://127.0.0.1:8000)")
+    p.add_argument("--token", default=os.environ.get("REGROW_TOKEN"),
+                   help="bearer token (default $REGROW_TOKEN)")
+    p.add_argument("--procs", type=int, default=1,
+                   help="worker processes, one torch thread each (default 1)")
+    p.add_argument("--max-jobs", type=int, default=None, help="stop after this many runs")
+    p.add_argument("--burst", action="store_true", help="stop when the queue is empty")
+    p.add_argument("--checkpoint-every", type=int, default=10,
+                   help="iterations between checkpoints (default 10)")
+    p.add_argument("--log-dir", type=Path, default=Path(os.environ.get("REGROW_WORKER_DIR",
+                                                                       "regrow-worker")),
+                   help="local directory for MCAP parts before upload")
+    p.add_argument("--retry-for", type=float, default=600.0,
+                   help="seconds to keep retrying an unreachable server (default 600)")
+    p.add_argument("--name", default=None, help="worker name shown on the server")
+    return p
+
+
+def run_procs(args: argparse.Namespace, argv: list[str]) -> int:
+    """--procs N: N child workers; signals are passed on to them."""
+    child_argv = list(argv)
+    for i, a in enumerate(child_argv):
+        if a == "--procs":
+            child_argv[i + 1] = "1"
+        elif a.startswith("--procs="):
+            child_argv[i] = "--procs=1"
+    children = [subprocess.Popen([sys.executable, "-m", "worker", *child_argv,
+                                  "--name", f"{args.name or socket.gethostname()}-{k}"])
+                for k in range(args.procs)]
+    signalled = [0]
+
+    def forward(signum, _frame):
+        signalled[0] += 1
+        for c in children:
+            if c.poll() is not None:
+                continue
+            if signalled[0] == 1:
+                c.send_signal(signum)  # each child stops after its current iteration
+            else:
+                c.kill()
+
+    previous = {s: signal.signal(s, forward) for s in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        codes = [c.wait() for c in children]
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+    return max(codes, default=0)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
+    logging.getLogger("httpx").setLevel(logging.WARNING)
+    if args.procs > 1:
+        return run_procs(args, argv)
+    torch.set_num_threads(1)
+    name = args.name or f"{socket.gethostname()}:{os.getpid()}"
+    client = ServerClient(args.server, token=args.token, retry_for=args.retry_for)
+    worker = Worker(client, name=name, max_jobs=args.max_jobs, burst=args.burst,
+                    options=JobOptions(log_dir=args.log_dir,
+                                       checkpoint_every=args.checkpoint_every))
+    with graceful_signals(worker.stop):
+        started = time.monotonic()
+        outcomes = worker.loop()
+    log.info("worker %s done: %d runs in %.0f s (%s)", name, len(outcomes),
+             time.monotonic() - started, ", ".join(o.value for o in outcomes) or "none")
+    client.close()
+    return 1 if Outcome.FAILED in outcomes else 0
