@@ -19,7 +19,6 @@ from __future__ import annotations
 import contextlib
 import enum
 import logging
-import queue
 import threading
 import time
 import traceback
@@ -51,8 +50,10 @@ class JobOptions:
     """Where the local MCAP parts are written before upload."""
     checkpoint_every: int = 10
     """Upload a checkpoint (and the log part) every this many iterations."""
-    post_batch: int = 20
+    post_batch: int = 50
     """Most records in one post."""
+    post_interval: float = 1.0
+    """Seconds a record may wait to be posted with later ones (checkpoints flush at once)."""
 
 
 class _Stopped(Exception):
@@ -61,56 +62,72 @@ class _Stopped(Exception):
 
 
 class Sender(threading.Thread):
-    """Posts queued records in batches; ``drain`` waits until all queued ones are stored."""
+    """Posts queued records in batches of up to ``batch``, at most one post per
+    ``interval`` seconds unless a drain asks for everything now; ``drain`` returns once
+    every record queued so far is stored."""
 
     def __init__(self, client: ServerClient, run_id: int, attempt: int, batch: int,
-                 lost: threading.Event):
+                 interval: float, lost: threading.Event):
         super().__init__(daemon=True, name=f"sender-{run_id}")
-        self.client, self.run_id, self.attempt, self.batch = client, run_id, attempt, batch
-        self.queue: queue.Queue[dict | None] = queue.Queue()
-        self.lost = lost
+        self.client, self.run_id, self.attempt = client, run_id, attempt
+        self.batch, self.interval, self.lost = batch, interval, lost
+        self.cond = threading.Condition()
+        self.pending: list[dict] = []
+        self.inflight = 0
+        self.flushing = False
+        self.closed = False
         self.error: BaseException | None = None
 
+    def put(self, record: IterationRecord) -> None:
+        body = record_json(record)
+        with self.cond:
+            self.pending.append(body)
+            self.cond.notify_all()
+
+    def _next_batch(self) -> list[dict] | None:
+        with self.cond:
+            while not self.pending and not self.closed:
+                self.cond.wait()
+            if not self.pending:
+                return None
+            deadline = time.monotonic() + self.interval
+            while len(self.pending) < self.batch and not (self.flushing or self.closed):
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    break
+                self.cond.wait(remaining)
+            batch = self.pending[: self.batch]
+            del self.pending[: len(batch)]
+            self.inflight = len(batch)
+            return batch
+
     def run(self) -> None:
-        while True:
-            item = self.queue.get()
-            if item is None:
-                self.queue.task_done()
-                return
-            batch = [item]
-            while len(batch) < self.batch:
-                try:
-                    nxt = self.queue.get_nowait()
-                except queue.Empty:
-                    break
-                if nxt is None:
-                    self.queue.task_done()
-                    self.queue.put(None)
-                    break
-                batch.append(nxt)
+        while (batch := self._next_batch()) is not None:
             try:
                 if not self.lost.is_set():
                     self.client.post_iterations(self.run_id, self.attempt, batch)
-            except (LeaseLost, GaveUp) as e:
+            except BaseException as e:  # noqa: BLE001 - LeaseLost, GaveUp or a bug: stop posting
                 self.error = e
                 self.lost.set()
-            except BaseException as e:  # noqa: BLE001 - surfaced by drain()
-                self.error = e
-                self.lost.set()
-            finally:
-                for _ in batch:
-                    self.queue.task_done()
-
-    def put(self, record: IterationRecord) -> None:
-        self.queue.put(record_json(record))
+            with self.cond:
+                self.inflight = 0
+                if not self.pending:
+                    self.flushing = False
+                self.cond.notify_all()
 
     def drain(self) -> None:
-        self.queue.join()
+        with self.cond:
+            self.flushing = True
+            self.cond.notify_all()
+            while (self.pending or self.inflight) and self.is_alive():
+                self.cond.wait(0.5)
         if self.lost.is_set():
             raise _Stopped(Outcome.LOST)
 
     def close(self) -> None:
-        self.queue.put(None)
+        with self.cond:
+            self.closed = True
+            self.cond.notify_all()
         self.join(timeout=60)
 
 
@@ -184,7 +201,8 @@ class Job:
 
     def execute(self) -> Outcome:
         lost = threading.Event()
-        sender = Sender(self.client, self.run_id, self.attempt, self.options.post_batch, lost)
+        sender = Sender(self.client, self.run_id, self.attempt, self.options.post_batch,
+                        self.options.post_interval, lost)
         progress = [0]
         beat = Heartbeat(self.client, self.run_id, self.attempt,
                          max(self.claim["lease_seconds"] / 3.0, 0.05), progress)
@@ -220,9 +238,11 @@ class Job:
             log.info("%s completed", self.name)
             return Outcome.COMPLETED
         except _Stopped as s:
-            return s.outcome
-        except (LeaseLost, GaveUp) as e:
-            log.warning("%s: %s; leaving it to its new holder", self.name, e)
+            return self._refused() if s.outcome is Outcome.LOST else s.outcome
+        except LeaseLost:
+            return self._refused()
+        except GaveUp as e:
+            log.error("%s: the server stayed unreachable (%s); stopping", self.name, e)
             return Outcome.LOST
         except Exception:
             error = traceback.format_exc()
@@ -235,17 +255,21 @@ class Job:
                 part.writer.close()
 
     def _check(self, beat: Heartbeat, lost: threading.Event) -> None:
-        if not beat.cancelled.is_set() and (beat.lost.is_set() or lost.is_set()):
-            # A refused write means cancelled or re-claimed; the heartbeat tells which.
-            with contextlib.suppress(LeaseLost, GaveUp):
-                if self.client.heartbeat(self.run_id, self.attempt):
-                    beat.cancelled.set()
         if beat.cancelled.is_set():
             log.info("%s was cancelled", self.name)
             raise _Stopped(Outcome.CANCELLED)
         if beat.lost.is_set() or lost.is_set():
-            log.warning("%s: lease lost", self.name)
             raise _Stopped(Outcome.LOST)
+
+    def _refused(self) -> Outcome:
+        """A write was refused (409): the user cancelled the run, or its lease went to
+        another attempt. The heartbeat, which a cancelled holder may still send, tells."""
+        with contextlib.suppress(LeaseLost, GaveUp):
+            if self.client.heartbeat(self.run_id, self.attempt):
+                log.info("%s was cancelled", self.name)
+                return Outcome.CANCELLED
+        log.warning("%s: lease lost; leaving the run to its new holder", self.name)
+        return Outcome.LOST
 
     def _new_part(self, trainer: Trainer) -> LogPart:
         return LogPart(self.options.log_dir, self.run_id, self.attempt, trainer.iteration + 1,

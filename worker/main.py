@@ -106,6 +106,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--burst", action="store_true", help="stop when the queue is empty")
     p.add_argument("--checkpoint-every", type=int, default=10,
                    help="iterations between checkpoints (default 10)")
+    p.add_argument("--post-interval", type=float, default=1.0,
+                   help="seconds a record may wait to be posted with later ones (default 1)")
     p.add_argument("--log-dir", type=Path, default=Path(os.environ.get("REGROW_WORKER_DIR",
                                                                        "regrow-worker")),
                    help="local directory for MCAP parts before upload")
@@ -159,7 +161,8 @@ def main(argv: list[str] | None = None) -> int:
     client = ServerClient(args.server, token=args.token, retry_for=args.retry_for)
     worker = Worker(client, name=name, max_jobs=args.max_jobs, burst=args.burst,
                     options=JobOptions(log_dir=args.log_dir,
-                                       checkpoint_every=args.checkpoint_every))
+                                       checkpoint_every=args.checkpoint_every,
+                                       post_interval=args.post_interval))
     with graceful_signals(worker.stop):
         started = time.monotonic()
         outcomes = worker.loop()

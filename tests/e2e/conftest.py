@@ -63,7 +63,8 @@ class Workers:
         log = open(self.tmp / f"worker-{name}-{len(self.procs)}.log", "wb")  # noqa: SIM115
         proc = subprocess.Popen(
             [sys.executable, "-m", "worker", "--server", self.url, "--name", name,
-             "--log-dir", str(self.tmp / f"parts-{name}"), "--retry-for", "60", *args],
+             "--log-dir", str(self.tmp / f"parts-{name}"), "--retry-for", "60",
+             "--post-interval", "0.1", *args],
             cwd=REPO, stdout=log, stderr=subprocess.STDOUT,
             env={**os.environ, "PYTHONUNBUFFERED": "1"})
         proc.log_path = log.name  # type: ignore[attr-defined]

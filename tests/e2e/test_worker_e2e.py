@@ -79,7 +79,7 @@ def test_two_variants_two_seeds_complete_with_logs_matching_the_database(server_
 def test_kill_9_mid_run_another_worker_resumes_from_the_checkpoint(server_factory, workers):
     server = server_factory(REGROW_LEASE_SECONDS=2)
     api = Api(server.url)
-    body = spec(iterations=24)
+    body = spec(iterations=40)
     exp = api.submit(body)
     run_id = api.runs(exp["id"])[0]["id"]
     w = workers(server.url)
@@ -96,18 +96,18 @@ def test_kill_9_mid_run_another_worker_resumes_from_the_checkpoint(server_factor
     assert done["state"] == "succeeded" and done["attempt"] == 2
     assert f"resumes after iteration {killed_at['checkpoint_iteration']}" in log_of(second)
     stored = api.http.get(f"/runs/{run_id}/metrics").json()
-    assert stored["iteration"] == list(range(1, 25))  # every iteration exactly once
+    assert stored["iteration"] == list(range(1, 41))  # every iteration exactly once
     assert max(stored["attempt"]) == 2
     assert_matches(api, run_id, uninterrupted(body, "adaptive", 0))
     log = api.http.get(f"/runs/{run_id}/log.mcap").content
     its = [m.iteration for m in read_messages(io.BytesIO(log)) if m.topic == "/metrics"]
-    assert its == list(range(1, 25))
+    assert its == list(range(1, 41))
 
 
 def test_sigterm_gives_the_run_back_without_using_an_attempt(server_factory, workers):
     server = server_factory(REGROW_LEASE_SECONDS=30)
     api = Api(server.url)
-    body = spec(iterations=24)
+    body = spec(iterations=40)
     exp = api.submit(body)
     run_id = api.runs(exp["id"])[0]["id"]
     w = workers(server.url)
@@ -167,7 +167,7 @@ def test_worker_rides_out_a_server_restart(server_factory, workers):
 def test_a_stale_worker_cannot_change_the_run(server_factory, workers):
     server = server_factory(REGROW_LEASE_SECONDS=2)
     api = Api(server.url)
-    body = spec(iterations=20)
+    body = spec(iterations=60)
     exp = api.submit(body)
     run_id = api.runs(exp["id"])[0]["id"]
     w = workers(server.url)
@@ -182,7 +182,7 @@ def test_a_stale_worker_cannot_change_the_run(server_factory, workers):
     before = api.http.get(f"/runs/{run_id}/metrics").json()
     stale.send_signal(signal.SIGCONT)
     assert stale.wait(timeout=60) == 0, log_of(stale)
-    assert "lease lost" in log_of(stale) or "leaving it to its new holder" in log_of(stale)
+    assert "lease lost; leaving the run to its new holder" in log_of(stale)
     assert api.http.get(f"/runs/{run_id}/metrics").json() == before
     assert api.run(run_id)["state"] == "succeeded"
 

@@ -1,0 +1,107 @@
+"""The MCAP run log: round trip, truncated files, merging attempts, Foxglove conventions."""
+
+import io
+import json
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from core.config import CurriculumConfig, RolloutConfig, TrainConfig
+from core.loop import Trainer
+from core.mcap_log import (
+    ITERATION_NS,
+    RunLogWriter,
+    flatten_metrics,
+    load_run,
+    merge_segments,
+    nest_metrics,
+    read_messages,
+)
+
+
+@pytest.fixture(scope="module")
+def records():
+    cfg = TrainConfig(iterations=6, rollout=RolloutConfig(batch_size=300, n_envs=10),
+                      curriculum=CurriculumConfig(K=2, n_oversample=100))
+    return cfg, list(Trainer(cfg, seed=0))
+
+
+def write(cfg, recs, *, finish=True, sizes=None) -> bytes:
+    buf = io.BytesIO()
+    w = RunLogWriter(buf)
+    w.write_config(cfg.to_dict(), seed=0, run={"run_id": 7})
+    for r in recs:
+        w.write_iteration(r)
+        if sizes is not None:
+            sizes.append(len(buf.getvalue()))
+    if finish:
+        w.close()
+    return buf.getvalue()
+
+
+def test_round_trip(records):
+    cfg, recs = records
+    run = load_run(io.BytesIO(write(cfg, recs)))
+    assert run.iterations.tolist() == [1, 2, 3, 4, 5, 6]
+    assert run.env_steps.tolist() == [r.env_steps for r in recs]
+    assert run.config == {"run": {"run_id": 7}, "seed": 0, "config": cfg.to_dict()}
+    for name in recs[0].metrics:
+        np.testing.assert_allclose(run.metrics[name], [r.metrics[name] for r in recs])
+    its, evals = run.metric("eval/success_rate")
+    assert its.tolist() == [6]  # eval period 10: only the last iteration
+    assert set(run.snapshots) == {1, 2, 3, 4, 5, 6}
+    assert run.snapshots[4] == recs[3].snapshot
+
+
+def test_truncated_file_gives_everything_up_to_the_last_flush(records):
+    cfg, recs = records
+    sizes: list[int] = []
+    data = write(cfg, recs, finish=False, sizes=sizes)
+    # cut inside the chunk of iteration 5: iterations 1-4 were flushed whole
+    cut = data[: sizes[3] + (sizes[4] - sizes[3]) // 2]
+    run = load_run(io.BytesIO(cut))
+    assert run.iterations.tolist() == [1, 2, 3, 4]
+    assert run.config is not None and set(run.snapshots) == {1, 2, 3, 4}
+    # an unfinished but whole file reads completely too
+    assert load_run(io.BytesIO(data)).iterations.tolist() == [1, 2, 3, 4, 5, 6]
+    # and a file cut in its header yields nothing, without an error
+    assert load_run(io.BytesIO(data[:5])).iterations.tolist() == []
+
+
+def test_finished_file_is_indexed_with_json_schemas(records):
+    cfg, recs = records
+    reader = make_reader(io.BytesIO(write(cfg, recs)))
+    summary = reader.get_summary()
+    assert summary.statistics.message_count == 1 + 6 + 6 + 1  # config, metrics, region, eval
+    assert summary.chunk_indexes
+    schemas = {s.name: s for s in summary.schemas.values()}
+    assert set(schemas) == {"regrow.Config", "regrow.Metrics", "regrow.Eval", "regrow.Region"}
+    assert all(s.encoding == "jsonschema" for s in schemas.values())
+    assert all(c.message_encoding == "json" for c in summary.channels.values())
+    msgs = list(reader.iter_messages(topics=["/metrics"]))
+    assert [m[2].log_time for m in msgs] == [i * ITERATION_NS for i in range(1, 7)]
+    body = json.loads(msgs[0][2].data)
+    assert body["train"]["success_rate"] == recs[0].metrics["train/success_rate"]
+
+
+def test_nested_metric_names_round_trip():
+    flat = {"train/success_rate": 0.5, "sampler/sigma": 0.25, "trpo/kl": float("nan")}
+    nested = nest_metrics(flat)
+    assert nested == {"train": {"success_rate": 0.5}, "sampler": {"sigma": 0.25},
+                      "trpo": {"kl": None}}
+    back = flatten_metrics(nested)
+    assert back["sampler/sigma"] == 0.25 and np.isnan(back["trpo/kl"])
+
+
+def test_merge_takes_each_iteration_from_the_newest_attempt(records):
+    cfg, recs = records
+    old = write(cfg, recs[:5])            # attempt 1 reached iteration 5, then died
+    new = write(cfg, recs[3:])            # attempt 2 resumed after a checkpoint at 3
+    out = io.BytesIO()
+    counts = merge_segments([(2, io.BytesIO(new)), (1, io.BytesIO(old))], out)
+    assert counts == {"iterations": 6, "messages": 1 + 6 + 6 + 1}
+    msgs = list(read_messages(io.BytesIO(out.getvalue())))
+    assert [m.iteration for m in msgs if m.topic == "/metrics"] == [1, 2, 3, 4, 5, 6]
+    assert [m.topic for m in msgs].count("/config") == 1
+    assert make_reader(io.BytesIO(out.getvalue())).get_summary() is not None
