@@ -67,5 +67,13 @@ class BatchedEnv(ABC):
         """The policy's observation of each state; the full state by default."""
         return states
 
+    def geometry(self) -> dict:
+        """A top-down drawing of goal space for plots: ``bounds`` [xmin, xmax, ymin,
+        ymax], ``walls`` as [x0, y0, x1, y1] rectangles, ``circles`` as {x, y, r, label},
+        ``points`` as {x, y, label} (the seed state's goal among them)."""
+        g = self.goal_of(self.seed_state[None])[0]
+        return {"bounds": None, "walls": [], "circles": [],
+                "points": [{"x": float(g[0]), "y": float(g[1]), "label": "seed"}]}
+
     def clip_actions(self, actions: np.ndarray) -> np.ndarray:
         return np.clip(actions, self.action_low, self.action_high)

@@ -116,6 +116,11 @@ class PointRoom(BatchedEnv):
         vy[out | blocked] = 0.0
         return np.stack([new_x, new_y, vx, vy], axis=1)
 
+    def geometry(self) -> dict:
+        h = self.half_size
+        return {**super().geometry(), "bounds": [-h, h, -h, h],
+                "walls": self.walls.tolist()}
+
     def goal_of(self, states: np.ndarray) -> np.ndarray:
         return states[:, :2].copy()
 

@@ -9,9 +9,11 @@ from typing import Annotated
 from fastapi import APIRouter, Query, status
 
 from core import records as M
+from core.envs import make_env
 from core.spec import ExperimentSpec
 from server import curves, queue, store
 from server.deps import ExperimentId, State, Writer
+from server.errors import BadRequest
 from server.models import Run
 from server.schemas import CurvesOut, ExperimentDetail, ExperimentPage, MetricName, RunOut
 
@@ -51,6 +53,18 @@ def cancel_experiment(experiment_id: ExperimentId, state: State) -> ExperimentDe
             queue.cancel(s, run, now=now)
         s.flush()
         return store.experiment_detail(s, exp)
+
+
+@router.get("/{experiment_id}/geometry")
+def get_geometry(experiment_id: ExperimentId, state: State) -> dict:
+    """The environment drawn top-down in goal space (walls, bounds, seed), for the region
+    viewer."""
+    with state.db.read() as s:
+        spec = state.experiment(s, experiment_id)[1]
+    try:
+        return make_env(spec.env, **spec.env_kwargs).geometry()
+    except Exception as e:  # a spec whose environment cannot be built: say so
+        raise BadRequest(f"cannot build {spec.env}: {e}") from None
 
 
 @router.get("/{experiment_id}/runs", response_model=list[RunOut])

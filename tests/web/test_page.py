@@ -1,0 +1,165 @@
+"""The page in a real browser: curves equal the API, legend toggles, region slider,
+MCAP download, live update without reload, screenshots; plus the JS unit tests."""
+
+from __future__ import annotations
+
+import base64
+import shutil
+import subprocess
+
+import httpx
+import numpy as np
+import pytest
+from conftest import ITERATIONS
+from live_server import REPO
+
+
+def open_experiment(page, server, exp_id):
+    page.goto(f"{server.url}/#/experiments/{exp_id}")
+    page.wait_for_function("window.regrow && window.regrow.view === 'experiment' && "
+                           "window.regrow.refreshes > 0 && window.regrow.region !== null")
+
+
+def test_list_shows_the_experiment(page, seeded, output_dir):
+    server, data = seeded
+    page.goto(server.url + "/")
+    page.wait_for_selector("#experiments tbody tr")
+    row = page.inner_text("#experiments tbody tr")
+    assert "browser test" in row and "PointRoom" in row and "multi" in row
+    assert "succeeded 2" in row.replace("\n", " ").replace("\t", " ") or "succeeded" in row
+    page.screenshot(path=str(output_dir / "experiments.png"))
+
+
+def test_band_values_equal_the_curves_endpoint(page, seeded, output_dir):
+    server, data = seeded
+    exp_id = data["experiment"]["id"]
+    open_experiment(page, server, exp_id)
+    api = httpx.get(f"{server.url}/api/v1/experiments/{exp_id}/curves",
+                    params={"metric": "train/success_rate", "max_points": 500}).json()
+    chart = page.evaluate("window.regrow.chartData['train/success_rate']")
+    plotted = page.evaluate("""() => { const u = window.regrow.charts['train/success_rate'];
+                                       return u.data.map(s => Array.from(s)); }""")
+    assert chart["variants"] == ["uniform", "sigma 0.5", "adaptive"]
+    x = plotted[0]
+    for k, variant in enumerate(chart["variants"]):
+        curve = api["metrics"]["train/success_rate"][variant]
+        mean, lower, upper = plotted[1 + 3 * k], plotted[2 + 3 * k], plotted[3 + 3 * k]
+        for it, m, s, n in zip(curve["iteration"], curve["mean"], curve["std"], curve["n"],
+                               strict=True):
+            i = x.index(it)
+            assert mean[i] == pytest.approx(m)
+            assert upper[i] - mean[i] == pytest.approx(s or 0.0, abs=1e-12)
+            assert mean[i] - lower[i] == pytest.approx(s or 0.0, abs=1e-12)
+            assert chart["n"][variant][i] == n
+    page.screenshot(path=str(output_dir / "experiment.png"), full_page=True)
+
+
+def test_legend_toggles_a_variant(page, seeded):
+    server, data = seeded
+    open_experiment(page, server, data["experiment"]["id"])
+    shown = "() => window.regrow.charts['train/success_rate'].series.map(s => s.show)"
+    before = page.evaluate(shown)
+    assert all(before)
+    page.click("#legend button[data-variant='sigma 0.5']")
+    after = page.evaluate(shown)
+    assert after[4:7] == [False, False, False] and all(after[1:4]) and all(after[7:10])
+    assert "off" in page.get_attribute("#legend button[data-variant='sigma 0.5']", "class")
+    page.click("#legend button[data-variant='sigma 0.5']")
+    assert all(page.evaluate(shown))
+
+
+def test_region_slider_changes_the_plotted_points(page, seeded):
+    server, data = seeded
+    open_experiment(page, server, data["experiment"]["id"])
+    latest = page.evaluate("window.regrow.region")
+    slider = page.locator("#region-slider")
+    slider.fill("0")
+    page.wait_for_function(f"window.regrow.region.iteration !== {latest['iteration']}")
+    first = page.evaluate("window.regrow.region")
+    assert first["iteration"] == 1 and first["points"]["x"] != latest["points"]["x"]
+    snap = httpx.get(f"{server.url}/api/v1/runs/{first['runId']}/snapshots/1").json()
+    assert first["points"]["x"] == pytest.approx(snap["goals"][0])
+    assert first["points"]["avgReward"] == pytest.approx(snap["avg_reward"])
+    # pixels really changed on the canvas
+    png = page.locator("#region-canvas").screenshot()
+    slider.fill(str(ITERATIONS - 1))
+    page.wait_for_function("window.regrow.region.iteration !== 1")
+    assert page.locator("#region-canvas").screenshot() != png
+
+
+def test_mcap_link_downloads_the_runs_log(page, seeded, tmp_path):
+    server, data = seeded
+    open_experiment(page, server, data["experiment"]["id"])
+    link = page.locator("#runs a.mcap").first
+    run_id = int(link.get_attribute("href").split("/")[-2])
+    with page.expect_download() as info:
+        link.click()
+    path = tmp_path / "run.mcap"
+    info.value.save_as(path)
+    direct = httpx.get(f"{server.url}/api/v1/runs/{run_id}/log.mcap").content
+    assert path.read_bytes() == direct
+    from core.mcap_log import load_run
+    assert len(load_run(path).iterations) > 0
+
+
+def test_failed_run_shows_its_error_and_a_retry_button(page, seeded):
+    server, data = seeded
+    open_experiment(page, server, data["experiment"]["id"])
+    failed = page.locator("#runs tr", has_text="failed")
+    assert failed.count() == 1
+    assert "fabricated failure" in failed.inner_text()
+    assert failed.locator("button", has_text="retry").count() == 1
+
+
+def test_a_new_iteration_appears_without_a_reload(page, seeded):
+    server, data = seeded
+    exp_id = data["experiment"]["id"]
+    open_experiment(page, server, exp_id)
+    running = [j for j in data["jobs"]
+               if httpx.get(f"{server.url}/api/v1/runs/{j['run']['id']}").json()["state"]
+               == "running"]
+    job = running[0]
+    run = httpx.get(f"{server.url}/api/v1/runs/{job['run']['id']}").json()
+    nxt = run["iteration"] + 1
+    page.evaluate("window.__marker = 'no reload'")
+    x_before = page.evaluate("window.regrow.charts['train/success_rate'].data[0].length")
+    rec = {"iteration": nxt, "env_steps": 1000 * nxt, "metrics": {"train/success_rate": 0.123}}
+    if run["variant"] != "uniform":
+        rec["metrics"]["sampler/sigma"] = 0.5
+        states = np.zeros((3, 4), np.float32)
+        rec["snapshot"] = {"n": 3, "state_dim": 4, "goal_dim": 2, "data": base64.b64encode(
+            np.concatenate([states.ravel(), states[:, :2].ravel(), np.ones(3, np.float32)])
+            .astype("<f4").tobytes()).decode()}
+    httpx.post(f"{server.url}/api/v1/runs/{run['id']}/iterations",
+               json={"attempt": job["attempt"], "records": [rec]}).raise_for_status()
+    page.wait_for_function(
+        f"""() => {{ const c = window.regrow.chartData['train/success_rate'];
+                     const k = c.variants.indexOf({run['variant']!r});
+                     const i = c.data[0].indexOf({nxt});
+                     return i >= 0 && c.data[1 + 3 * k][i] !== null &&
+                            window.regrow.refreshes > 1; }}""", timeout=15000)
+    assert page.evaluate("window.__marker") == "no reload"
+    assert page.evaluate("window.regrow.charts['train/success_rate'].data[0].length") >= x_before
+
+
+def test_unreachable_server_and_empty_states(browser, tmp_path):
+    from live_server import LiveServer
+    with LiveServer(tmp_path / "empty") as server:
+        context = browser.new_context()
+        page = context.new_page()
+        page.goto(server.url + "/")
+        page.wait_for_selector("text=No experiments yet")
+        server.stop()
+        page.wait_for_selector("#banner:not(.hidden)", timeout=15000)
+        assert "unreachable" in page.inner_text("#banner")
+        context.close()
+
+
+def test_javascript_unit_tests():
+    node = shutil.which("node")
+    if node is None:
+        pytest.skip("node is not installed")
+    r = subprocess.run([node, "--test", "web/tests/"], cwd=REPO, capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "# fail 0" in r.stdout and "# pass 9" in r.stdout

@@ -1,0 +1,418 @@
+// regrow's page: experiments list and experiment view (curves, region viewer, runs).
+// No build step: ES modules, uPlot vendored under vendor/. Polls the server every few
+// seconds; charts are updated in place (setData), so refreshes neither flicker nor
+// lose the user's zoom.
+
+import uPlot from "./vendor/uplot/uPlot.esm.js";
+import { rewardColor, variantColor, withAlpha } from "./lib/colors.js";
+import { ago, boundsOf, compact, fitTransform, percent } from "./lib/format.js";
+import { uplotData } from "./lib/series.js";
+
+const API = "/api/v1";
+const POLL_MS = 3000;
+const MAX_POINTS = 500;
+const METRICS = [
+  { name: "train/success_rate", title: "Training reward (success rate of training episodes)" },
+  { name: "eval/success_rate", title: "Evaluation success on uniform start-goal pairs" },
+  { name: "sampler/sigma", title: "Sampling sigma" },
+];
+
+// State the browser tests read.
+const regrow = (window.regrow = { charts: {}, chartData: {}, region: null, view: null,
+                                  refreshes: 0 });
+
+const $ = (sel, root = document) => root.querySelector(sel);
+const main = $("#main");
+
+function el(tag, attrs = {}, ...children) {
+  const e = document.createElement(tag);
+  for (const [k, v] of Object.entries(attrs)) {
+    if (k === "class") e.className = v;
+    else if (k.startsWith("on")) e.addEventListener(k.slice(2), v);
+    else if (v !== null && v !== undefined && v !== false) e.setAttribute(k, v === true ? "" : v);
+  }
+  for (const c of children.flat()) {
+    if (c === null || c === undefined || c === false) continue;
+    e.append(c instanceof Node ? c : document.createTextNode(String(c)));
+  }
+  return e;
+}
+
+// ---------------------------------------------------------------- server access
+
+let unreachableSince = null;
+
+function banner(text, kind = "warn") {
+  const b = $("#banner");
+  b.textContent = text ?? "";
+  b.className = text ? `banner ${kind === "error" ? "error" : ""}` : "banner hidden";
+}
+
+async function api(path, options = {}) {
+  const headers = { ...(options.headers ?? {}) };
+  const token = localStorage.getItem("regrow-token");
+  if (token && options.method && options.method !== "GET") headers.Authorization = `Bearer ${token}`;
+  let r;
+  try {
+    r = await fetch(API + path, { ...options, headers });
+  } catch (e) {
+    unreachableSince ??= Date.now();
+    banner(`The server is unreachable (${e.message}). Retrying every ${POLL_MS / 1000} s; ` +
+           "what is shown is the last data received.", "error");
+    throw e;
+  }
+  if (unreachableSince !== null) { unreachableSince = null; banner(null); }
+  if (!r.ok) {
+    let detail = r.statusText;
+    try { const body = await r.json(); detail = typeof body.detail === "string" ? body.detail : JSON.stringify(body.detail); } catch { /* not JSON */ }
+    const err = new Error(`${r.status}: ${detail}`);
+    err.status = r.status;
+    throw err;
+  }
+  return r.status === 204 ? null : r.json();
+}
+
+$("#token-button").addEventListener("click", () => {
+  const t = prompt("Token for writes (cancel, retry); empty to clear:",
+                   localStorage.getItem("regrow-token") ?? "");
+  if (t === null) return;
+  if (t) localStorage.setItem("regrow-token", t); else localStorage.removeItem("regrow-token");
+});
+
+async function write(path) {
+  try {
+    await api(path, { method: "POST" });
+  } catch (e) {
+    if (e.status === 401) alert("This server needs a token for writes: set it with 'token' at the top right.");
+    else alert(`Could not do that: ${e.message}`);
+  }
+  refresh();
+}
+
+// ---------------------------------------------------------------- experiments list
+
+function stateBadge(state) {
+  return el("span", { class: `state ${state}` }, state);
+}
+
+function progressBar(fraction) {
+  return el("div", { class: "bar", title: percent(fraction) },
+            el("span", { style: `width: ${(100 * fraction).toFixed(1)}%` }));
+}
+
+async function showList() {
+  const page = await api("/experiments?limit=200");
+  regrow.view = "list";
+  if (!page.items.length) {
+    main.replaceChildren(el("div", { class: "empty" },
+      el("h1", {}, "No experiments yet"),
+      el("p", {}, "Submit one with ", el("code", {}, "regrow submit demo"), " or over HTTP:"),
+      el("pre", { class: "code" },
+         `curl -X POST ${location.origin}${API}/experiments -H 'content-type: application/json' \\\n` +
+         `  -d '{"name": "demo", "env": "PointRoom", "iterations": 40,\n` +
+         `       "variants": [{"name": "uniform", "sampler": "uniform"},\n` +
+         `                    {"name": "adaptive", "sampler": "region", "sigma": "adaptive"}]}'`),
+      el("p", { class: "muted" }, "then start workers: ", el("code", {}, `regrow worker --server ${location.origin}`))));
+    return;
+  }
+  const rows = page.items.map((e) => el("tr", { class: "clickable", onclick: () => (location.hash = `#/experiments/${e.id}`) },
+    el("td", {}, el("a", { href: `#/experiments/${e.id}` }, e.name)),
+    el("td", {}, e.env), el("td", {}, e.goal_mode),
+    el("td", {}, ...["queued", "running", "succeeded", "failed", "cancelled"]
+      .filter((s) => e.counts[s]).map((s) => el("span", {}, stateBadge(s), ` ${e.counts[s]} `))),
+    el("td", {}, progressBar(e.progress), el("span", { class: "muted" }, ` ${e.iterations_done} / ${e.iterations_total}`)),
+    el("td", { class: "muted" }, new Date(e.created_at * 1000).toLocaleString())));
+  main.replaceChildren(el("h1", {}, "Experiments"),
+    el("table", { id: "experiments" },
+       el("thead", {}, el("tr", {}, ...["name", "environment", "goals", "runs", "progress", "created"].map((h) => el("th", {}, h)))),
+       el("tbody", {}, rows)));
+}
+
+// ---------------------------------------------------------------- experiment view
+
+let view = null;  // {id, detail, xKey, hidden:Set, charts:{metric: {u, variants}}, region:{...}}
+
+function chartOptions(metric, variants, width) {
+  const series = [{ label: view.xKey === "env_steps" ? "env steps" : "iteration" }];
+  const bands = [];
+  variants.forEach((v) => {
+    const color = variantColor(view.detail.variants.indexOf(v));
+    const show = !view.hidden.has(v);
+    const base = series.length;
+    series.push({ label: v, stroke: color, width: 2, spanGaps: true, show, points: { show: false } },
+                { label: `${v} -std`, stroke: withAlpha(color, 0.0), spanGaps: true, show, points: { show: false } },
+                { label: `${v} +std`, stroke: withAlpha(color, 0.0), spanGaps: true, show, points: { show: false } });
+    bands.push({ series: [base + 2, base + 1], fill: withAlpha(color, 0.18) });
+  });
+  return {
+    width, height: 240, series, bands,
+    legend: { show: false },
+    scales: { x: { time: false }, y: metric.name === "sampler/sigma" ? { auto: true } : { range: [0, 1.02] } },
+    axes: [{ label: series[0].label, values: (u, ticks) => ticks.map(compact) }, { size: 44 }],
+    cursor: { drag: { x: true, y: false } },
+    hooks: { setCursor: [(u) => readout(metric.name, u)] },
+  };
+}
+
+function readout(metricName, u) {
+  const out = view?.charts[metricName]?.readout;
+  const c = view?.charts[metricName];
+  if (!out || !c) return;
+  const i = u.cursor.idx;
+  if (i === null || i === undefined) { out.textContent = ""; return; }
+  const parts = [`${u.series[0].label} ${compact(u.data[0][i])}`];
+  c.variants.forEach((v, k) => {
+    if (view.hidden.has(v)) return;
+    const mean = u.data[1 + 3 * k][i];
+    if (mean === null || mean === undefined) return;
+    const sd = u.data[3 + 3 * k][i] - mean;
+    parts.push(`${v}: ${mean.toFixed(3)} ± ${sd.toFixed(3)} (n=${c.n[v][i]})`);
+  });
+  out.textContent = parts.join("   ");
+}
+
+function renderLegend() {
+  const legend = $("#legend");
+  legend.replaceChildren(...view.detail.variants.map((v, i) => el("button", {
+    class: view.hidden.has(v) ? "off" : "", "data-variant": v, title: "show / hide",
+    onclick: () => toggleVariant(v),
+  }, el("span", { class: "swatch", style: `background: ${variantColor(i)}` }), v)));
+}
+
+function toggleVariant(v) {
+  if (view.hidden.has(v)) view.hidden.delete(v); else view.hidden.add(v);
+  for (const c of Object.values(view.charts)) {
+    const k = c.variants.indexOf(v);
+    if (k < 0) continue;
+    const show = !view.hidden.has(v);
+    if (!c.u) continue;
+    for (let j = 0; j < 3; j++) c.u.setSeries(1 + 3 * k + j, { show });
+  }
+  renderLegend();
+}
+
+function chartHolders() {
+  // All holders exist before any chart is drawn, so each chart is sized to its own cell.
+  const box = $("#charts");
+  for (const metric of METRICS) {
+    if ($(`.chart[data-metric="${metric.name}"]`, box)) continue;
+    box.append(el("div", { class: "chart", "data-metric": metric.name },
+                  el("h3", {}, metric.title), el("div", { class: "plot" }),
+                  el("div", { class: "readout" })));
+  }
+  const observer = new ResizeObserver(() => {
+    for (const c of Object.values(view?.charts ?? {})) {
+      if (!c.u || !c.u.setSize) continue;
+      const width = Math.max(300, c.holder.clientWidth - 16);
+      if (Math.abs(width - c.u.width) > 2) c.u.setSize({ width, height: 240 });
+    }
+  });
+  box.querySelectorAll(".chart").forEach((h) => observer.observe(h));
+}
+
+function updateCharts(curves) {
+  const box = $("#charts");
+  for (const metric of METRICS) {
+    const { data, variants, n } = uplotData(curves.metrics[metric.name] ?? {}, view.detail.variants, view.xKey);
+    regrow.chartData[metric.name] = { data, variants, n };
+    const holder = $(`.chart[data-metric="${metric.name}"]`, box);
+    const readoutEl = $(".readout", holder);
+    let c = view.charts[metric.name];
+    const same = c && c.variants.join("\n") === variants.join("\n") && c.xKey === view.xKey;
+    if (!same) {
+      if (c?.u) c.u.destroy();
+      const plot = $(".plot", holder);
+      plot.replaceChildren();
+      if (!variants.length) {
+        plot.append(el("p", { class: "muted" }, metric.name === "sampler/sigma"
+          ? "No region variant reports sigma yet." : "No data yet."));
+        view.charts[metric.name] = { holder, variants, xKey: view.xKey, u: null, n, readout: readoutEl };
+        continue;
+      }
+      const width = Math.max(300, holder.clientWidth - 16);
+      const u = new uPlot(chartOptions(metric, variants, width), data, plot);
+      view.charts[metric.name] = { holder, u, variants, xKey: view.xKey, n, readout: readoutEl };
+      regrow.charts[metric.name] = u;
+      continue;
+    }
+    // In place: keep the user's zoom if they zoomed in, else follow the data.
+    const x = c.u.data[0];
+    const zoomed = x.length && (c.u.scales.x.min > x[0] || c.u.scales.x.max < x[x.length - 1]);
+    c.n = n;
+    c.u.setData(data, !zoomed);
+  }
+}
+
+// Region viewer -----------------------------------------------------------------
+
+async function updateRegion(runs) {
+  const r = view.region;
+  const regionRuns = runs.filter((run) => view.regionVariants.has(run.variant) && run.iteration > 0);
+  const select = $("#region-run");
+  const options = regionRuns.map((run) => `${run.id}`);
+  if (select.dataset.options !== options.join(",")) {
+    select.replaceChildren(...regionRuns.map((run) => el("option", { value: run.id }, `${run.variant} · seed ${run.seed}`)));
+    select.dataset.options = options.join(",");
+    if (r.runId && options.includes(String(r.runId))) select.value = r.runId;
+  }
+  if (!regionRuns.length) { drawRegion(null); $("#region-label").textContent = "No region snapshots yet."; return; }
+  r.runId = Number(select.value || regionRuns[0].id);
+  const list = await api(`/runs/${r.runId}/snapshots`);
+  const slider = $("#region-slider");
+  const atEnd = slider.dataset.count === undefined || Number(slider.value) >= Number(slider.max);
+  r.iterations = list.iterations;
+  slider.max = Math.max(0, list.iterations.length - 1);
+  slider.dataset.count = list.iterations.length;
+  if (atEnd || r.followRun !== r.runId) slider.value = slider.max;
+  r.followRun = r.runId;
+  await showSnapshot();
+}
+
+async function showSnapshot() {
+  const r = view.region;
+  const slider = $("#region-slider");
+  const iteration = r.iterations[Number(slider.value)];
+  if (iteration === undefined) return;
+  const key = `${r.runId}:${iteration}`;
+  r.cache ??= new Map();
+  let snap = r.cache.get(key);
+  if (!snap) { snap = await api(`/runs/${r.runId}/snapshots/${iteration}`); r.cache.set(key, snap); }
+  regrow.region = { runId: r.runId, iteration: snap.iteration,
+                    points: { x: snap.goals[0], y: snap.goals[1], avgReward: snap.avg_reward } };
+  const known = snap.avg_reward.filter((v) => v !== null);
+  $("#region-label").textContent = `iteration ${snap.iteration} · ${snap.n} states · mean reward ` +
+    (known.length ? (known.reduce((a, b) => a + b, 0) / known.length).toFixed(2) : "-");
+  drawRegion(snap);
+}
+
+function drawRegion(snap) {
+  const canvas = $("#region-canvas");
+  const ctx = canvas.getContext("2d");
+  const W = canvas.width, H = canvas.height;
+  ctx.clearRect(0, 0, W, H);
+  const geo = view.geometry ?? { bounds: null, walls: [], circles: [], points: [] };
+  const xs = snap ? snap.goals[0] : [], ys = snap ? snap.goals[1] : [];
+  let bounds = geo.bounds;
+  for (const c of geo.circles) bounds = boundsOf([c.x - c.r, c.x + c.r], [c.y - c.r, c.y + c.r], bounds, 0);
+  bounds = boundsOf(xs, ys, bounds, 0.04);
+  const t = fitTransform(bounds, W, H);
+  if (geo.bounds) {
+    const [x0, x1, y0, y1] = geo.bounds;
+    ctx.strokeStyle = "#333"; ctx.lineWidth = 2;
+    ctx.strokeRect(t.x(x0), t.y(y1), (x1 - x0) * t.scale, (y1 - y0) * t.scale);
+  }
+  ctx.fillStyle = "#3a3f47";
+  for (const [x0, y0, x1, y1] of geo.walls) ctx.fillRect(t.x(x0), t.y(y1), (x1 - x0) * t.scale, (y1 - y0) * t.scale);
+  ctx.strokeStyle = "#9aa3ad"; ctx.setLineDash([4, 4]); ctx.lineWidth = 1;
+  for (const c of geo.circles) { ctx.beginPath(); ctx.arc(t.x(c.x), t.y(c.y), c.r * t.scale, 0, 2 * Math.PI); ctx.stroke(); }
+  ctx.setLineDash([]);
+  if (snap) {
+    for (let i = 0; i < xs.length; i++) {
+      ctx.beginPath();
+      ctx.fillStyle = rewardColor(snap.avg_reward[i]);
+      ctx.strokeStyle = "rgba(0,0,0,0.35)";
+      ctx.arc(t.x(xs[i]), t.y(ys[i]), 4, 0, 2 * Math.PI);
+      ctx.fill(); ctx.stroke();
+    }
+  }
+  for (const p of geo.points) {
+    ctx.fillStyle = "#111"; ctx.beginPath();
+    ctx.moveTo(t.x(p.x), t.y(p.y) - 7); ctx.lineTo(t.x(p.x) + 6, t.y(p.y) + 5); ctx.lineTo(t.x(p.x) - 6, t.y(p.y) + 5);
+    ctx.fill();
+    ctx.fillText(p.label, t.x(p.x) + 8, t.y(p.y) + 4);
+  }
+}
+
+// Runs table ----------------------------------------------------------------------
+
+function renderRuns(runs) {
+  const rows = runs.map((r) => el("tr", { "data-run": r.id },
+    el("td", {}, r.variant), el("td", {}, r.seed), el("td", {}, stateBadge(r.state)),
+    el("td", {}, r.attempt),
+    el("td", {}, progressBar(r.iterations ? r.iteration / r.iterations : 0), ` ${r.iteration} / ${r.iterations}`),
+    el("td", { class: "muted" }, r.state === "running" ? ago(r.heartbeat_at) : ""),
+    el("td", {}, r.error ? el("details", {}, el("summary", {}, r.error.trim().split("\n").pop().slice(0, 80)), el("pre", { class: "error" }, r.error)) : ""),
+    el("td", {}, r.log_parts > 0 ? el("a", { href: `${API}/runs/${r.id}/log.mcap`, download: `run-${r.id}.mcap`, class: "mcap" }, "MCAP") : ""),
+    el("td", {},
+       ["queued", "running"].includes(r.state) ? el("button", { class: "small", onclick: () => write(`/runs/${r.id}/cancel`) }, "cancel") : "",
+       ["failed", "cancelled"].includes(r.state) ? el("button", { class: "small", onclick: () => write(`/runs/${r.id}/retry`) }, "retry") : "")));
+  $("#runs tbody").replaceChildren(...rows);
+}
+
+async function showExperiment(id) {
+  if (!view || view.id !== id) {
+    const detail = await api(`/experiments/${id}`);
+    view = { id, detail, xKey: "iteration", hidden: new Set(), charts: {}, region: { runId: null, iterations: [] },
+             regionVariants: new Set(detail.spec.variants.filter((v) => v.sampler === "region").map((v) => v.name)),
+             geometry: await api(`/experiments/${id}/geometry`).catch(() => null) };
+    regrow.charts = {}; regrow.chartData = {}; regrow.region = null;
+    main.replaceChildren(
+      el("p", {}, el("a", { href: "#/" }, "← experiments")),
+      el("h1", {}, detail.name),
+      el("p", { class: "muted", id: "summary" }),
+      el("div", { class: "controls" },
+         el("div", { class: "legend", id: "legend" }),
+         el("label", {}, "x axis ",
+            el("select", { id: "x-axis", onchange: (e) => { view.xKey = e.target.value; refresh(); } },
+               el("option", { value: "iteration" }, "iteration"), el("option", { value: "env_steps" }, "env steps"))),
+         el("span", { class: "muted" }, "drag to zoom, double-click to reset")),
+      el("div", { class: "charts", id: "charts" }),
+      el("h2", {}, "Reachability region"),
+      el("div", { class: "region" },
+         el("canvas", { id: "region-canvas", width: 460, height: 460 }),
+         el("div", { class: "side" },
+            el("label", {}, "run ", el("select", { id: "region-run", onchange: () => { view.region.followRun = null; refresh(); } })),
+            el("input", { type: "range", id: "region-slider", min: 0, max: 0, value: 0, step: 1, oninput: () => showSnapshot() }),
+            el("div", { id: "region-label", class: "muted" }),
+            el("div", {}, el("div", { class: "colorbar" }), el("div", { class: "muted" }, "average reward as a start state: 0 (blue) → 1 (red); grey: no finished episode")))),
+      el("h2", {}, "Runs"),
+      el("table", { id: "runs" },
+         el("thead", {}, el("tr", {}, ...["variant", "seed", "state", "attempt", "iteration", "heartbeat", "error", "log", ""].map((h) => el("th", {}, h)))),
+         el("tbody", {})));
+    renderLegend();
+    chartHolders();
+    regrow.view = "experiment";
+  }
+  const [detail, curves, runs] = await Promise.all([
+    api(`/experiments/${id}`),
+    api(`/experiments/${id}/curves?${METRICS.map((m) => `metric=${encodeURIComponent(m.name)}`).join("&")}&max_points=${MAX_POINTS}`),
+    api(`/experiments/${id}/runs`),
+  ]);
+  view.detail = { ...view.detail, ...detail };
+  const c = detail.counts;
+  $("#summary").textContent = `${detail.env} · ${detail.goal_mode}-goal · ${detail.iterations} iterations · ` +
+    `${detail.runs} runs (${c.succeeded} done, ${c.running} running, ${c.queued} queued` +
+    `${c.failed ? `, ${c.failed} failed` : ""}${c.cancelled ? `, ${c.cancelled} cancelled` : ""}) · ${percent(detail.progress)}`;
+  updateCharts(curves);
+  renderRuns(runs);
+  await updateRegion(runs);
+}
+
+// ---------------------------------------------------------------- routing and polling
+
+let refreshing = false;
+
+async function refresh() {
+  if (refreshing) return;
+  refreshing = true;
+  try {
+    const m = location.hash.match(/^#\/experiments\/(\d+)/);
+    if (m) await showExperiment(Number(m[1]));
+    else { view = null; await showList(); }
+    $("#status").textContent = `updated ${new Date().toLocaleTimeString()}`;
+    regrow.refreshes += 1;
+  } catch (e) {
+    if (e.status === 404) {
+      main.replaceChildren(el("div", { class: "empty" }, el("h1", {}, "Not found"), el("p", {}, e.message), el("a", { href: "#/" }, "← experiments")));
+      view = null;
+    } else if (!unreachableSince) {
+      banner(`Error: ${e.message}`, "error");
+    }
+  } finally {
+    refreshing = false;
+  }
+}
+
+window.addEventListener("hashchange", () => { view = null; refresh(); });
+setInterval(refresh, POLL_MS);
+refresh();

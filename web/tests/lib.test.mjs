@@ -1,0 +1,74 @@
+// Unit tests of the page's client-side logic: node --test web/tests/
+import assert from "node:assert/strict";
+import { test } from "node:test";
+
+import { align, band, uplotData } from "../lib/series.js";
+import { rewardColor, variantColor, withAlpha } from "../lib/colors.js";
+import { ago, boundsOf, fitTransform } from "../lib/format.js";
+
+const curve = { iteration: [1, 2, 3], env_steps: [100, 200, null], mean: [0.5, 0.6, 0.7],
+                std: [0.1, null, 0.2], n: [3, 1, 2], min: [], max: [] };
+
+test("band is mean +/- std, collapsing where std is unknown", () => {
+  const b = band(curve);
+  assert.deepEqual(b.x, [1, 2, 3]);
+  assert.deepEqual(b.lower.map((v) => +v.toFixed(6)), [0.4, 0.6, 0.5]);
+  assert.deepEqual(b.upper.map((v) => +v.toFixed(6)), [0.6, 0.6, 0.9]);
+  assert.deepEqual(b.n, [3, 1, 2]);
+});
+
+test("band on env steps uses env_steps as x", () => {
+  assert.deepEqual(band(curve, "env_steps").x, [100, 200, null]);
+});
+
+test("align puts variants on the union of x with nulls, dropping null x", () => {
+  const a = band(curve, "env_steps");
+  const b = band({ iteration: [1], env_steps: [150], mean: [0.1], std: [0.0], n: [2] },
+                 "env_steps");
+  const { x, series } = align({ a, b });
+  assert.deepEqual(x, [100, 150, 200]);
+  assert.deepEqual(series.a.mean, [0.5, null, 0.6]);
+  assert.deepEqual(series.b.mean, [null, 0.1, null]);
+  assert.deepEqual(series.b.n, [null, 2, null]);
+});
+
+test("uplotData orders series as mean, lower, upper per variant", () => {
+  const out = uplotData({ v1: curve, v2: curve }, ["v2", "v1", "missing"]);
+  assert.deepEqual(out.variants, ["v2", "v1"]);
+  assert.equal(out.data.length, 1 + 3 * 2);
+  assert.deepEqual(out.data[1], [0.5, 0.6, 0.7]);
+});
+
+test("reward colours: red high, blue low, grey unknown", () => {
+  assert.equal(rewardColor(1), "rgb(180, 4, 38)");
+  assert.equal(rewardColor(0), "rgb(59, 76, 192)");
+  assert.equal(rewardColor(0.5), "rgb(221, 221, 221)");
+  assert.equal(rewardColor(null), "rgb(150, 150, 150)");
+  assert.equal(rewardColor(7), rewardColor(1));
+  const [r1, , b1] = rewardColor(0.75).match(/\d+/g).map(Number);
+  assert.ok(r1 > b1);
+});
+
+test("variant palette cycles; alpha colours", () => {
+  assert.equal(variantColor(0), variantColor(10));
+  assert.equal(withAlpha("#ff0000", 0.5), "rgba(255, 0, 0, 0.5)");
+});
+
+test("fitTransform keeps aspect and puts y up", () => {
+  const t = fitTransform([-1, 1, -1, 1], 220, 120, 10);
+  assert.equal(t.scale, 50);
+  assert.equal(t.x(0), 110);
+  assert.ok(t.y(1) < t.y(-1));
+});
+
+test("boundsOf covers the points with a margin", () => {
+  const b = boundsOf([0, 2], [1, 3]);
+  assert.ok(b[0] < 0 && b[1] > 2 && b[2] < 1 && b[3] > 3);
+  assert.deepEqual(boundsOf([], []), [-1, 1, -1, 1]);
+});
+
+test("ago reads naturally", () => {
+  assert.equal(ago(95, 100), "5 s ago");
+  assert.equal(ago(null), "-");
+  assert.equal(ago(0, 7200), "2 h ago");
+});
