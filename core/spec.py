@@ -25,7 +25,7 @@ from core.config import (
     TRPOConfig,
     Variant,
 )
-from core.envs import ENVIRONMENTS
+from core.envs import ENVIRONMENTS, env_class
 
 MAX_ITERATIONS = 100_000
 """Upper limit of ``iterations`` per run (the paper's longest runs were under 1,000)."""
@@ -95,10 +95,10 @@ class ExperimentSpec(BaseModel):
     @field_validator("env_kwargs")
     @classmethod
     def _env_kwargs_fit(cls, kwargs: dict[str, Any], info: ValidationInfo) -> dict[str, Any]:
-        factory = ENVIRONMENTS.get(info.data.get("env", ""))
-        if factory is not None:
+        name = info.data.get("env", "")
+        if name in ENVIRONMENTS and kwargs:
             try:
-                inspect.signature(factory).bind(**kwargs)
+                inspect.signature(env_class(name)).bind(**kwargs)
             except TypeError as e:
                 raise ValueError(f"does not fit {info.data['env']}: {e}") from None
         return kwargs

@@ -2,25 +2,34 @@
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Callable
 from typing import Any
 
 from core.envs.base import BatchedEnv
 from core.envs.point_room import PointRoom
 
-ENVIRONMENTS: dict[str, Callable[..., BatchedEnv]] = {
-    "PointRoom": PointRoom,
+# name -> "module:Class"; MuJoCo environments are imported only when used.
+ENVIRONMENTS: dict[str, str] = {
+    "PointRoom": "core.envs.point_room:PointRoom",
+    "SparseReacher": "core.envs.sparse_reacher:SparseReacher",
+    "Maze": "core.envs.maze:Maze",
 }
+
+
+def env_class(name: str) -> Callable[..., BatchedEnv]:
+    """The class registered as ``name``."""
+    try:
+        module, cls = ENVIRONMENTS[name].split(":")
+    except KeyError:
+        known = ", ".join(sorted(ENVIRONMENTS))
+        raise ValueError(f"unknown environment {name!r}; known: {known}") from None
+    return getattr(importlib.import_module(module), cls)
 
 
 def make_env(name: str, **kwargs: Any) -> BatchedEnv:
     """The batched environment registered as ``name``, built with ``kwargs``."""
-    try:
-        factory = ENVIRONMENTS[name]
-    except KeyError:
-        known = ", ".join(sorted(ENVIRONMENTS))
-        raise ValueError(f"unknown environment {name!r}; known: {known}") from None
-    return factory(**kwargs)
+    return env_class(name)(**kwargs)
 
 
-__all__ = ["ENVIRONMENTS", "BatchedEnv", "PointRoom", "make_env"]
+__all__ = ["ENVIRONMENTS", "BatchedEnv", "PointRoom", "env_class", "make_env"]

@@ -1,0 +1,47 @@
+"""Can the environments and defaults learn at all, and on what budget? (issue 3)
+
+Trains the adaptive-sigma variant, multi-goal, with the core loop for a wall-clock
+budget and prints the evaluation success on uniform start-goal pairs against env
+steps. A figure for the notes, not a test.
+
+    python bench/learnability.py SparseReacher --minutes 25 [--seed 0]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import torch
+
+from core import records as M
+from core.config import EvalConfig, TrainConfig, Variant
+from core.loop import Trainer
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("env", choices=["PointRoom", "SparseReacher", "Maze"])
+    parser.add_argument("--minutes", type=float, default=25.0)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--goal-mode", choices=["multi", "single"], default="multi")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    cfg = TrainConfig(env=args.env, goal_mode=args.goal_mode, iterations=100_000,
+                      variant=Variant.adaptive_sigma(), eval=EvalConfig(period=10, n_pairs=200))
+    trainer = Trainer(cfg, seed=args.seed)
+    t0 = time.monotonic()
+    print(f"{args.env}, {args.goal_mode}-goal, adaptive sigma, seed {args.seed}, "
+          f"{args.minutes:g} min on 1 core", flush=True)
+    print("iteration  env_steps  minutes  train_success  sigma  eval_success", flush=True)
+    while time.monotonic() - t0 < 60 * args.minutes:
+        rec = trainer.step()
+        m = rec.metrics
+        if M.EVAL_SUCCESS in m:
+            print(f"{rec.iteration:9d}  {rec.env_steps:9d}  {(time.monotonic() - t0) / 60:7.1f}  "
+                  f"{m[M.SUCCESS_RATE]:13.2f}  {m[M.SIGMA]:5.2f}  {m[M.EVAL_SUCCESS]:12.2f}",
+                  flush=True)
+
+
+if __name__ == "__main__":
+    main()

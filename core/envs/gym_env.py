@@ -1,0 +1,135 @@
+"""Single-environment Gymnasium wrappers of the batched environments (GoalEnv style).
+
+Importing this module registers the ids (Gymnasium 1.x has no plugin entry points):
+``import core.envs.gym_env`` then ``gym.make("regrow/Maze-v0")``, or in one step
+``gym.make("core.envs.gym_env:regrow/Maze-v0")``. Time limit: the default episode
+horizon, 50 steps.
+
+| id | environment | goals |
+|---|---|---|
+| ``regrow/PointRoom-v0`` | PointRoom | uniform |
+| ``regrow/SparseReacher-v0`` | SparseReacher | uniform |
+| ``regrow/SparseReacherSingle-v0`` | SparseReacher | the seed state's goal |
+| ``regrow/Maze-v0`` | Maze | uniform |
+| ``regrow/MazeSingle-v0`` | Maze | the seed state's goal |
+
+Observation: a dict with ``observation`` (the environment's observation),
+``achieved_goal`` (f_g of the state) and ``desired_goal``. Reward, as in the
+paper and in the training loop: ``1{success} - step_penalty``; the episode
+terminates on success. ``info`` carries every reward term (``reward_success``,
+``reward_time_penalty``), ``is_success`` and ``is_still`` (the "slow" half of
+the success test), so ``compute_reward(achieved, desired, info)`` equals the
+step reward. ``reset(options={"start": state, "goal": goal})`` sets both; without
+options the start is a uniform feasible state and the goal uniform (or the seed's).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from core.config import RolloutConfig
+from core.envs import make_env
+
+DEFAULT_PENALTY = RolloutConfig().step_penalty
+DEFAULT_HORIZON = RolloutConfig().horizon
+
+
+class RegrowGoalEnv(gym.Env):
+    metadata: dict[str, Any] = {"render_modes": []}
+
+    def __init__(self, env_name: str, goal_mode: str = "multi",
+                 step_penalty: float = DEFAULT_PENALTY, **env_kwargs: Any):
+        if goal_mode not in ("multi", "single"):
+            raise ValueError("goal_mode must be 'multi' or 'single'")
+        self.batched = make_env(env_name, **env_kwargs)
+        self.goal_mode = goal_mode
+        self.step_penalty = float(step_penalty)
+        b = self.batched
+        self.seed_goal = b.goal_of(b.seed_state[None])[0]
+        box = lambda n: spaces.Box(-np.inf, np.inf, shape=(n,), dtype=np.float64)  # noqa: E731
+        self.observation_space = spaces.Dict({"observation": box(b.obs_dim),
+                                              "achieved_goal": box(b.goal_dim),
+                                              "desired_goal": box(b.goal_dim)})
+        self.action_space = spaces.Box(b.action_low.astype(np.float32),
+                                       b.action_high.astype(np.float32), dtype=np.float32)
+        self.state = b.seed_state
+        self.goal = self.seed_goal.copy()
+
+    def _obs(self) -> dict[str, np.ndarray]:
+        s = self.state[None]
+        return {"observation": self.batched.observe(s)[0].astype(np.float64),
+                "achieved_goal": self.batched.goal_of(s)[0].astype(np.float64),
+                "desired_goal": self.goal.astype(np.float64).copy()}
+
+    def _still(self, state: np.ndarray) -> bool:
+        # the success test against the state's own goal is exactly its "slow" half
+        s = state[None]
+        return bool(self.batched.is_success(s, self.batched.goal_of(s))[0])
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        options = options or {}
+        b = self.batched
+        if "start" in options:
+            start = np.asarray(options["start"], dtype=np.float64).reshape(-1)
+            if start.shape != (b.state_dim,) or not b.is_feasible(start[None])[0]:
+                raise ValueError(f"start must be a feasible state of {b.state_dim} numbers")
+            self.state = start.copy()
+        else:
+            self.state = b.sample_uniform_states(1, self.np_random)[0]
+        if "goal" in options:
+            goal = np.asarray(options["goal"], dtype=np.float64).reshape(-1)
+            if goal.shape != (b.goal_dim,):
+                raise ValueError(f"goal must have {b.goal_dim} numbers")
+            self.goal = goal.copy()
+        elif self.goal_mode == "single":
+            self.goal = self.seed_goal.copy()
+        else:
+            self.goal = b.goal_of(b.sample_uniform_states(1, self.np_random))[0]
+        return self._obs(), {"is_success": False}
+
+    def step(self, action):
+        a = np.asarray(action, dtype=np.float64).reshape(1, -1)
+        self.state = self.batched.step(self.state[None], a)[0]
+        success = bool(self.batched.is_success(self.state[None], self.goal[None])[0])
+        info = {"is_success": success, "is_still": self._still(self.state),
+                "reward_success": float(success), "reward_time_penalty": -self.step_penalty}
+        reward = info["reward_success"] + info["reward_time_penalty"]
+        return self._obs(), reward, success, False, info
+
+    def compute_reward(self, achieved_goal, desired_goal, info):
+        """The step reward from goals and info, vectorised over leading axes (for HER)."""
+        achieved = np.asarray(achieved_goal, dtype=np.float64)
+        desired = np.asarray(desired_goal, dtype=np.float64)
+        if isinstance(info, dict):
+            still = np.asarray(info["is_still"], dtype=bool)
+        else:
+            still = np.array([i["is_still"] for i in np.ravel(info)], dtype=bool).reshape(
+                achieved.shape[:-1])
+        near = np.linalg.norm(achieved - desired, axis=-1) < self.batched.epsilon
+        return (near & still).astype(np.float64) - self.step_penalty
+
+
+ENV_IDS = {
+    "regrow/PointRoom-v0": ("PointRoom", "multi"),
+    "regrow/SparseReacher-v0": ("SparseReacher", "multi"),
+    "regrow/SparseReacherSingle-v0": ("SparseReacher", "single"),
+    "regrow/Maze-v0": ("Maze", "multi"),
+    "regrow/MazeSingle-v0": ("Maze", "single"),
+}
+
+
+def register_envs() -> None:
+    """Register every id with Gymnasium (done on import)."""
+    for env_id, (name, mode) in ENV_IDS.items():
+        if env_id not in gym.registry:
+            gym.register(id=env_id, entry_point="core.envs.gym_env:RegrowGoalEnv",
+                         kwargs={"env_name": name, "goal_mode": mode},
+                         max_episode_steps=DEFAULT_HORIZON)
+
+
+register_envs()

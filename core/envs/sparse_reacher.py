@@ -1,0 +1,129 @@
+"""SparseReacher: Gymnasium's two-link Reacher with the paper's sparse reward.
+
+Model: gymnasium's ``reacher.xml`` unchanged (links 0.1 m, fingertip 0.11 m past
+the second joint, reach 0.21 m, timestep 0.01 s, RK4, motors with gear 200,
+control in [-1, 1]); one environment step is ``frame_skip`` = 2 MuJoCo steps
+(dt 0.02 s). The model's target is not used: goals are given by the loop.
+
+State ``s = (q0, q1, qd0, qd1)``: joint angles (q0 wrapped to [-pi, pi); q1 limited
+to +/-3 rad) and velocities. Goal ``g = f_g(s)``: the fingertip position (x, y),
+
+    f_g(s) = (l1 cos q0 + l2 cos(q0 + q1),  l1 sin q0 + l2 sin(q0 + q1)),  l1 = 0.1, l2 = 0.11.
+
+Success (Eq. 1): fingertip within ``epsilon`` = 2 cm of the goal and fingertip
+Cartesian speed |J(q) qd| below ``success_speed`` = 0.2 m/s.
+
+Observation: (cos q0, cos q1, sin q0, sin q1, qd0, qd1, fingertip x, fingertip y);
+the policy also sees the goal.
+"""
+
+from __future__ import annotations
+
+import os
+
+import gymnasium
+import mujoco
+import numpy as np
+
+from core.envs.base import BatchedEnv
+from core.envs.mj_batch import MjBatch
+
+REACHER_XML = os.path.join(os.path.dirname(gymnasium.__file__), "envs", "mujoco", "assets",
+                           "reacher.xml")
+L1, L2 = 0.1, 0.11
+Q1_LIMIT = 3.0
+
+
+def wrap(angle: np.ndarray) -> np.ndarray:
+    return (angle + np.pi) % (2 * np.pi) - np.pi
+
+
+class SparseReacher(BatchedEnv):
+    name = "SparseReacher"
+    state_dim = 4
+    goal_dim = 2
+    action_dim = 2
+    obs_dim = 8
+
+    def __init__(self, *, frame_skip: int = 2, epsilon: float = 0.02,
+                 success_speed: float = 0.2, seed_angles: tuple[float, float] = (0.0, 0.0),
+                 nthread: int | None = None):
+        """
+        Args:
+            frame_skip: MuJoCo steps per environment step (dt = 0.01 s each).
+            epsilon: success radius around the goal (m).
+            success_speed: success needs a fingertip speed below this (m/s).
+            seed_angles: joint angles of the seed state, at rest.
+            nthread: MuJoCo threads for batched stepping (None: the calling thread).
+        """
+        if frame_skip < 1 or epsilon <= 0 or success_speed <= 0:
+            raise ValueError("frame_skip, epsilon and success_speed must be positive")
+        if abs(seed_angles[1]) > Q1_LIMIT:
+            raise ValueError(f"seed angle q1 must lie within +/-{Q1_LIMIT}")
+        self.model = mujoco.MjModel.from_xml_path(REACHER_XML)
+        self.frame_skip = int(frame_skip)
+        self.epsilon = float(epsilon)
+        self.success_speed = float(success_speed)
+        self.engine = MjBatch(self.model, nthread=nthread)
+        self.action_low = self.model.actuator_ctrlrange[:, 0].copy()
+        self.action_high = self.model.actuator_ctrlrange[:, 1].copy()
+        self._target_qpos = self.model.qpos0[2:4].copy()
+        self._seed = np.array([wrap(np.float64(seed_angles[0])), seed_angles[1], 0.0, 0.0])
+
+    @property
+    def seed_state(self) -> np.ndarray:
+        return self._seed.copy()
+
+    @property
+    def dt(self) -> float:
+        return self.frame_skip * self.model.opt.timestep
+
+    def step(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        n = len(states)
+        qpos = np.concatenate([states[:, :2], np.repeat(self._target_qpos[None], n, 0)], 1)
+        qvel = np.concatenate([states[:, 2:4], np.zeros((n, 2))], 1)
+        controls = np.repeat(self.clip_actions(actions)[:, None, :], self.frame_skip, axis=1)
+        full = self.engine.run(self.engine.full_state(qpos, qvel), controls)
+        q = full[:, self.engine.qpos][:, :2]
+        qd = full[:, self.engine.qvel][:, :2]
+        return np.concatenate([np.stack([wrap(q[:, 0]), q[:, 1]], 1), qd], 1)
+
+    def goal_of(self, states: np.ndarray) -> np.ndarray:
+        q0, q01 = states[:, 0], states[:, 0] + states[:, 1]
+        return np.stack([L1 * np.cos(q0) + L2 * np.cos(q01),
+                         L1 * np.sin(q0) + L2 * np.sin(q01)], axis=1)
+
+    def fingertip_velocity(self, states: np.ndarray) -> np.ndarray:
+        """d/dt f_g(s) = J(q) qd."""
+        q0, q01 = states[:, 0], states[:, 0] + states[:, 1]
+        qd0, qd1 = states[:, 2], states[:, 3]
+        s0, s01, c0, c01 = np.sin(q0), np.sin(q01), np.cos(q0), np.cos(q01)
+        vx = -(L1 * s0 + L2 * s01) * qd0 - L2 * s01 * qd1
+        vy = (L1 * c0 + L2 * c01) * qd0 + L2 * c01 * qd1
+        return np.stack([vx, vy], axis=1)
+
+    def is_success(self, states: np.ndarray, goals: np.ndarray) -> np.ndarray:
+        near = np.linalg.norm(self.goal_of(states) - goals, axis=1) < self.epsilon
+        slow = np.linalg.norm(self.fingertip_velocity(states), axis=1) < self.success_speed
+        return near & slow
+
+    def sample_uniform_states(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        out = np.zeros((n, 4))
+        out[:, 0] = rng.uniform(-np.pi, np.pi, n)
+        out[:, 1] = rng.uniform(-Q1_LIMIT, Q1_LIMIT, n)
+        return out
+
+    def is_feasible(self, states: np.ndarray) -> np.ndarray:
+        return (np.abs(states[:, 1]) <= Q1_LIMIT + 1e-6) & np.all(np.isfinite(states), axis=1)
+
+    def observe(self, states: np.ndarray) -> np.ndarray:
+        q0, q1 = states[:, 0], states[:, 1]
+        return np.concatenate([np.stack([np.cos(q0), np.cos(q1), np.sin(q0), np.sin(q1)], 1),
+                               states[:, 2:4], self.goal_of(states)], axis=1)
+
+    def geometry(self) -> dict:
+        reach = L1 + L2
+        inner = float(np.hypot(L1 + L2 * np.cos(Q1_LIMIT), L2 * np.sin(Q1_LIMIT)))
+        return {**super().geometry(), "bounds": [-0.3, 0.3, -0.3, 0.3],
+                "circles": [{"x": 0.0, "y": 0.0, "r": reach, "label": "reach"},
+                            {"x": 0.0, "y": 0.0, "r": inner, "label": "inner reach"}]}

@@ -1,0 +1,240 @@
+"""SparseReacher and Maze against their definitions, the MuJoCo model, and Gymnasium."""
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from core.envs import make_env
+from core.envs.gym_env import ENV_IDS
+from core.envs.maze import ASSET, MazeParams, maze_xml
+from core.envs.sparse_reacher import L1, L2, SparseReacher
+
+
+@pytest.fixture(scope="module")
+def reacher():
+    return SparseReacher()
+
+
+@pytest.fixture(scope="module")
+def maze():
+    return make_env("Maze")
+
+
+# --- SparseReacher ------------------------------------------------------------------------
+
+@pytest.mark.parametrize(("q", "tip"), [((0.0, 0.0), (0.21, 0.0)),
+                                        ((np.pi / 2, 0.0), (0.0, 0.21)),
+                                        ((0.0, np.pi / 2), (0.1, 0.11)),
+                                        ((np.pi, -np.pi / 2), (-0.1, 0.11))])
+def test_reacher_f_g_is_the_fingertip(reacher, q, tip):
+    s = np.array([[q[0], q[1], 0.0, 0.0]])
+    np.testing.assert_allclose(reacher.goal_of(s)[0], tip, atol=1e-12)
+
+
+def test_reacher_f_g_matches_mujoco_kinematics(reacher, rng):
+    m = reacher.model
+    d = mujoco.MjData(m)
+    tip = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "fingertip")
+    for s in reacher.sample_uniform_states(20, rng):
+        d.qpos[:2] = s[:2]
+        mujoco.mj_kinematics(m, d)
+        np.testing.assert_allclose(reacher.goal_of(s[None])[0], d.xpos[tip][:2], atol=1e-9)
+
+
+def test_reacher_fingertip_velocity_is_the_jacobian(reacher, rng):
+    s = reacher.sample_uniform_states(10, rng)
+    s[:, 2:] = rng.normal(size=(10, 2))
+    h = 1e-6
+    moved = s.copy()
+    moved[:, :2] += h * s[:, 2:]
+    fd = (reacher.goal_of(moved) - reacher.goal_of(s)) / h
+    np.testing.assert_allclose(reacher.fingertip_velocity(s), fd, atol=1e-5)
+
+
+def test_reacher_success_boundaries(reacher):
+    s = np.array([[0.0, 0.0, 0.0, 0.0]])           # fingertip at (0.21, 0), at rest
+    assert reacher.is_success(s, np.array([[0.21 + 0.019, 0.0]]))[0]
+    assert not reacher.is_success(s, np.array([[0.21 + 0.021, 0.0]]))[0]
+    # fingertip speed = 0.21 * qd0 with q = 0 and qd1 = 0
+    under = np.array([[0.0, 0.0, 0.199 / 0.21, 0.0]])
+    over = np.array([[0.0, 0.0, 0.201 / 0.21, 0.0]])
+    g = np.array([[0.21, 0.0]])
+    assert reacher.is_success(under, g)[0] and not reacher.is_success(over, g)[0]
+
+
+def test_reacher_step_matches_plain_mj_step(reacher, rng):
+    m = reacher.model
+    d = mujoco.MjData(m)
+    states = reacher.sample_uniform_states(8, rng)
+    states[:, 2:] = rng.normal(size=(8, 2))
+    actions = rng.uniform(-1.5, 1.5, size=(8, 2))
+    got = reacher.step(states, actions)
+    for s, a, g in zip(states, actions, got, strict=True):
+        mujoco.mj_resetData(m, d)
+        d.qpos[:2], d.qvel[:2] = s[:2], s[2:]
+        d.ctrl[:] = np.clip(a, -1, 1)
+        mujoco.mj_step(m, d, nstep=2)
+        want = np.array([(d.qpos[0] + np.pi) % (2 * np.pi) - np.pi, d.qpos[1], *d.qvel[:2]])
+        np.testing.assert_allclose(g, want, atol=1e-10)
+
+
+def test_reacher_uniform_states(reacher, rng):
+    s = reacher.sample_uniform_states(2000, rng)
+    assert reacher.is_feasible(s).all() and np.all(s[:, 2:] == 0)
+    assert s[:, 0].min() < -3 and s[:, 0].max() > 3 and np.abs(s[:, 1]).max() <= 3
+    r = np.linalg.norm(reacher.goal_of(s), axis=1)
+    assert r.max() <= L1 + L2 + 1e-12
+
+
+# --- Maze ---------------------------------------------------------------------------------
+
+def test_committed_maze_asset_is_the_default_model():
+    assert ASSET.read_text() == maze_xml(MazeParams())
+
+
+def _contacts_penetrating(env, state, depth=0.003):
+    m = env.model
+    d = mujoco.MjData(m)
+    d.qpos[:], d.qvel[:] = state[:7], state[7:]
+    mujoco.mj_forward(m, d)
+    return [d.contact[i].dist for i in range(d.ncon) if d.contact[i].dist < -depth]
+
+
+def test_maze_uniform_states_rest_flat_and_never_overlap_walls(maze, rng):
+    s = maze.sample_uniform_states(300, rng)
+    assert maze.is_feasible(s).all()
+    np.testing.assert_allclose(s[:, 2], maze.half)
+    np.testing.assert_allclose(np.linalg.norm(s[:, 3:7], axis=1), 1.0)
+    for state in s[:100]:
+        assert not _contacts_penetrating(maze, state)
+    # they cover the table: all four quadrants
+    assert len({(a, b) for a, b in zip(s[:, 0] > 0, s[:, 1] > 0, strict=True)}) == 4
+
+
+def test_maze_feasibility_rejects_cubes_in_walls(maze):
+    x0, y0, x1, y1 = maze.walls[4]           # the corridor's left wall
+    inside = maze.seed_state.copy()
+    inside[:2] = [(x0 + x1) / 2, (y0 + y1) / 2]
+    off_table = maze.seed_state.copy()
+    off_table[:2] = [0.7, 0.0]
+    assert not maze.is_feasible(np.stack([inside, off_table])).any()
+    assert maze.is_feasible(maze.seed_state[None])[0]
+
+
+def test_maze_seed_is_the_dead_end_of_the_corridor(maze):
+    s = maze.seed_state
+    p = maze.params
+    assert abs(s[0]) < 1e-12 and p.corridor_top - 0.05 < s[1] < p.corridor_top
+    assert maze.settled(s[None])[0]
+
+
+def test_maze_push_moves_the_cube_and_the_settle_loop_ends(maze, rng):
+    s = np.repeat(maze.seed_state[None], 4, axis=0)
+    s[:, 1] = -0.45 + 0.05              # open floor near the bottom edge
+    s[:, 0] = [-0.4, -0.2, 0.2, 0.4]
+    before = maze.engine.steps
+    out = maze.step(s, np.array([[0.0, 1.0], [0.0, 0.5], [1.0, 0.0], [0.0, 0.0]]))
+    per_env = (maze.engine.steps - before) / 4
+    assert per_env <= maze.push_steps + maze.settle_chunks * maze.settle_chunk
+    assert out[0, 1] > s[0, 1] + 0.05          # a full push travels
+    assert out[2, 0] > s[2, 0]
+    assert 0 < out[1, 1] - s[1, 1] < out[0, 1] - s[0, 1]  # a weaker push travels less
+    np.testing.assert_allclose(out[3, :2], s[3, :2], atol=1e-3)  # no push: stays
+    assert maze.settled(out).all() and maze.is_feasible(out).all()
+
+
+def test_maze_walls_stop_the_cube(maze):
+    s = maze.seed_state[None].copy()          # in the corridor, below its closed end
+    for _ in range(5):
+        s = maze.step(s, np.array([[0.0, 1.0]]))   # push into the dead end
+    assert s[0, 1] < maze.params.corridor_top and maze.is_feasible(s)[0]
+    for _ in range(5):
+        s = maze.step(s, np.array([[1.0, 0.0]]))   # push into the corridor's side wall
+    assert s[0, 0] < maze.params.corridor_width / 2 and maze.is_feasible(s)[0]
+
+
+def test_maze_success_needs_near_and_still(maze):
+    s = maze.seed_state[None].copy()
+    g = s[:, :2].copy()
+    assert maze.is_success(s, g)[0]
+    assert not maze.is_success(s, g + [[maze.epsilon * 1.1, 0.0]])[0]
+    assert maze.is_success(s, g + [[maze.epsilon * 0.9, 0.0]])[0]
+    moving = s.copy()
+    moving[0, 7] = 2 * maze.settle_speed
+    assert not maze.is_success(moving, g)[0]
+    spinning = s.copy()
+    spinning[0, 12] = 2 * maze.settle_spin
+    assert not maze.is_success(spinning, g)[0]
+
+
+# --- Gymnasium wrappers -------------------------------------------------------------------
+
+@pytest.mark.parametrize("env_id", sorted(ENV_IDS))
+def test_check_env_passes(env_id):
+    env = gym.make(env_id)
+    check_env(env.unwrapped, skip_render_check=True)
+    assert env.spec.max_episode_steps == 50
+
+
+@pytest.mark.parametrize("env_id", ["regrow/SparseReacher-v0", "regrow/Maze-v0"])
+def test_wrapper_agrees_with_the_batched_engine_step_for_step(env_id, rng):
+    env = gym.make(env_id).unwrapped
+    batched = make_env(ENV_IDS[env_id][0])
+    start = batched.sample_uniform_states(1, rng)[0]
+    goal = batched.goal_of(batched.sample_uniform_states(1, rng))[0]
+    obs, _ = env.reset(seed=0, options={"start": start, "goal": goal})
+    np.testing.assert_array_equal(obs["desired_goal"], goal)
+    state = start[None]
+    for _ in range(5):
+        a = rng.uniform(-1, 1, size=2)
+        obs, reward, terminated, truncated, info = env.step(a)
+        state = batched.step(state, a[None])
+        np.testing.assert_allclose(env.state, state[0], atol=1e-12)
+        np.testing.assert_allclose(obs["observation"], batched.observe(state)[0], atol=1e-12)
+        np.testing.assert_allclose(obs["achieved_goal"], batched.goal_of(state)[0], atol=1e-12)
+        assert reward == info["reward_success"] + info["reward_time_penalty"]
+        assert reward == env.compute_reward(obs["achieved_goal"], obs["desired_goal"], info)
+
+
+def test_wrapper_episode_ends_on_success_with_the_sparse_reward():
+    env = gym.make("regrow/SparseReacher-v0")
+    inner = env.unwrapped
+    start = np.array([0.0, 0.0, 0.0, 0.0])
+    env.reset(seed=0, options={"start": start, "goal": inner.batched.goal_of(start[None])[0]})
+    _, reward, terminated, truncated, info = env.step(np.zeros(2))
+    assert terminated and not truncated and info["is_success"]
+    assert reward == pytest.approx(1.0 - inner.step_penalty)
+    env.reset(seed=0, options={"start": start, "goal": np.array([-0.2, 0.0])})
+    _, reward, terminated, _, info = env.step(np.zeros(2))
+    assert not terminated and reward == -inner.step_penalty
+    assert info["reward_time_penalty"] == -inner.step_penalty
+
+
+def test_wrapper_single_goal_and_vectorised_compute_reward():
+    env = gym.make("regrow/MazeSingle-v0").unwrapped
+    obs, _ = env.reset(seed=3)
+    np.testing.assert_allclose(obs["desired_goal"], env.seed_goal)
+    a = np.zeros((4, 2))
+    d = a.copy()
+    d[1, 0] = 1.0
+    info = {"is_still": np.array([True, True, False, True])}
+    np.testing.assert_allclose(env.compute_reward(a, d, info),
+                               np.array([1, 0, 0, 1]) - env.step_penalty)
+    with pytest.raises(ValueError):
+        env.reset(options={"start": np.zeros(3)})
+
+
+def test_training_loop_runs_on_both(rng):
+    from core.config import CurriculumConfig, EvalConfig, RolloutConfig, TrainConfig
+    from core.loop import Trainer
+    for name in ("SparseReacher", "Maze"):
+        cfg = TrainConfig(env=name, iterations=2,
+                          rollout=RolloutConfig(batch_size=200, n_envs=16, horizon=10),
+                          curriculum=CurriculumConfig(K=2, n_oversample=200),
+                          eval=EvalConfig(period=2, n_pairs=8))
+        recs = list(Trainer(cfg, seed=0))
+        assert recs[-1].snapshot is not None
+        env = make_env(name)
+        assert env.is_feasible(recs[-1].snapshot.states.astype(np.float64)).all()
