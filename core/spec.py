@@ -71,6 +71,8 @@ class ExperimentSpec(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     name: str = Field(min_length=1, max_length=200)
+    description: str = Field(default="", max_length=2000,
+                             description="free text: purpose, compute budget, ...")
     env: str = Field(description="a registered environment, e.g. 'PointRoom'")
     env_kwargs: dict[str, Any] = Field(default_factory=dict)
     goal_mode: Literal["multi", "single"] = "multi"

@@ -1,30 +1,201 @@
-"""``regrow``: the command line. Subcommands import their component lazily, so a worker
-machine needs only the worker's dependencies and a server machine only the server's."""
+"""``regrow``: the command line. Every command talks to the server over the HTTP API.
+
+    regrow up [PRESET|SPEC_FILE]      server + local workers + the experiment, with progress
+    regrow serve                      the server (settings from REGROW_* variables)
+    regrow worker --server URL        a worker (see regrow worker --help)
+    regrow submit PRESET|SPEC_FILE    submit an experiment
+    regrow status [EXPERIMENT]        experiments, or one experiment's runs
+    regrow cancel EXPERIMENT          cancel an experiment's runs (--run N: one run)
+    regrow logs pull EXPERIMENT --out DIR    download every run's MCAP log
+    regrow presets                    the bundled experiment presets
+
+Server URL and token come from --server / --token or REGROW_SERVER / REGROW_TOKEN.
+Subcommands import their component lazily: a worker machine needs only the worker's
+dependencies, a server machine only the server's.
+"""
 
 from __future__ import annotations
 
+import argparse
+import os
 import sys
+from pathlib import Path
+
+from regrow.client import CliError, UserClient
+from regrow.progress import Bar, format_table
+
+DEFAULT_SERVER = "http://127.0.0.1:8000"
+
+
+def _client(args: argparse.Namespace) -> UserClient:
+    return UserClient(args.server, args.token)
+
+
+def _load(target: str):
+    from pydantic import ValidationError
+
+    from core.presets import load_spec
+    try:
+        return load_spec(target)
+    except FileNotFoundError as e:
+        raise CliError(str(e)) from None
+    except ValueError as e:
+        if isinstance(e, ValidationError):
+            lines = [f"  {'.'.join(str(p) for p in err['loc'])}: {err['msg']}"
+                     for err in e.errors()]
+            raise CliError(f"{target}: invalid experiment spec:\n" + "\n".join(lines)) from None
+        raise CliError(str(e)) from None
+
+
+def cmd_submit(args: argparse.Namespace) -> int:
+    spec = _load(args.spec)
+    exp = _client(args).submit(spec.model_dump(mode="json"))
+    print(f"submitted experiment {exp['id']} '{exp['name']}': {exp['runs']} runs "
+          f"({len(spec.variants)} variants x {len(spec.seeds)} seeds)")
+    print(f"page: {args.server.rstrip('/')}/#/experiments/{exp['id']}")
+    return 0
+
+
+def cmd_status(args: argparse.Namespace) -> int:
+    c = _client(args)
+    if args.experiment is None:
+        exps = c.experiments()
+        if not exps:
+            print("no experiments yet: `regrow submit demo` submits one")
+            return 0
+        rows = [[e["id"], e["name"][:40], e["env"], e["goal_mode"],
+                 " ".join(f"{k} {v}" for k, v in e["counts"].items() if v),
+                 f"{100 * e['progress']:.0f}%"] for e in exps]
+        print(format_table(["id", "name", "env", "goals", "runs", "progress"], rows))
+        return 0
+    exp = c.experiment(args.experiment)
+    runs = c.runs(args.experiment)
+    print(f"experiment {exp['id']} '{exp['name']}': {exp['env']}, {exp['goal_mode']}-goal, "
+          f"{100 * exp['progress']:.0f}% done")
+    rows = [[r["id"], r["variant"], r["seed"], r["state"], r["attempt"],
+             f"{r['iteration']}/{r['iterations']}", (r["error"] or "").strip().split("\n")[-1][:50]]
+            for r in runs]
+    print(format_table(["run", "variant", "seed", "state", "attempt", "iteration", "error"], rows))
+    return 0
+
+
+def cmd_cancel(args: argparse.Namespace) -> int:
+    c = _client(args)
+    if args.run is not None:
+        r = c.cancel_run(args.run)
+        print(f"run {r['id']} is {r['state']}")
+        return 0
+    exp = c.cancel(args.experiment)
+    print(f"experiment {exp['id']}: {exp['counts']['cancelled']} runs cancelled")
+    return 0
+
+
+def cmd_logs(args: argparse.Namespace) -> int:
+    c = _client(args)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    runs = [r for r in c.runs(args.experiment) if r["log_parts"] > 0]
+    if not runs:
+        print(f"experiment {args.experiment} has no logs yet")
+        return 0
+    total = 0
+    for k, r in enumerate(runs, start=1):
+        name = f"run{r['id']}-{r['variant'].replace(' ', '_')}-seed{r['seed']}.mcap"
+        bar = Bar(f"[{k}/{len(runs)}] {name}", width=30)
+        size = c.download_log(r["id"], out / name, progress=bar.update)
+        bar.finish(f"{size / 1e6:.1f} MB")
+        total += size
+    print(f"{len(runs)} logs, {total / 1e6:.1f} MB in {out}")
+    return 0
+
+
+def cmd_presets(args: argparse.Namespace) -> int:
+    from core.presets import load_spec, preset_names
+    for name in preset_names():
+        spec = load_spec(name)
+        print(f"{name}: {spec.name}")
+        print(f"    {spec.env}, {spec.goal_mode}-goal, {len(spec.variants)} variants "
+              f"({', '.join(v.name for v in spec.variants)}) x {len(spec.seeds)} seeds, "
+              f"{spec.iterations} iterations of {spec.rollout.batch_size} env steps")
+        print(f"    {spec.description}")
+    return 0
+
+
+def cmd_up(args: argparse.Namespace) -> int:
+    from regrow.up import up
+    return up(args, _load(args.spec))
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="regrow", description=__doc__.split("\n\n")[0],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+
+    def remote(sp: argparse.ArgumentParser) -> None:
+        sp.add_argument("--server", default=os.environ.get("REGROW_SERVER", DEFAULT_SERVER),
+                        help="server URL (default $REGROW_SERVER or %(default)s)")
+        sp.add_argument("--token", default=os.environ.get("REGROW_TOKEN"),
+                        help="bearer token for writes (default $REGROW_TOKEN)")
+
+    sub.add_parser("serve", help="run the server", add_help=False)
+    sub.add_parser("worker", help="run workers", add_help=False)
+    sp = sub.add_parser("submit", help="submit an experiment")
+    sp.add_argument("spec", help="a preset name or a spec file (JSON)")
+    remote(sp)
+    sp.set_defaults(func=cmd_submit)
+    sp = sub.add_parser("status", help="experiments, or one experiment's runs")
+    sp.add_argument("experiment", nargs="?", type=int)
+    remote(sp)
+    sp.set_defaults(func=cmd_status)
+    sp = sub.add_parser("cancel", help="cancel an experiment (or --run one run)")
+    sp.add_argument("experiment", nargs="?", type=int)
+    sp.add_argument("--run", type=int)
+    remote(sp)
+    sp.set_defaults(func=cmd_cancel)
+    sp = sub.add_parser("logs", help="download MCAP logs")
+    logs = sp.add_subparsers(dest="logs_command", metavar="pull")
+    pull = logs.add_parser("pull", help="download every run's MCAP log of an experiment")
+    pull.add_argument("experiment", type=int)
+    pull.add_argument("--out", required=True, help="directory to write the logs into")
+    remote(pull)
+    pull.set_defaults(func=cmd_logs)
+    sp = sub.add_parser("presets", help="list the bundled experiment presets")
+    sp.set_defaults(func=cmd_presets)
+    sp = sub.add_parser("up", help="server + local workers + an experiment, with progress")
+    sp.add_argument("spec", nargs="?", default="demo",
+                    help="a preset name or a spec file (default: demo)")
+    sp.add_argument("--port", type=int, default=int(os.environ.get("REGROW_PORT", 8000)))
+    sp.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                    help="local worker processes (default: one per core)")
+    sp.add_argument("--dir", default=".", help="where the database and data live (default .)")
+    sp.add_argument("--exit-when-done", action="store_true",
+                    help="stop the server when the experiment is done (default: keep serving "
+                         "the page until Ctrl-C)")
+    sp.set_defaults(func=cmd_up)
+    return p
 
 
 def main(argv: list[str] | None = None) -> None:
     argv = list(sys.argv[1:] if argv is None else argv)
-    usage = ("usage: regrow {serve,worker} [options]   "
-             "(regrow COMMAND --help for its options)")
-    if not argv or argv[0] in ("-h", "--help"):
-        print(usage)
-        return
-    command, rest = argv[0], argv[1:]
-    if command == "serve":
+    if argv and argv[0] == "serve":
         from server.__main__ import main as serve
-
-        serve(rest)
-    elif command == "worker":
+        serve(argv[1:])
+        return
+    if argv and argv[0] == "worker":
         from worker.main import main as work
-
-        raise SystemExit(work(rest))
-    else:
-        print(f"regrow: unknown command {command!r}\n{usage}", file=sys.stderr)
+        raise SystemExit(work(argv[1:]))
+    args = parser().parse_args(argv)
+    if not getattr(args, "func", None):
+        parser().print_help()
+        raise SystemExit(0 if not argv else 2)
+    if args.command == "cancel" and args.experiment is None and args.run is None:
+        print("regrow cancel: give an EXPERIMENT id or --run RUN", file=sys.stderr)
         raise SystemExit(2)
+    try:
+        raise SystemExit(args.func(args))
+    except CliError as e:
+        print(f"regrow {args.command}: {e}", file=sys.stderr)
+        raise SystemExit(1) from None
 
 
 if __name__ == "__main__":

@@ -70,5 +70,6 @@ def test_goal_of_is_the_position():
 
 def test_registry_names_unknown_environments():
     assert isinstance(make_env("PointRoom"), PointRoom)
-    with pytest.raises(ValueError, match="unknown environment 'Nope'; known: Maze, PointRoom, Sparse"):
+    with pytest.raises(ValueError,
+                       match="unknown environment 'Nope'; known: Maze, PointRoom, Sparse"):
         make_env("Nope")
