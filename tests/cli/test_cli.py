@@ -1,0 +1,283 @@
+"""The CLI and `regrow up`: the main job end to end, resume, Ctrl-C, presets, error paths,
+and the docker-compose services run with the compose file's own commands."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+import httpx
+import pytest
+import yaml
+from live_server import REPO, LiveServer, free_port
+
+from core.presets import load_spec, preset_names
+
+REGROW = [sys.executable, "-m", "regrow.cli"]
+
+
+def run_cli(*args, env=None, timeout=120, cwd=None):
+    return subprocess.run([*REGROW, *args], capture_output=True, text=True, timeout=timeout,
+                          env={**os.environ, **(env or {})}, cwd=cwd or REPO)
+
+
+def db_counts(path: Path) -> tuple[int, int, int]:
+    c = sqlite3.connect(path)
+    try:
+        return tuple(c.execute(f"SELECT count(*) FROM {t}").fetchone()[0]
+                     for t in ("experiments", "runs", "iterations"))
+    finally:
+        c.close()
+
+
+@pytest.mark.parametrize("name", preset_names())
+def test_every_preset_validates(name):
+    spec = load_spec(name)
+    assert spec.description and len(spec.variants) >= 3
+    for v in spec.variants:
+        spec.train_config(v.name)  # each variant builds a valid TrainConfig
+    if name != "demo":
+        assert spec.seeds == [0, 1, 2, 3, 4, 5]
+        assert {v.sigma for v in spec.variants} >= {"adaptive", None}
+
+
+def test_regrow_up_demo_finishes_serves_the_page_and_resumes(tmp_path):
+    port = free_port()
+    proc = subprocess.Popen([*REGROW, "up", "demo", "--port", str(port), "--dir", str(tmp_path),
+                             "--exit-when-done", "--workers", "2"], cwd=REPO,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    page = None
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and page is None:
+        try:
+            r = httpx.get(f"http://127.0.0.1:{port}/", timeout=2)
+            if r.status_code == 200:
+                page = r.text
+        except httpx.HTTPError:
+            time.sleep(0.5)
+    assert page is not None and "<title>regrow</title>" in page
+    assert httpx.get(f"http://127.0.0.1:{port}/app.js").status_code == 200
+    out, _ = proc.communicate(timeout=900)
+    assert proc.returncode == 0, out
+    assert f"http://127.0.0.1:{port}/#/experiments/1" in out
+    assert "done: 9 succeeded" in out
+    spec = load_spec("demo")
+    n_runs = len(spec.variants) * len(spec.seeds)
+    assert db_counts(tmp_path / "regrow.db") == (1, n_runs, n_runs * spec.iterations)
+    # a second `regrow up` in the same directory finds the experiment: nothing is duplicated
+    again = run_cli("up", "demo", "--port", str(port), "--dir", str(tmp_path),
+                    "--exit-when-done", timeout=300)
+    assert again.returncode == 0, again.stdout + again.stderr
+    assert "resuming" in again.stdout and "0 to do" in again.stdout
+    assert db_counts(tmp_path / "regrow.db") == (1, n_runs, n_runs * spec.iterations)
+
+
+def test_ctrl_c_stops_cleanly_and_up_resumes(tmp_path):
+    spec = json.loads((REPO / "core/presets/demo.json").read_text())
+    spec.update(name="interrupted", iterations=150, seeds=[0], variants=spec["variants"][1:])
+    path = tmp_path / "spec.json"
+    path.write_text(json.dumps(spec))
+    port = free_port()
+    proc = subprocess.Popen([*REGROW, "up", str(path), "--port", str(port), "--dir",
+                             str(tmp_path), "--exit-when-done", "--workers", "2"], cwd=REPO,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    api = f"http://127.0.0.1:{port}/api/v1"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        try:
+            runs = httpx.get(f"{api}/experiments/1/runs", timeout=2).json()
+            if all(r["iteration"] >= 5 for r in runs):
+                break
+        except (httpx.HTTPError, ValueError, KeyError, TypeError):
+            pass
+        time.sleep(0.3)
+    proc.send_signal(signal.SIGINT)
+    out, _ = proc.communicate(timeout=120)
+    assert proc.returncode == 130, out
+    assert "run `regrow up` again" in out
+    c = sqlite3.connect(tmp_path / "regrow.db")
+    states = c.execute("SELECT state, attempt FROM runs").fetchall()
+    c.close()
+    assert all(s == "queued" and a == 1 for s, a in states), states  # given back, not used up
+    again = run_cli("up", str(path), "--port", str(port), "--dir", str(tmp_path),
+                    "--exit-when-done", "--workers", "2", timeout=600)
+    assert again.returncode == 0, again.stdout + again.stderr
+    assert "resuming" in again.stdout
+    c = sqlite3.connect(tmp_path / "regrow.db")
+    assert c.execute("SELECT count(*), sum(state = 'succeeded') FROM runs").fetchone() == (2, 2)
+    assert c.execute("SELECT count(*) FROM iterations").fetchone()[0] == 2 * 150
+    c.close()
+
+
+def test_cli_against_a_server(tmp_path):
+    with LiveServer(tmp_path / "s") as server:
+        s = ["--server", server.url]
+        r = run_cli("submit", "demo", *s)
+        assert r.returncode == 0 and "submitted experiment 1" in r.stdout, r.stderr
+        r = run_cli("status", *s)
+        assert r.returncode == 0 and "queued 9" in r.stdout
+        r = run_cli("status", "1", *s)
+        assert r.returncode == 0 and r.stdout.count("queued") == 9
+        r = run_cli("cancel", "1", *s)
+        assert r.returncode == 0 and "9 runs cancelled" in r.stdout
+        r = run_cli("logs", "pull", "1", "--out", str(tmp_path / "logs"), *s)
+        assert r.returncode == 0 and "no logs yet" in r.stdout
+        r = run_cli("presets")
+        assert r.returncode == 0 and all(n in r.stdout for n in preset_names())
+
+
+def test_logs_pull_downloads_every_run(tmp_path):
+    from core.mcap_log import load_run
+    with LiveServer(tmp_path / "s") as server:
+        spec = json.loads((REPO / "core/presets/demo.json").read_text())
+        spec.update(iterations=3, seeds=[0], variants=spec["variants"][:2])
+        path = tmp_path / "tiny.json"
+        path.write_text(json.dumps(spec))
+        assert run_cli("submit", str(path), "--server", server.url).returncode == 0
+        w = subprocess.run([sys.executable, "-m", "worker", "--server", server.url, "--burst",
+                            "--log-dir", str(tmp_path / "parts")], cwd=REPO,
+                           capture_output=True, timeout=300)
+        assert w.returncode == 0, w.stdout[-2000:]
+        r = run_cli("logs", "pull", "1", "--out", str(tmp_path / "logs"), "--server", server.url)
+        assert r.returncode == 0, r.stderr
+        files = sorted((tmp_path / "logs").glob("*.mcap"))
+        assert len(files) == 2 and "2 logs" in r.stdout
+        assert all(load_run(f).iterations.tolist() == [1, 2, 3] for f in files)
+
+
+def test_cli_error_paths_are_readable(tmp_path):
+    dead = f"http://127.0.0.1:{free_port()}"
+    r = run_cli("status", "--server", dead)
+    assert r.returncode == 1 and "cannot reach the regrow server" in r.stderr
+    assert "Traceback" not in r.stderr
+    bad_json = tmp_path / "bad.json"
+    bad_json.write_text("{not json")
+    r = run_cli("submit", str(bad_json), "--server", dead)
+    assert r.returncode == 1 and "not valid JSON" in r.stderr and "Traceback" not in r.stderr
+    bad_spec = tmp_path / "spec.json"
+    bad_spec.write_text(json.dumps({"name": "x", "env": "Nope", "iterations": 0,
+                                    "variants": [{"name": "a", "sigma": 5.0}]}))
+    r = run_cli("submit", str(bad_spec), "--server", dead)
+    assert r.returncode == 1 and "Traceback" not in r.stderr
+    assert "env:" in r.stderr and "iterations:" in r.stderr
+    r = run_cli("submit", "no-such-preset", "--server", dead)
+    assert r.returncode == 1 and "neither a spec file nor a preset" in r.stderr
+    with LiveServer(tmp_path / "tok", env={"REGROW_TOKEN": "right"}) as server:
+        r = run_cli("submit", "demo", "--server", server.url, "--token", "wrong")
+        assert r.returncode == 1 and "needs a token" in r.stderr and "Traceback" not in r.stderr
+        r = run_cli("submit", "demo", "--server", server.url, env={"REGROW_TOKEN": "right"})
+        assert r.returncode == 0, r.stderr
+
+
+def _interpolate(value: str, env: dict[str, str]) -> str:
+    """Compose's ${VAR}, ${VAR:-default} and ${VAR:?error}."""
+    def sub(m):
+        name, op, arg = m.group(1), m.group(2), m.group(3)
+        if name in env:
+            return env[name]
+        if op == ":-":
+            return arg
+        raise KeyError(f"compose needs {name}: {arg}")
+    return re.sub(r"\$\{(\w+)(?:(:-|:\?)([^}]*))?\}", sub, value)
+
+
+def test_compose_services_run_with_the_compose_commands_on_postgresql(tmp_path):
+    from sqlalchemy import create_engine, text
+    pg = os.environ.get("REGROW_TEST_PG_URL", "postgresql+psycopg://postgres@127.0.0.1:5432/test")
+    try:
+        admin = create_engine(pg, connect_args={"connect_timeout": 3})
+        schema = f"regrow_compose_{uuid.uuid4().hex[:8]}"
+        with admin.begin() as c:
+            c.execute(text(f'CREATE SCHEMA "{schema}"'))
+    except Exception as e:
+        pytest.skip(f"PostgreSQL at {pg} is not reachable: {e}")
+    compose = yaml.safe_load((REPO / "docker-compose.yml").read_text())
+    services = compose["services"]
+    assert {"postgres", "server", "worker"} <= set(services)
+    assert services["worker"]["deploy"]["replicas"] >= 2
+    assert "healthcheck" in services["server"] and "healthcheck" in services["postgres"]
+    vars_ = {"REGROW_TOKEN": "compose-token"}
+    port = free_port()
+    # The compose network's names and addresses, mapped onto this machine; nothing else
+    # of the commands and environment changes.
+    addresses = {"http://server:8000": f"http://127.0.0.1:{port}"}
+
+    def env_of(service: str) -> dict[str, str]:
+        env = {k: _interpolate(str(v), vars_) for k, v in services[service]["environment"].items()}
+        if "REGROW_DATABASE_URL" in env:
+            assert "@postgres:5432/regrow" in env["REGROW_DATABASE_URL"]
+            env["REGROW_DATABASE_URL"] = f"{pg}?options=-csearch_path%3D{schema}"
+        if env.get("REGROW_HOST") == "0.0.0.0":
+            env["REGROW_HOST"] = "127.0.0.1"       # tests bind loopback only
+        if "REGROW_PORT" in env:
+            env["REGROW_PORT"] = str(port)
+        if "REGROW_DATA_DIR" in env:
+            env["REGROW_DATA_DIR"] = str(tmp_path / "data")
+        if "REGROW_WORKER_DIR" in env:
+            env["REGROW_WORKER_DIR"] = str(tmp_path / "worker")
+        return env
+
+    def command_of(service: str) -> list[str]:
+        cmd = [addresses.get(a, a) for a in services[service]["command"]]
+        assert cmd[0] == "regrow"
+        return [*REGROW, *cmd[1:]]
+
+    procs, logs = [], []
+
+    def start(service: str, log: str) -> subprocess.Popen:
+        out = open(tmp_path / log, "wb")  # noqa: SIM115 - closed in the finally below
+        logs.append(out)
+        proc = subprocess.Popen(command_of(service), env={**os.environ, **env_of(service)},
+                                cwd=tmp_path, stdout=out, stderr=subprocess.STDOUT)
+        procs.append(proc)
+        return proc
+
+    try:
+        start("server", "server.log")
+        url = f"http://127.0.0.1:{port}"
+        for _ in range(100):
+            try:
+                if httpx.get(f"{url}/api/v1/health", timeout=1).json()["database"] == "postgresql":
+                    break
+            except (httpx.HTTPError, ValueError):
+                time.sleep(0.2)
+        else:
+            raise AssertionError((tmp_path / "server.log").read_text()[-2000:])
+        for k in range(services["worker"]["deploy"]["replicas"]):
+            start("worker", f"worker{k}.log")
+        spec = json.loads((REPO / "core/presets/demo.json").read_text())
+        spec.update(name="compose", iterations=4, seeds=[0, 1])
+        headers = {"Authorization": "Bearer compose-token"}
+        assert httpx.post(f"{url}/api/v1/experiments", json=spec).status_code == 401
+        exp = httpx.post(f"{url}/api/v1/experiments", json=spec, headers=headers).json()
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline:
+            runs = httpx.get(f"{url}/api/v1/experiments/{exp['id']}/runs").json()
+            if all(r["state"] == "succeeded" for r in runs):
+                break
+            assert not any(r["state"] == "failed" for r in runs), runs
+            time.sleep(0.5)
+        assert all(r["state"] == "succeeded" and r["iteration"] == 4 for r in runs)
+        workers_used = {r["worker"] for r in runs}
+        assert len(runs) == 6 and workers_used
+    finally:
+        for p in reversed(procs):
+            p.send_signal(signal.SIGTERM)
+        for p in procs:
+            try:
+                p.wait(timeout=60)
+            except subprocess.TimeoutExpired:
+                p.kill()
+        for f in logs:
+            f.close()
+        with admin.begin() as c:
+            c.execute(text(f'DROP SCHEMA "{schema}" CASCADE'))
+        admin.dispose()
