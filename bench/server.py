@@ -25,7 +25,6 @@ import sys
 import tempfile
 import threading
 import time
-import uuid
 from pathlib import Path
 
 import httpx
@@ -35,9 +34,7 @@ import numpy as np
 _HERE = Path(__file__).resolve().parent
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
 sys.path.insert(0, str(_HERE.parent / "tests"))
-from live_server import LiveServer  # noqa: E402
-
-PG_URL = "postgresql+psycopg://postgres@127.0.0.1:5432/test"
+from live_server import LiveServer, pg_schema_url, pg_unreachable  # noqa: E402
 
 
 def snapshot(rng: np.random.Generator, n: int = 200) -> dict:
@@ -177,23 +174,13 @@ def main() -> None:
         report("sqlite", bench(server, args.clients, args.iterations))
     if args.no_postgres:
         return
-    try:
-        from sqlalchemy import create_engine, text
-        admin = create_engine(PG_URL, connect_args={"connect_timeout": 3})
-        schema = f"regrow_bench_{uuid.uuid4().hex[:8]}"
-        with admin.begin() as c:
-            c.execute(text(f'CREATE SCHEMA "{schema}"'))
-    except Exception as e:
-        print(f"postgresql: skipped ({type(e).__name__}: {e})")
+    reason = pg_unreachable()
+    if reason:
+        print(f"postgresql: skipped ({reason})")
         return
-    try:
-        url = f"{PG_URL}?options=-csearch_path%3D{schema}"
-        with tempfile.TemporaryDirectory() as d, LiveServer(Path(d), database_url=url) as server:
-            report("postgresql", bench(server, args.clients, args.iterations))
-    finally:
-        with admin.begin() as c:
-            c.execute(text(f'DROP SCHEMA "{schema}" CASCADE'))
-
+    with (pg_schema_url("regrow_bench") as url, tempfile.TemporaryDirectory() as d,
+          LiveServer(Path(d), database_url=url) as server):
+        report("postgresql", bench(server, args.clients, args.iterations))
 
 if __name__ == "__main__":
     main()

@@ -7,11 +7,46 @@ import socket
 import subprocess
 import sys
 import time
+import uuid
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import httpx
 
 REPO = Path(__file__).resolve().parent.parent
+PG_URL = os.environ.get("REGROW_TEST_PG_URL", "postgresql+psycopg://postgres@127.0.0.1:5432/test")
+
+
+def pg_unreachable() -> str | None:
+    """Why the test PostgreSQL cannot be used, or None when it can."""
+    from sqlalchemy import create_engine, text
+    try:
+        engine = create_engine(PG_URL, connect_args={"connect_timeout": 3})
+        with engine.connect() as c:
+            c.execute(text("SELECT 1"))
+        engine.dispose()
+        return None
+    except Exception as e:  # no server, no driver, refused login
+        return f"PostgreSQL at {PG_URL} is not reachable: {type(e).__name__}: {e}"[:300]
+
+
+@contextmanager
+def pg_schema_url(prefix: str = "regrow_t") -> Iterator[str]:
+    """A fresh schema in the test database, as a URL whose search_path points at it;
+    dropped afterwards."""
+    from sqlalchemy import create_engine, text
+    schema = f"{prefix}_{uuid.uuid4().hex[:12]}"
+    admin = create_engine(PG_URL, connect_args={"connect_timeout": 3})
+    with admin.begin() as c:
+        c.execute(text(f'CREATE SCHEMA "{schema}"'))
+    sep = "&" if "?" in PG_URL else "?"
+    try:
+        yield f"{PG_URL}{sep}options=-csearch_path%3D{schema}"
+    finally:
+        with admin.begin() as c:
+            c.execute(text(f'DROP SCHEMA "{schema}" CASCADE'))
+        admin.dispose()
 
 
 def free_port() -> int:

@@ -11,13 +11,12 @@ import sqlite3
 import subprocess
 import sys
 import time
-import uuid
 from pathlib import Path
 
 import httpx
 import pytest
 import yaml
-from live_server import REPO, LiveServer, free_port
+from live_server import REPO, LiveServer, free_port, pg_schema_url, pg_unreachable
 
 from core.presets import load_spec, preset_names
 
@@ -190,15 +189,14 @@ def _interpolate(value: str, env: dict[str, str]) -> str:
 
 
 def test_compose_services_run_with_the_compose_commands_on_postgresql(tmp_path):
-    from sqlalchemy import create_engine, text
-    pg = os.environ.get("REGROW_TEST_PG_URL", "postgresql+psycopg://postgres@127.0.0.1:5432/test")
-    try:
-        admin = create_engine(pg, connect_args={"connect_timeout": 3})
-        schema = f"regrow_compose_{uuid.uuid4().hex[:8]}"
-        with admin.begin() as c:
-            c.execute(text(f'CREATE SCHEMA "{schema}"'))
-    except Exception as e:
-        pytest.skip(f"PostgreSQL at {pg} is not reachable: {e}")
+    reason = pg_unreachable()
+    if reason:
+        pytest.skip(reason)
+    with pg_schema_url("regrow_compose") as pg_url:
+        run_compose_services(tmp_path, pg_url)
+
+
+def run_compose_services(tmp_path: Path, pg_url: str) -> None:
     compose = yaml.safe_load((REPO / "docker-compose.yml").read_text())
     services = compose["services"]
     assert {"postgres", "server", "worker"} <= set(services)
@@ -214,7 +212,7 @@ def test_compose_services_run_with_the_compose_commands_on_postgresql(tmp_path):
         env = {k: _interpolate(str(v), vars_) for k, v in services[service]["environment"].items()}
         if "REGROW_DATABASE_URL" in env:
             assert "@postgres:5432/regrow" in env["REGROW_DATABASE_URL"]
-            env["REGROW_DATABASE_URL"] = f"{pg}?options=-csearch_path%3D{schema}"
+            env["REGROW_DATABASE_URL"] = pg_url
         if env.get("REGROW_HOST") == "0.0.0.0":
             env["REGROW_HOST"] = "127.0.0.1"       # tests bind loopback only
         if "REGROW_PORT" in env:
@@ -278,6 +276,3 @@ def test_compose_services_run_with_the_compose_commands_on_postgresql(tmp_path):
                 p.kill()
         for f in logs:
             f.close()
-        with admin.begin() as c:
-            c.execute(text(f'DROP SCHEMA "{schema}" CASCADE'))
-        admin.dispose()
