@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import os
 import time
+import uuid
 from typing import Annotated
 
 import numpy as np
@@ -126,7 +127,7 @@ def download_log(run_id: RunId, state: State) -> FileResponse:
     relative = merged_log_name(run_id, key)
     path = state.store.path(relative)
     if not path.exists():
-        tmp = path.with_suffix(f".tmp{os.getpid()}")
+        tmp = path.with_suffix(f".tmp-{uuid.uuid4().hex}")  # concurrent downloads each merge
         path.parent.mkdir(parents=True, exist_ok=True)
         merge_segments([(p.attempt, state.store.path(p.path)) for p in parts], tmp)
         os.replace(tmp, path)
