@@ -99,31 +99,39 @@ def experiment_detail(session: Session, exp: Experiment) -> ExperimentDetail:
                             variants=[v.name for v in spec.variants], seeds=spec.seeds)
 
 
+def _run_view(run: Run, *, iterations: int, checkpoint_iteration: int | None,
+              log_parts: int) -> RunOut:
+    return RunOut(
+        id=run.id, experiment_id=run.experiment_id, variant=run.variant, seed=run.seed,
+        state=run.state, attempt=run.attempt, iteration=run.iteration, iterations=iterations,
+        worker=run.worker, claimed_at=run.claimed_at, heartbeat_at=run.heartbeat_at,
+        lease_until=run.lease_until, finished_at=run.finished_at, error=run.error,
+        checkpoint_iteration=checkpoint_iteration, log_parts=log_parts)
+
+
 _UNSET = object()
 
 
 def run_out(session: Session, run: Run, *, iterations: int | None = None,
             checkpoint: Artifact | None | object = _UNSET, log_parts: int | None = None
             ) -> RunOut:
-    """The public view of a run; what the caller already knows it passes in."""
+    """The public view of one run; what the caller already knows it passes in."""
     if iterations is None:
         iterations = session.scalar(select(Experiment.iterations)
                                     .where(Experiment.id == run.experiment_id)) or 0
     if checkpoint is _UNSET:
         checkpoint = queue.latest_checkpoint(session, run.id)
     assert checkpoint is None or isinstance(checkpoint, Artifact)
-    parts = log_parts if log_parts is not None else session.scalar(
-        select(func.count()).select_from(Artifact)
-        .where(Artifact.run_id == run.id, Artifact.kind == "mcap")) or 0
-    return RunOut(
-        id=run.id, experiment_id=run.experiment_id, variant=run.variant, seed=run.seed,
-        state=run.state, attempt=run.attempt, iteration=run.iteration, iterations=iterations,
-        worker=run.worker, claimed_at=run.claimed_at, heartbeat_at=run.heartbeat_at,
-        lease_until=run.lease_until, finished_at=run.finished_at, error=run.error,
-        checkpoint_iteration=checkpoint.iteration if checkpoint else None, log_parts=parts)
+    if log_parts is None:
+        log_parts = session.scalar(
+            select(func.count()).select_from(Artifact)
+            .where(Artifact.run_id == run.id, Artifact.kind == "mcap")) or 0
+    return _run_view(run, iterations=iterations, log_parts=log_parts,
+                     checkpoint_iteration=checkpoint.iteration if checkpoint else None)
 
 
 def list_runs(session: Session, exp: Experiment) -> list[RunOut]:
+    """Every run of an experiment, with checkpoints and log parts counted in two queries."""
     runs = session.execute(select(Run).where(Run.experiment_id == exp.id)
                            .order_by(Run.id)).scalars().all()
     if not runs:
@@ -137,12 +145,8 @@ def list_runs(session: Session, exp: Experiment) -> list[RunOut]:
         select(Artifact.run_id, func.count())
         .where(Artifact.run_id.in_(ids), Artifact.kind == "mcap")
         .group_by(Artifact.run_id)).all())
-    return [RunOut(
-        id=r.id, experiment_id=r.experiment_id, variant=r.variant, seed=r.seed, state=r.state,
-        attempt=r.attempt, iteration=r.iteration, iterations=exp.iterations, worker=r.worker,
-        claimed_at=r.claimed_at, heartbeat_at=r.heartbeat_at, lease_until=r.lease_until,
-        finished_at=r.finished_at, error=r.error, checkpoint_iteration=checkpoints.get(r.id),
-        log_parts=parts.get(r.id, 0)) for r in runs]
+    return [_run_view(r, iterations=exp.iterations, checkpoint_iteration=checkpoints.get(r.id),
+                      log_parts=parts.get(r.id, 0)) for r in runs]
 
 
 def _upsert(session: Session, model: type, rows: list[dict], keys: list[str]) -> None:
