@@ -16,7 +16,7 @@ from server import queue, store
 from server.artifacts import checkpoint_name, log_part_name
 from server.deps import AppState, RunId, State, Writer
 from server.errors import NotFound
-from server.models import Artifact, Experiment
+from server.models import Artifact
 from server.schemas import (
     AttemptIn,
     CheckpointInfo,
@@ -74,8 +74,7 @@ def heartbeat(run_id: RunId, body: HeartbeatIn, state: State) -> HeartbeatOut:
 def post_iterations(run_id: RunId, body: IterationBatch, state: State) -> IngestOut:
     with state.db.write() as s:
         run = queue.fence(s, run_id, body.attempt)
-        limit = s.scalar(select(Experiment.iterations)
-                         .where(Experiment.id == run.experiment_id)) or 0
+        limit = state.experiment(s, run.experiment_id)[0]
         n = store.store_iterations(s, run=run, attempt=body.attempt, iterations_limit=limit,
                                    records=body.records, now=time.time())
         return IngestOut(stored=n, iteration=run.iteration)
@@ -161,13 +160,10 @@ async def put_log_part(run_id: RunId, request: Request, state: State, attempt: A
 @router.post("/runs/{run_id}/complete", response_model=RunOut, dependencies=[Writer])
 def complete(run_id: RunId, body: AttemptIn, state: State) -> RunOut:
     with state.db.write() as s:
-        run = queue.get_run(s, run_id, lock=True)
-        exp = s.get(Experiment, run.experiment_id)
-        assert exp is not None
-        run = queue.complete(s, run_id, body.attempt, now=time.time(),
-                             iterations=exp.iterations,
+        iterations = state.experiment(s, queue.get_run(s, run_id).experiment_id)[0]
+        run = queue.complete(s, run_id, body.attempt, now=time.time(), iterations=iterations,
                              stored=store.stored_iterations(s, run_id))
-        return store.run_out(s, run, iterations=exp.iterations)
+        return store.run_out(s, run, iterations=iterations)
 
 
 @router.post("/runs/{run_id}/fail", response_model=RunOut, dependencies=[Writer])
