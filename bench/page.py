@@ -85,11 +85,12 @@ def measure(url: str, browser) -> dict:
         t = time.perf_counter()
         page.wait_for_function(f"window.regrow.refreshes > {n}", timeout=60_000)
         refreshes.append(time.perf_counter() - t)
-    # time of one refresh itself, measured in the page
-    own = page.evaluate("""async () => { const t = performance.now();
-        await fetch('/api/v1/experiments/1/curves?metric=train/success_rate&metric=eval/success_rate&metric=sampler/sigma&max_points=500').then(r => r.json());
-        return performance.now() - t; }""")
-    size = page.evaluate("""async () => (await (await fetch('/api/v1/experiments/1/curves?metric=train/success_rate&metric=eval/success_rate&metric=sampler/sigma&max_points=500')).text()).length""")
+    # the curves request the page makes, timed in the page
+    curves = ("/api/v1/experiments/1/curves?metric=train/success_rate"
+              "&metric=eval/success_rate&metric=sampler/sigma&max_points=500")
+    own = page.evaluate(f"""async () => {{ const t = performance.now();
+        await fetch('{curves}').then(r => r.json()); return performance.now() - t; }}""")
+    size = page.evaluate(f"async () => (await (await fetch('{curves}')).text()).length")
     page.close()
     return {"first_render_s": first, "points": points, "curves_ms": own, "curves_bytes": size,
             "refresh_gap_s": statistics.median(refreshes)}
@@ -114,7 +115,8 @@ def main() -> None:
               f"curve, curves request {r['curves_ms']:.0f} ms ({r['curves_bytes'] / 1e3:.0f} kB),"
               f" refresh every {r['refresh_gap_s']:.2f} s (poll period 3 s)")
     big, ref = results["48 runs x 1,000"], results["reference 1 run x 10"]
-    print(f"ratio big / reference: first render {big['first_render_s'] / ref['first_render_s']:.1f}x, "
+    print(f"ratio big / reference: first render "
+          f"{big['first_render_s'] / ref['first_render_s']:.1f}x, "
           f"curves request {big['curves_ms'] / max(ref['curves_ms'], 1e-3):.1f}x")
     print(json.dumps(results))
 
