@@ -86,8 +86,8 @@ def batched(env, batch: int, seconds: float, policy: GaussianPolicy | None) -> f
             if policy is None:
                 a = rng.normal(0, 0.5, size=(batch, env.action_dim))
             else:
-                with torch.no_grad():
-                    a = policy.sample(policy_input(env, states, goals), gen)[0].numpy()
+                with torch.inference_mode():
+                    a = policy.sample(policy_input(env, states, goals), gen).numpy()
             states = env.step(states, a.astype(np.float64))
             k[0] += 1
             if k[0] % 50 == 0:

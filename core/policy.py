@@ -72,15 +72,15 @@ class GaussianPolicy(nn.Module):
 
     def sample(
         self, x: torch.Tensor, generator: torch.Generator, deterministic: bool = False
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        """Actions and their log-probabilities; the mean when ``deterministic``."""
+    ) -> torch.Tensor:
+        """Actions a = mu + std * noise (the mean when ``deterministic``). Their
+        log-probabilities are computed for a whole batch afterwards (``log_prob``): once
+        per iteration instead of once per step."""
         mean = self(x)
         if deterministic:
-            a = mean
-        else:
-            noise = torch.randn(mean.shape, generator=generator, dtype=mean.dtype)
-            a = mean + torch.exp(self.log_std) * noise
-        return a, gaussian_log_prob(mean, self.log_std, a)
+            return mean
+        noise = torch.randn(mean.shape, generator=generator, dtype=mean.dtype)
+        return mean + torch.exp(self.log_std) * noise
 
 
 class ValueFunction(nn.Module):

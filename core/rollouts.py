@@ -82,14 +82,14 @@ def collect_rollouts(
 
     begin(np.arange(n_envs))
     steps = 0
-    slots_t, obs_t, act_t, logp_t, rew_t, term_t, trunc_t = [], [], [], [], [], [], []
+    slots_t, obs_t, act_t, rew_t, term_t, trunc_t = [], [], [], [], [], []
     final_obs, final_at = [], []
     ep_start, ep_success, ep_return, ep_length = [], [], [], []
     while active.any():
         idx = np.flatnonzero(active)
         x = policy_input(env, states[idx], goals[idx])
-        with torch.no_grad():
-            a, logp = policy.sample(x, generator)
+        with torch.inference_mode():
+            a = policy.sample(x, generator)
         next_states = env.step(states[idx], a.numpy().astype(np.float64))
         success = env.is_success(next_states, goals[idx])
         t_in_episode[idx] += 1
@@ -100,7 +100,6 @@ def collect_rollouts(
         slots_t.append(idx)
         obs_t.append(x)
         act_t.append(a)
-        logp_t.append(logp)
         rew_t.append(reward)
         term_t.append(success)
         trunc_t.append(truncated)
@@ -122,7 +121,9 @@ def collect_rollouts(
                 active[ended] = False
 
     obs = torch.cat(obs_t)
+    actions = torch.cat(act_t)
     with torch.no_grad():
+        log_prob = policy.log_prob(obs, actions)
         values_flat = value(obs).numpy().astype(np.float64)
         final_values = value(torch.cat(final_obs)).numpy() if final_obs else np.zeros(0)
 
@@ -153,8 +154,8 @@ def collect_rollouts(
 
     batch = Batch(
         obs=obs,
-        actions=torch.cat(act_t),
-        log_prob=torch.cat(logp_t),
+        actions=actions,
+        log_prob=log_prob,
         advantages=torch.as_tensor(advantages[valid], dtype=torch.float32),
         returns=torch.as_tensor(returns[valid], dtype=torch.float32),
     )
@@ -184,9 +185,9 @@ def evaluate_policy(
         idx = np.flatnonzero(~reached)
         if not len(idx):
             break
-        with torch.no_grad():
-            a, _ = policy.sample(policy_input(env, states[idx], goals[idx]), generator,
-                                 deterministic=deterministic)
+        with torch.inference_mode():
+            a = policy.sample(policy_input(env, states[idx], goals[idx]), generator,
+                              deterministic=deterministic)
         states[idx] = env.step(states[idx], a.numpy().astype(np.float64))
         reached[idx] = env.is_success(states[idx], goals[idx])
     return reached

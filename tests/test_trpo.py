@@ -92,7 +92,8 @@ def fixed_batch(seed=0, n=512):
     obs = torch.randn(n, 4)
     gen = torch.Generator().manual_seed(seed)
     with torch.no_grad():
-        actions, logp = policy.sample(obs, gen)
+        actions = policy.sample(obs, gen)
+        logp = policy.log_prob(obs, actions)
     # Advantages that reward moving the first action dimension up where obs[0] > 0.
     adv = torch.sign(obs[:, 0]) * actions[:, 0] + 0.1 * torch.randn(n, generator=gen)
     returns = torch.randn(n, generator=gen)

@@ -79,14 +79,21 @@ class SparseReacher(BatchedEnv):
         return self.frame_skip * self.model.opt.timestep
 
     def step(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        # Few, whole-array numpy operations: at batch 64 their overhead is a fair part
+        # of a step. Full state layout: time, qpos (2 joints, 2 target slides), qvel (4).
         n = len(states)
-        qpos = np.concatenate([states[:, :2], np.repeat(self._target_qpos[None], n, 0)], 1)
-        qvel = np.concatenate([states[:, 2:4], np.zeros((n, 2))], 1)
-        controls = np.repeat(self.clip_actions(actions)[:, None, :], self.frame_skip, axis=1)
-        full = self.engine.run(self.engine.full_state(qpos, qvel), controls)
-        q = full[:, self.engine.qpos][:, :2]
-        qd = full[:, self.engine.qvel][:, :2]
-        return np.concatenate([np.stack([wrap(q[:, 0]), q[:, 1]], 1), qd], 1)
+        full = np.zeros((n, self.engine.nstate))
+        full[:, 1:3] = states[:, :2]
+        full[:, 3:5] = self._target_qpos
+        full[:, 5:7] = states[:, 2:4]
+        controls = np.empty((n, self.frame_skip, 2))
+        controls[:] = np.clip(actions, self.action_low, self.action_high)[:, None, :]
+        full = self.engine.run(full, controls)
+        out = np.empty((n, 4))
+        out[:, 0] = wrap(full[:, 1])
+        out[:, 1] = full[:, 2]
+        out[:, 2:4] = full[:, 5:7]
+        return out
 
     def goal_of(self, states: np.ndarray) -> np.ndarray:
         q0, q01 = states[:, 0], states[:, 0] + states[:, 1]
@@ -117,9 +124,14 @@ class SparseReacher(BatchedEnv):
         return (np.abs(states[:, 1]) <= Q1_LIMIT + 1e-6) & np.all(np.isfinite(states), axis=1)
 
     def observe(self, states: np.ndarray) -> np.ndarray:
-        q0, q1 = states[:, 0], states[:, 1]
-        return np.concatenate([np.stack([np.cos(q0), np.cos(q1), np.sin(q0), np.sin(q1)], 1),
-                               states[:, 2:4], self.goal_of(states)], axis=1)
+        c0, s0 = np.cos(states[:, 0]), np.sin(states[:, 0])
+        c1, s1 = np.cos(states[:, 1]), np.sin(states[:, 1])
+        out = np.empty((len(states), 8))
+        out[:, 0], out[:, 1], out[:, 2], out[:, 3] = c0, c1, s0, s1
+        out[:, 4:6] = states[:, 2:4]
+        out[:, 6] = L1 * c0 + L2 * (c0 * c1 - s0 * s1)     # f_g, with cos(q0 + q1) expanded
+        out[:, 7] = L1 * s0 + L2 * (s0 * c1 + c0 * s1)
+        return out
 
     def geometry(self) -> dict:
         reach = L1 + L2
