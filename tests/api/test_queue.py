@@ -69,7 +69,7 @@ def test_sixteen_concurrent_claimers_take_every_run_exactly_once(db_url):
 
 def test_expired_lease_requeues_with_next_attempt_and_fences_the_stale_one(make_client,
                                                                            db_url):
-    c = make_client(db_url, lease_seconds=0.3)
+    c = make_client(db_url, lease_seconds=2.0)
     create(c, seeds=[0], variants=[{"name": "u", "sampler": "uniform"}])
     first = claim(c, "old")
     rid = first["run"]["id"]
@@ -78,7 +78,7 @@ def test_expired_lease_requeues_with_next_attempt_and_fences_the_stale_one(make_
                 json={"attempt": 1, "records": [record(1, 0.25)]})
     assert ok.status_code == 200
     assert claim(c, "other") is None  # the lease still holds
-    time.sleep(0.45)
+    time.sleep(2.2)
     second = claim(c, "new")
     assert second["run"]["id"] == rid and second["attempt"] == 2
     assert second["run"]["worker"] == "new"
@@ -110,14 +110,14 @@ def test_attempt_limit_fails_the_run_with_the_reason(make_client, db_url):
 
 
 def test_heartbeat_extends_the_lease(make_client, db_url):
-    c = make_client(db_url, lease_seconds=0.4)
+    c = make_client(db_url, lease_seconds=1.5)
     create(c, seeds=[0], variants=[{"name": "u", "sampler": "uniform"}])
     rid = claim(c)["run"]["id"]
     for _ in range(4):
-        time.sleep(0.2)
+        time.sleep(0.5)
         hb = c.post(f"/api/v1/runs/{rid}/heartbeat", json={"attempt": 1})
         assert hb.status_code == 200 and hb.json()["cancel"] is False
-    assert claim(c) is None  # 0.8 s later the run is still held
+    assert claim(c) is None  # 2 s later, past the first lease, the run is still held
 
 
 def test_repeated_iteration_posts_are_idempotent(make_client, db_url):
