@@ -26,7 +26,6 @@ class MjBatch:
         self._rollout = rollout.Rollout(nthread=self.nthread)
         self._datas = [mujoco.MjData(model) for _ in range(self.nthread or 1)]
         self._buffers: dict[tuple[int, int], tuple[list, np.ndarray, np.ndarray]] = {}
-        self._chunk: int | None = None
         self.steps = 0
         """MuJoCo steps taken, over all instances (for measuring cost)."""
 
@@ -46,8 +45,7 @@ class MjBatch:
         models, out, sensors = self._buffers[key]
         self._rollout.rollout(models, self._datas, np.ascontiguousarray(states, dtype=np.float64),
                               np.ascontiguousarray(controls, dtype=np.float64), nstep=nstep,
-                              skip_checks=True, state=out, sensordata=sensors, control_spec=CTRL,
-                              chunk_size=self._chunk)
+                              skip_checks=True, state=out, sensordata=sensors, control_spec=CTRL)
         self.steps += n * nstep
         return out[:, -1, :].copy()
 
