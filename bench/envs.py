@@ -26,7 +26,7 @@ import numpy as np
 import torch
 
 from core.envs import make_env
-from core.policy import GaussianPolicy
+from core.policy import GaussianPolicy, NumpyActor
 from core.rollouts import policy_input
 
 BATCHES = (1, 16, 64, 256)
@@ -74,21 +74,22 @@ def gym_reacher(seconds: float) -> float:
 
 
 def batched(env, batch: int, seconds: float, policy: GaussianPolicy | None) -> float:
+    """With a policy: acting as the training loop acts (``NumpyActor``, torch noise)."""
     rng = np.random.default_rng(0)
     states = env.sample_uniform_states(batch, rng)
     goals = env.goal_of(env.sample_uniform_states(batch, rng))
     gen = torch.Generator().manual_seed(0)
+    actor = NumpyActor(policy) if policy is not None else None
     k = [0]
 
     def run():
         nonlocal states
         for _ in range(10):
-            if policy is None:
+            if actor is None:
                 a = rng.normal(0, 0.5, size=(batch, env.action_dim))
             else:
-                with torch.inference_mode():
-                    a = policy.sample(policy_input(env, states, goals), gen).numpy()
-            states = env.step(states, a.astype(np.float64))
+                a = actor.sample(policy_input(env, states, goals), gen)
+            states = env.step(states, a)
             k[0] += 1
             if k[0] % 50 == 0:
                 states = env.sample_uniform_states(batch, rng)

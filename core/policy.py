@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -81,6 +82,38 @@ class GaussianPolicy(nn.Module):
             return mean
         noise = torch.randn(mean.shape, generator=generator, dtype=mean.dtype)
         return mean + torch.exp(self.log_std) * noise
+
+
+class NumpyActor:
+    """The policy's current weights as float64 NumPy arrays, for acting in rollouts.
+
+    A batched forward pass through a small MLP costs a fraction of torch's per-call
+    overhead when done in NumPy; acting needs no gradients. Log-probabilities of the
+    actions taken are computed afterwards by the torch policy for the whole batch, so
+    TRPO's ratios use one consistent computation. Build a new actor after every update.
+    """
+
+    def __init__(self, policy: GaussianPolicy):
+        linear = [m for m in policy.mean_net if isinstance(m, nn.Linear)]
+        self.layers = [(m.weight.detach().double().numpy().T.copy(),
+                        m.bias.detach().double().numpy().copy()) for m in linear]
+        self.std = np.exp(policy.log_std.detach().double().numpy())
+
+    def mean(self, x: np.ndarray) -> np.ndarray:
+        h = x
+        for W, b in self.layers[:-1]:
+            h = np.tanh(h @ W + b)
+        W, b = self.layers[-1]
+        return h @ W + b
+
+    def sample(self, x: np.ndarray, generator: torch.Generator,
+               deterministic: bool = False) -> np.ndarray:
+        """a = mu(x) + std * noise, the noise drawn from ``generator`` as ``sample`` does."""
+        mean = self.mean(x)
+        if deterministic:
+            return mean
+        noise = torch.randn(mean.shape, generator=generator, dtype=torch.float32).numpy()
+        return mean + self.std * noise
 
 
 class ValueFunction(nn.Module):

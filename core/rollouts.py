@@ -26,7 +26,7 @@ import torch
 
 from core.envs.base import BatchedEnv
 from core.gae import gae
-from core.policy import GaussianPolicy, ValueFunction
+from core.policy import GaussianPolicy, NumpyActor, ValueFunction
 from core.trpo import Batch
 
 PairSampler = Callable[[int], tuple[np.ndarray, np.ndarray, np.ndarray]]
@@ -47,10 +47,13 @@ class Episodes:
         return float(self.success.mean()) if len(self.success) else 0.0
 
 
-def policy_input(env: BatchedEnv, states: np.ndarray, goals: np.ndarray) -> torch.Tensor:
-    """The policy's input [obs(s), g] as a float32 tensor."""
-    x = np.concatenate([env.observe(states), goals], axis=1)
-    return torch.as_tensor(x, dtype=torch.float32)
+def policy_input(env: BatchedEnv, states: np.ndarray, goals: np.ndarray) -> np.ndarray:
+    """The policy's input [obs(s), g] (float64)."""
+    return np.concatenate([env.observe(states), goals], axis=1)
+
+
+def _tensor(arrays: list[np.ndarray]) -> torch.Tensor:
+    return torch.from_numpy(np.concatenate(arrays).astype(np.float32))
 
 
 def collect_rollouts(
@@ -81,6 +84,7 @@ def collect_rollouts(
         episode_return[slots] = 0.0
 
     begin(np.arange(n_envs))
+    actor = NumpyActor(policy)
     steps = 0
     slots_t, obs_t, act_t, rew_t, term_t, trunc_t = [], [], [], [], [], []
     final_obs, final_at = [], []
@@ -88,9 +92,8 @@ def collect_rollouts(
     while active.any():
         idx = np.flatnonzero(active)
         x = policy_input(env, states[idx], goals[idx])
-        with torch.inference_mode():
-            a = policy.sample(x, generator)
-        next_states = env.step(states[idx], a.numpy().astype(np.float64))
+        a = actor.sample(x, generator)
+        next_states = env.step(states[idx], a)
         success = env.is_success(next_states, goals[idx])
         t_in_episode[idx] += 1
         truncated = ~success & (t_in_episode[idx] >= horizon)
@@ -120,12 +123,12 @@ def collect_rollouts(
             else:
                 active[ended] = False
 
-    obs = torch.cat(obs_t)
-    actions = torch.cat(act_t)
+    obs = _tensor(obs_t)
+    actions = _tensor(act_t)
     with torch.no_grad():
         log_prob = policy.log_prob(obs, actions)
         values_flat = value(obs).numpy().astype(np.float64)
-        final_values = value(torch.cat(final_obs)).numpy() if final_obs else np.zeros(0)
+        final_values = value(_tensor(final_obs)).numpy() if final_obs else np.zeros(0)
 
     # Time-major padded arrays (L, n_envs); padding is done=1 with zero reward and value.
     L = len(slots_t)
@@ -181,13 +184,13 @@ def evaluate_policy(
     """Whether the policy reaches each goal from its start within ``horizon`` steps."""
     states = starts.copy()
     reached = np.zeros(len(starts), dtype=bool)
+    actor = NumpyActor(policy)
     for _ in range(horizon):
         idx = np.flatnonzero(~reached)
         if not len(idx):
             break
-        with torch.inference_mode():
-            a = policy.sample(policy_input(env, states[idx], goals[idx]), generator,
-                              deterministic=deterministic)
-        states[idx] = env.step(states[idx], a.numpy().astype(np.float64))
+        a = actor.sample(policy_input(env, states[idx], goals[idx]), generator,
+                         deterministic=deterministic)
+        states[idx] = env.step(states[idx], a)
         reached[idx] = env.is_success(states[idx], goals[idx])
     return reached

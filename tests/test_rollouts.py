@@ -91,3 +91,21 @@ def test_evaluate_policy_counts_reached_goals():
     reached = evaluate_policy(env, zero_policy(), starts, goals, horizon=5, deterministic=True,
                               generator=torch.Generator())
     assert reached.tolist() == [True, False]
+
+
+def test_numpy_actor_acts_as_the_torch_policy():
+    from core.policy import NumpyActor
+    torch.manual_seed(3)
+    policy = GaussianPolicy(6, 2, (16, 16), init_log_std=-0.3)
+    with torch.no_grad():
+        policy.mean_net[-1].weight.normal_()
+    x = np.random.default_rng(0).normal(size=(32, 6))
+    actor = NumpyActor(policy)
+    with torch.no_grad():
+        want_mean = policy(torch.as_tensor(x, dtype=torch.float32)).numpy()
+        want = policy.sample(torch.as_tensor(x, dtype=torch.float32),
+                             torch.Generator().manual_seed(5)).numpy()
+    np.testing.assert_allclose(actor.mean(x), want_mean, atol=1e-5)
+    np.testing.assert_allclose(actor.sample(x, torch.Generator().manual_seed(5)), want, atol=1e-5)
+    np.testing.assert_array_equal(actor.sample(x, torch.Generator(), deterministic=True),
+                                  actor.mean(x))

@@ -87,7 +87,7 @@ class SparseReacher(BatchedEnv):
         full[:, 3:5] = self._target_qpos
         full[:, 5:7] = states[:, 2:4]
         controls = np.empty((n, self.frame_skip, 2))
-        controls[:] = np.clip(actions, self.action_low, self.action_high)[:, None, :]
+        controls[:] = actions[:, None, :]  # MuJoCo clamps to ctrlrange (ctrllimited)
         full = self.engine.run(full, controls)
         out = np.empty((n, 4))
         out[:, 0] = wrap(full[:, 1])
