@@ -37,6 +37,15 @@ def assert_matches(api: Api, run_id: int, expected: dict[int, dict[str, float]],
                     (name, it, v, want)
 
 
+def one_run(server_factory, workers, *, lease: float | None = None, **spec_kw):
+    """A server (with that lease), an experiment of one run, and the worker launcher."""
+    server = server_factory(**({} if lease is None else {"REGROW_LEASE_SECONDS": lease}))
+    api = Api(server.url)
+    body = spec(**spec_kw)
+    exp = api.submit(body)
+    return server, api, body, api.runs(exp["id"])[0]["id"], workers(server.url)
+
+
 def test_two_variants_two_seeds_complete_with_logs_matching_the_database(server_factory,
                                                                          workers):
     server = server_factory()
@@ -77,12 +86,7 @@ def test_two_variants_two_seeds_complete_with_logs_matching_the_database(server_
 
 
 def test_kill_9_mid_run_another_worker_resumes_from_the_checkpoint(server_factory, workers):
-    server = server_factory(REGROW_LEASE_SECONDS=2)
-    api = Api(server.url)
-    body = spec(iterations=40)
-    exp = api.submit(body)
-    run_id = api.runs(exp["id"])[0]["id"]
-    w = workers(server.url)
+    server, api, body, run_id, w = one_run(server_factory, workers, lease=2, iterations=40)
     first = w.start("--checkpoint-every", "4", name="doomed")
     api.wait(lambda: api.run(run_id)["iteration"] >= 10, what="iteration 10")
     first.send_signal(signal.SIGKILL)
@@ -105,12 +109,7 @@ def test_kill_9_mid_run_another_worker_resumes_from_the_checkpoint(server_factor
 
 
 def test_sigterm_gives_the_run_back_without_using_an_attempt(server_factory, workers):
-    server = server_factory(REGROW_LEASE_SECONDS=30)
-    api = Api(server.url)
-    body = spec(iterations=40)
-    exp = api.submit(body)
-    run_id = api.runs(exp["id"])[0]["id"]
-    w = workers(server.url)
+    server, api, body, run_id, w = one_run(server_factory, workers, lease=30, iterations=40)
     first = w.start(name="polite")
     api.wait(lambda: api.run(run_id)["iteration"] >= 5, what="iteration 5")
     first.send_signal(signal.SIGTERM)
@@ -128,11 +127,7 @@ def test_sigterm_gives_the_run_back_without_using_an_attempt(server_factory, wor
 
 def test_cancel_stops_the_worker_within_a_heartbeat(server_factory, workers):
     lease = 3.0
-    server = server_factory(REGROW_LEASE_SECONDS=lease)
-    api = Api(server.url)
-    exp = api.submit(spec(iterations=500))
-    run_id = api.runs(exp["id"])[0]["id"]
-    w = workers(server.url)
+    server, api, _, run_id, w = one_run(server_factory, workers, lease=lease, iterations=500)
     proc = w.start("--max-jobs", "1", name="cancelled")
     api.wait(lambda: api.run(run_id)["iteration"] >= 3, what="iteration 3")
     t0 = time.monotonic()
@@ -146,12 +141,7 @@ def test_cancel_stops_the_worker_within_a_heartbeat(server_factory, workers):
 
 
 def test_worker_rides_out_a_server_restart(server_factory, workers):
-    server = server_factory(REGROW_LEASE_SECONDS=20)
-    api = Api(server.url)
-    body = spec(iterations=30)
-    exp = api.submit(body)
-    run_id = api.runs(exp["id"])[0]["id"]
-    w = workers(server.url)
+    server, api, body, run_id, w = one_run(server_factory, workers, lease=20, iterations=30)
     proc = w.start("--burst", "--checkpoint-every", "5", name="steady")
     api.wait(lambda: api.run(run_id)["iteration"] >= 6, what="iteration 6")
     server.stop(kill=True)
@@ -165,12 +155,7 @@ def test_worker_rides_out_a_server_restart(server_factory, workers):
 
 
 def test_a_stale_worker_cannot_change_the_run(server_factory, workers):
-    server = server_factory(REGROW_LEASE_SECONDS=2)
-    api = Api(server.url)
-    body = spec(iterations=60)
-    exp = api.submit(body)
-    run_id = api.runs(exp["id"])[0]["id"]
-    w = workers(server.url)
+    server, api, body, run_id, w = one_run(server_factory, workers, lease=2, iterations=60)
     stale = w.start("--burst", "--checkpoint-every", "100", name="stale")
     api.wait(lambda: api.run(run_id)["iteration"] >= 3, what="iteration 3")
     stale.send_signal(signal.SIGSTOP)  # frozen past its lease, like a long GC pause
