@@ -3,15 +3,23 @@
 For SparseReacher and Maze: env steps per second of the batched engine at batch
 1, 16, 64 and 256, with random actions and with the policy network in the loop
 (one batched forward per step, 1 torch thread); SparseReacher also with 2 MuJoCo
-threads. References, interleaved with the measurements: the single-thread raw
+threads, which, as in the training loop's ``collect_rollouts``, step 2 groups of 32
+instances side by side, each on its own thread with the policy in its loop.
+References, interleaved with the measurements: the single-thread raw
 ``mj_step`` rate of the same model (per env step: frame skip 2 for the Reacher,
 the measured MuJoCo steps per env step for the Maze) and ``gym.make("Reacher-v5")``.
+
+The table gives medians over ``--repeats`` rounds. The targets' ratios are paired:
+reference and candidate run in alternating short blocks (``--block`` seconds) and
+the ratio is the median of the ratios of adjacent blocks. This shared machine's
+speed drifts by up to 1.5x over seconds (raw ``mj_step`` measured 40k-60k steps/s
+within one run), which unpaired medians taken seconds apart do not cancel.
 
 Targets (issue 3): SparseReacher at batch 64 with the policy >= 0.8x raw and
 >= 1.5x Reacher-v5; with 2 threads >= 1.3x raw; Maze >= 3,000 env steps/s per core
 at batch 64.
 
-    python bench/envs.py [--seconds 1.0]
+    python bench/envs.py [--seconds 1.0] [--repeats 3] [--block 0.25] [--pairs 15]
 """
 
 from __future__ import annotations
@@ -19,6 +27,7 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
+from functools import partial
 
 import gymnasium as gym
 import mujoco
@@ -27,7 +36,7 @@ import torch
 
 from core.envs import make_env
 from core.policy import GaussianPolicy, NumpyActor
-from core.rollouts import policy_input
+from core.rollouts import lane_groups, policy_input, run_in_lanes
 
 BATCHES = (1, 16, 64, 256)
 
@@ -74,34 +83,59 @@ def gym_reacher(seconds: float) -> float:
 
 
 def batched(env, batch: int, seconds: float, policy: GaussianPolicy | None) -> float:
-    """With a policy: acting as the training loop acts (``NumpyActor``, torch noise)."""
-    rng = np.random.default_rng(0)
-    states = env.sample_uniform_states(batch, rng)
-    goals = env.goal_of(env.sample_uniform_states(batch, rng))
-    gen = torch.Generator().manual_seed(0)
+    """Env steps/s of ``batch`` instances, always all running (new states every 50 steps).
+
+    With a policy, each step acts as the training loop acts (``NumpyActor``, torch
+    noise) and, as in ``collect_rollouts``, an environment with thread lanes steps one
+    group per lane (``lane_groups``, ``run_in_lanes``), each with the policy in its loop.
+    """
     actor = NumpyActor(policy) if policy is not None else None
-    k = [0]
+    sizes = lane_groups(env, batch) if actor is not None else [batch]
 
-    def run():
-        nonlocal states
-        for _ in range(10):
-            if actor is None:
-                a = rng.normal(0, 0.5, size=(batch, env.action_dim))
-            else:
-                a = actor.sample(policy_input(env, states, goals), gen)
-            states = env.step(states, a)
-            k[0] += 1
-            if k[0] % 50 == 0:
-                states = env.sample_uniform_states(batch, rng)
-        return 10 * batch
+    def loop(j: int, lane) -> tuple[int, float]:
+        n = sizes[j]
+        rng = np.random.default_rng(j)
+        gen = torch.Generator().manual_seed(j)
+        states = lane.sample_uniform_states(n, rng)
+        goals = lane.goal_of(lane.sample_uniform_states(n, rng))
+        steps, t0 = 0, time.perf_counter()
+        while time.perf_counter() - t0 < seconds:
+            for _ in range(50):
+                if actor is None:
+                    a = rng.normal(0, 0.5, size=(n, lane.action_dim))
+                else:
+                    a = actor.sample(policy_input(lane, states, goals), gen)
+                states = lane.step(states, a)
+            steps += 50 * n
+            states = lane.sample_uniform_states(n, rng)
+        return steps, time.perf_counter() - t0
 
-    return rate(run, seconds)
+    results = run_in_lanes(env, [partial(loop, j) for j in range(len(sizes))])
+    return sum(steps for steps, _ in results) / max(dt for _, dt in results)
+
+
+def paired(reference, candidate, block: float, pairs: int) -> tuple[float, float, float]:
+    """(median ratio candidate/reference over adjacent blocks, median reference, median
+    candidate); the order within a pair alternates so neither side always goes first."""
+    refs, cands, ratios = [], [], []
+    for k in range(pairs):
+        first, second = (reference, candidate) if k % 2 == 0 else (candidate, reference)
+        x, y = first(block), second(block)
+        r, c = (x, y) if k % 2 == 0 else (y, x)
+        refs.append(r)
+        cands.append(c)
+        ratios.append(c / r)
+    return statistics.median(ratios), statistics.median(refs), statistics.median(cands)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=1.0)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--block", type=float, default=0.25,
+                        help="seconds per block of a paired measurement")
+    parser.add_argument("--pairs", type=int, default=15,
+                        help="block pairs per target ratio")
     args = parser.parse_args()
     torch.set_num_threads(1)
     S = args.seconds
@@ -127,12 +161,20 @@ def main() -> None:
     for name, values in rows.items():
         v = statistics.median(values)
         print(f"  batched, {name:22s} {v:10,.0f}  ({v / raw:.2f}x raw, {v / ref_gym:.2f}x gym)")
-    p64 = statistics.median(rows["policy b64"])
-    t2 = statistics.median(rows["policy b64 2 threads"])
-    verdicts += [("SparseReacher b64 + policy >= 0.8x raw", p64 / raw >= 0.8, p64 / raw),
-                 ("SparseReacher b64 + policy >= 1.5x Reacher-v5", p64 / ref_gym >= 1.5,
-                  p64 / ref_gym),
-                 ("SparseReacher b64 + policy, 2 threads >= 1.3x raw", t2 / raw >= 1.3, t2 / raw)]
+    B, P = args.block, args.pairs
+    print(f"Paired ratios (median over {P} adjacent block pairs of {B} s):")
+    targets = [
+        ("SparseReacher b64 + policy >= 0.8x raw", 0.8,
+         lambda t: raw_mj_step(reacher.model, 2, t), lambda t: batched(reacher, 64, t, policy)),
+        ("SparseReacher b64 + policy >= 1.5x Reacher-v5", 1.5,
+         gym_reacher, lambda t: batched(reacher, 64, t, policy)),
+        ("SparseReacher b64 + policy, 2 threads >= 1.3x raw", 1.3,
+         lambda t: raw_mj_step(reacher.model, 2, t), lambda t: batched(reacher2, 64, t, policy)),
+    ]
+    for name, target, reference, candidate in targets:
+        ratio, r, c = paired(reference, candidate, B, P)
+        print(f"  {name}: {c:,.0f} vs {r:,.0f} env steps/s, ratio {ratio:.2f}")
+        verdicts.append((name, ratio >= target, ratio))
 
     maze = make_env("Maze")
     mpolicy = GaussianPolicy(maze.obs_dim + maze.goal_dim, 2, (64, 64), -0.5)

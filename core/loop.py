@@ -137,13 +137,15 @@ class Trainer:
         self.s_old = union_rows(self.s_old, retained)
         self._resample(retained)
 
-    def _sample_pairs(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _sample_pairs(self, n: int, rng: np.random.Generator
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Start-goal pairs for the learner's rollouts (may run on several threads)."""
         if not self.region:
-            starts, goals = sample_uniform_pairs(n, env=self.env, rng=self.rng,
+            starts, goals = sample_uniform_pairs(n, env=self.env, rng=rng,
                                                  single_goal=self.single_goal)
             return starts, goals, np.full(n, -1, dtype=np.int64)
         return sample_region_pairs(self.s, self.s_old, n, P_new=self.config.curriculum.P_new,
-                                   env=self.env, rng=self.rng, single_goal=self.single_goal)
+                                   env=self.env, rng=rng, single_goal=self.single_goal)
 
     # -- one iteration -----------------------------------------------------------------
 
@@ -165,7 +167,7 @@ class Trainer:
             self.env, self.learner.policy, self.learner.value, self._sample_pairs,
             batch_size=r.batch_size, n_envs=r.n_envs, horizon=r.horizon,
             step_penalty=r.step_penalty, gamma=cfg.trpo.gamma, lam=cfg.trpo.gae_lambda,
-            generator=self.action_generator)
+            rng=self.rng, generator=self.action_generator)
         if self.region:
             if cfg.curriculum.reward_history == "last_iteration":
                 self._reset_history()

@@ -1,12 +1,14 @@
 """The learner's Rollouts (Algorithm 1, line 13) and policy evaluation, batched.
 
 ``n_envs`` instances run side by side; the policy is called once per step on
-every instance still running. Each instance plays whole episodes: when one
-ends (success, or the horizon T) it starts the next start-goal pair from
-``sample_pairs`` while fewer than ``batch_size`` steps have been collected, and
-otherwise stops. An iteration thus holds at least ``batch_size`` steps, all in
-finished episodes, so the reward history r counts no cut-off episode (which
-would bias it toward quick successes).
+every instance still running (on an environment with k thread lanes: k groups of
+instances, each stepping on its own thread, the policy once per step per group).
+Each instance plays whole episodes: when one ends (success, or the horizon T) it
+starts the next start-goal pair from ``sample_pairs`` while fewer than
+``batch_size`` steps have been collected, and otherwise stops. An iteration
+thus holds at least ``batch_size`` steps, all in finished episodes, so the
+reward history r counts no cut-off episode (which would bias it toward quick
+successes).
 
 Reward (Eq. 1 plus the paper's small time penalty), for the step s_t -> s_{t+1}:
 
@@ -19,7 +21,9 @@ An episode ends at the first success (terminal: no bootstrap) or after T steps
 from __future__ import annotations
 
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from typing import TypeVar
 
 import numpy as np
 import torch
@@ -29,8 +33,12 @@ from core.gae import gae
 from core.policy import GaussianPolicy, NumpyActor, ValueFunction
 from core.trpo import Batch
 
-PairSampler = Callable[[int], tuple[np.ndarray, np.ndarray, np.ndarray]]
-"""n -> (starts, goals, start_index): start_index is the row of s, or -1 outside a region."""
+PairSampler = Callable[[int, np.random.Generator], tuple[np.ndarray, np.ndarray, np.ndarray]]
+"""(n, rng) -> (starts, goals, start_index): start_index is the row of s, or -1 outside a
+region; every random draw comes from rng."""
+
+MIN_GROUP = 8
+"""Fewest instances worth a thread lane of their own."""
 
 
 @dataclass
@@ -56,20 +64,36 @@ def _tensor(arrays: list[np.ndarray]) -> torch.Tensor:
     return torch.from_numpy(np.concatenate(arrays).astype(np.float32))
 
 
-def collect_rollouts(
-    env: BatchedEnv,
-    policy: GaussianPolicy,
-    value: ValueFunction,
-    sample_pairs: PairSampler,
-    *,
-    batch_size: int,
-    n_envs: int,
-    horizon: int,
-    step_penalty: float,
-    gamma: float,
-    lam: float,
-    generator: torch.Generator,
-) -> tuple[Batch, Episodes]:
+@dataclass
+class Played:
+    """What one group of instances did: per step, the slots that acted and their data."""
+
+    n_envs: int
+    slots: list[np.ndarray]
+    obs: list[np.ndarray]
+    actions: list[np.ndarray]
+    rewards: list[np.ndarray]
+    terminated: list[np.ndarray]
+    truncated: list[np.ndarray]
+    final_obs: list[np.ndarray]
+    """Policy inputs of the last states of episodes cut by the horizon (to bootstrap)."""
+    final_at: list[tuple[int, np.ndarray]]
+    """(step, slots) of each ``final_obs`` entry."""
+    episodes: Episodes
+
+    @property
+    def steps(self) -> int:
+        return sum(len(i) for i in self.slots)
+
+
+def play(env: BatchedEnv, actor: NumpyActor, sample_pairs: PairSampler, *, quota: int,
+         n_envs: int, horizon: int, step_penalty: float, rng: np.random.Generator,
+         generator: torch.Generator) -> Played:
+    """Step ``n_envs`` instances in whole episodes until at least ``quota`` steps are done.
+
+    The policy acts once per step on every instance still running; an instance whose
+    episode ends starts the next pair while fewer than ``quota`` steps are done.
+    """
     states = np.zeros((n_envs, env.state_dim))
     goals = np.zeros((n_envs, env.goal_dim))
     start_index = np.full(n_envs, -1, dtype=np.int64)
@@ -78,16 +102,14 @@ def collect_rollouts(
     active = np.ones(n_envs, dtype=bool)
 
     def begin(slots: np.ndarray) -> None:
-        starts, g, idx = sample_pairs(len(slots))
+        starts, g, idx = sample_pairs(len(slots), rng)
         states[slots], goals[slots], start_index[slots] = starts, g, idx
         t_in_episode[slots] = 0
         episode_return[slots] = 0.0
 
     begin(np.arange(n_envs))
-    actor = NumpyActor(policy)
     steps = 0
-    slots_t, obs_t, act_t, rew_t, term_t, trunc_t = [], [], [], [], [], []
-    final_obs, final_at = [], []
+    out = Played(n_envs, [], [], [], [], [], [], [], [], Episodes(*[None] * 4))
     ep_start, ep_success, ep_return, ep_length = [], [], [], []
     while active.any():
         idx = np.flatnonzero(active)
@@ -100,15 +122,15 @@ def collect_rollouts(
         reward = success.astype(np.float64) - step_penalty
         episode_return[idx] += reward
 
-        slots_t.append(idx)
-        obs_t.append(x)
-        act_t.append(a)
-        rew_t.append(reward)
-        term_t.append(success)
-        trunc_t.append(truncated)
+        out.slots.append(idx)
+        out.obs.append(x)
+        out.actions.append(a)
+        out.rewards.append(reward)
+        out.terminated.append(success)
+        out.truncated.append(truncated)
         if truncated.any():
-            final_obs.append(policy_input(env, next_states[truncated], goals[idx[truncated]]))
-            final_at.append((len(slots_t) - 1, idx[truncated]))
+            out.final_obs.append(policy_input(env, next_states[truncated], goals[idx[truncated]]))
+            out.final_at.append((len(out.slots) - 1, idx[truncated]))
 
         states[idx] = next_states
         steps += len(idx)
@@ -118,31 +140,29 @@ def collect_rollouts(
             ep_success.append(success[success | truncated])
             ep_return.append(episode_return[ended].copy())
             ep_length.append(t_in_episode[ended].copy())
-            if steps < batch_size:
+            if steps < quota:
                 begin(ended)
             else:
                 active[ended] = False
+    out.episodes = Episodes(np.concatenate(ep_start), np.concatenate(ep_success),
+                            np.concatenate(ep_return), np.concatenate(ep_length))
+    return out
 
-    obs = _tensor(obs_t)
-    actions = _tensor(act_t)
-    with torch.no_grad():
-        log_prob = policy.log_prob(obs, actions)
-        values_flat = value(obs).numpy().astype(np.float64)
-        final_values = value(_tensor(final_obs)).numpy() if final_obs else np.zeros(0)
 
+def _advantages(p: Played, values_flat: np.ndarray, final_values: np.ndarray, *,
+                gamma: float, lam: float) -> tuple[np.ndarray, np.ndarray]:
+    """GAE of one group, flattened in the order of its steps."""
     # Time-major padded arrays (L, n_envs); padding is done=1 with zero reward and value.
-    L = len(slots_t)
+    L, n_envs = len(p.slots), p.n_envs
     rewards = np.zeros((L, n_envs))
     values = np.zeros((L, n_envs))
-    terminated = np.zeros((L, n_envs), dtype=bool)
     dones = np.ones((L, n_envs), dtype=bool)
     valid = np.zeros((L, n_envs), dtype=bool)
     offset = 0
-    for t, idx in enumerate(slots_t):
-        rewards[t, idx] = rew_t[t]
+    for t, idx in enumerate(p.slots):
+        rewards[t, idx] = p.rewards[t]
         values[t, idx] = values_flat[offset : offset + len(idx)]
-        terminated[t, idx] = term_t[t]
-        dones[t, idx] = term_t[t] | trunc_t[t]
+        dones[t, idx] = p.terminated[t] | p.truncated[t]
         valid[t, idx] = True
         offset += len(idx)
     # V(s_{t+1}) of the same episode: the next row where the episode goes on, the
@@ -150,24 +170,101 @@ def collect_rollouts(
     next_values = np.zeros((L, n_envs))
     next_values[:-1] = np.where(dones[:-1], 0.0, values[1:])
     k = 0
-    for t, slots in final_at:
+    for t, slots in p.final_at:
         next_values[t, slots] = final_values[k : k + len(slots)]
         k += len(slots)
     advantages, returns = gae(rewards, values, next_values, dones, gamma=gamma, lam=lam)
+    return advantages[valid], returns[valid]
+
+
+def lane_groups(env: BatchedEnv, n_envs: int) -> list[int]:
+    """Instances per thread lane: one group per lane, each of at least ``MIN_GROUP``."""
+    k = max(1, min(env.threads, n_envs // MIN_GROUP))
+    return [n_envs * (j + 1) // k - n_envs * j // k for j in range(k)]
+
+
+T = TypeVar("T")
+
+
+def run_in_lanes(env: BatchedEnv, jobs: list[Callable[[BatchedEnv], T]]) -> list[T]:
+    """``jobs[j](env.lane(j))`` for every j, each on a thread of its own (job 0 on the
+    calling thread); results in job order, and the first failure is raised. A single
+    job gets ``env`` itself, whose ``step`` may still spread a batch over its lanes."""
+    if len(jobs) == 1:
+        return [jobs[0](env)]
+    with ThreadPoolExecutor(len(jobs) - 1, thread_name_prefix="lanes") as pool:
+        futures = [pool.submit(job, env.lane(j)) for j, job in enumerate(jobs) if j > 0]
+        first = jobs[0](env.lane(0))
+        return [first] + [f.result() for f in futures]
+
+
+def collect_rollouts(
+    env: BatchedEnv,
+    policy: GaussianPolicy,
+    value: ValueFunction,
+    sample_pairs: PairSampler,
+    *,
+    batch_size: int,
+    n_envs: int,
+    horizon: int,
+    step_penalty: float,
+    gamma: float,
+    lam: float,
+    rng: np.random.Generator,
+    generator: torch.Generator,
+) -> tuple[Batch, Episodes]:
+    """One iteration's batch of at least ``batch_size`` steps, in whole episodes.
+
+    With one thread lane the ``n_envs`` instances step together, drawing from ``rng``
+    and ``generator``. An environment with k > 1 lanes (``env.threads``) plays k groups
+    of instances side by side, each on its own thread with the policy in its loop, so
+    no thread waits on another at every step; group j has its own random streams,
+    seeded from ``rng`` and ``generator``, and a share of ``batch_size``. Results then
+    depend on (seed, k), never on thread timing: groups are joined in a fixed order.
+    """
+    actor = NumpyActor(policy)
+    sizes = lane_groups(env, n_envs)
+    if len(sizes) == 1:
+        streams = [(rng, generator)]
+    else:
+        seeds = rng.integers(0, 2**63, size=len(sizes)).tolist()
+        torch_seeds = torch.randint(0, 2**62, (len(sizes),), generator=generator).tolist()
+        streams = [(np.random.default_rng(a), torch.Generator().manual_seed(b))
+                   for a, b in zip(seeds, torch_seeds, strict=True)]
+
+    def job(n: int, rng: np.random.Generator, generator: torch.Generator):
+        return lambda lane: play(lane, actor, sample_pairs, quota=-(-batch_size * n // n_envs),
+                                 n_envs=n, horizon=horizon, step_penalty=step_penalty, rng=rng,
+                                 generator=generator)
+
+    played = run_in_lanes(env, [job(n, *s) for n, s in zip(sizes, streams, strict=True)])
+
+    obs = _tensor([x for p in played for x in p.obs])
+    actions = _tensor([a for p in played for a in p.actions])
+    final = [x for p in played for x in p.final_obs]
+    with torch.no_grad():
+        log_prob = policy.log_prob(obs, actions)
+        values_flat = value(obs).numpy().astype(np.float64)
+        final_values = value(_tensor(final)).numpy() if final else np.zeros(0)
+    advantages, returns = [], []
+    v, f = 0, 0
+    for p in played:
+        n_final = sum(len(x) for x in p.final_obs)
+        adv, ret = _advantages(p, values_flat[v : v + p.steps], final_values[f : f + n_final],
+                               gamma=gamma, lam=lam)
+        advantages.append(adv)
+        returns.append(ret)
+        v, f = v + p.steps, f + n_final
 
     batch = Batch(
         obs=obs,
         actions=actions,
         log_prob=log_prob,
-        advantages=torch.as_tensor(advantages[valid], dtype=torch.float32),
-        returns=torch.as_tensor(returns[valid], dtype=torch.float32),
+        advantages=torch.as_tensor(np.concatenate(advantages), dtype=torch.float32),
+        returns=torch.as_tensor(np.concatenate(returns), dtype=torch.float32),
     )
-    episodes = Episodes(
-        start_index=np.concatenate(ep_start),
-        success=np.concatenate(ep_success),
-        returns=np.concatenate(ep_return),
-        lengths=np.concatenate(ep_length),
-    )
+    episodes = Episodes(*[np.concatenate([getattr(p.episodes, name) for p in played])
+                          for name in ("start_index", "success", "returns", "lengths")])
     return batch, episodes
 
 

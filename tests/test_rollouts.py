@@ -28,12 +28,13 @@ def zero_policy():
 
 
 def run(env, starts, goals, *, horizon, batch_size, n_envs, gamma=0.9, lam=1.0, c=0.5):
-    def pairs(n):
+    def pairs(n, rng):
         return starts[:n].copy(), goals[:n].copy(), np.arange(n)
 
     return collect_rollouts(env, zero_policy(), ConstantValue(c), pairs, batch_size=batch_size,
                             n_envs=n_envs, horizon=horizon, step_penalty=0.01, gamma=gamma,
-                            lam=lam, generator=torch.Generator().manual_seed(0))
+                            lam=lam, rng=np.random.default_rng(0),
+                            generator=torch.Generator().manual_seed(0))
 
 
 def test_horizon_bootstraps_from_the_value():
@@ -68,7 +69,7 @@ def test_batch_holds_at_least_batch_size_steps_in_whole_episodes():
     starts = env.sample_uniform_states(64, rng)
     goals = env.goal_of(env.sample_uniform_states(64, rng))
 
-    def pairs(n):
+    def pairs(n, rng):
         i = rng.integers(64, size=n)
         return starts[i], goals[i], i
 
@@ -76,7 +77,8 @@ def test_batch_holds_at_least_batch_size_steps_in_whole_episodes():
     policy = GaussianPolicy(6, 2, (8,), init_log_std=0.0)
     batch, episodes = collect_rollouts(
         env, policy, ConstantValue(0.0), pairs, batch_size=500, n_envs=8, horizon=20,
-        step_penalty=0.01, gamma=0.99, lam=0.95, generator=torch.Generator().manual_seed(1))
+        step_penalty=0.01, gamma=0.99, lam=0.95, rng=rng,
+        generator=torch.Generator().manual_seed(1))
     n = len(batch.obs)
     assert 500 <= n < 500 + 8 * 20
     assert episodes.lengths.sum() == n  # every step belongs to a finished episode

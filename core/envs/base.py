@@ -37,6 +37,8 @@ class BatchedEnv(ABC):
     """Length of ``observe(states)``, the policy's view of a state (without the goal)."""
     action_low: np.ndarray
     action_high: np.ndarray
+    threads: int = 1
+    """Lanes that can step at the same time, each on its own thread (see ``lane``)."""
 
     @property
     @abstractmethod
@@ -74,6 +76,14 @@ class BatchedEnv(ABC):
         g = self.goal_of(self.seed_state[None])[0]
         return {"bounds": None, "walls": [], "circles": [],
                 "points": [{"x": float(g[0]), "y": float(g[1]), "label": "seed"}]}
+
+    def lane(self, k: int) -> BatchedEnv:
+        """The environment for thread lane k < ``threads``: the same dynamics, safe to
+        step on its own thread while the other lanes step on theirs. An environment
+        with one lane is its own lane 0."""
+        if k != 0:
+            raise IndexError(f"lane {k} of 1")
+        return self
 
     def clip_actions(self, actions: np.ndarray) -> np.ndarray:
         return np.clip(actions, self.action_low, self.action_high)

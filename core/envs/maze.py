@@ -27,7 +27,7 @@ import mujoco
 import numpy as np
 
 from core.envs.base import BatchedEnv
-from core.envs.mj_batch import MjBatch
+from core.envs.mj_batch import MjBatch, MjLanes
 
 ASSET = Path(__file__).parent / "assets" / "maze.xml"
 
@@ -145,7 +145,7 @@ def overlaps_walls(xy: np.ndarray, yaw: np.ndarray, half: float,
     return ~(sep_x | sep_y | sep_u | sep_v).all(axis=1)
 
 
-class Maze(BatchedEnv):
+class Maze(MjLanes, BatchedEnv):
     name = "Maze"
     state_dim = 13
     goal_dim = 2
@@ -188,7 +188,6 @@ class Maze(BatchedEnv):
         seed_y = self.params.corridor_top - self.half - 0.01
         self._seed = np.zeros(13)
         self._seed[:7] = [0.0, seed_y, self.half, 1.0, 0.0, 0.0, 0.0]
-        self.env_steps = 0
 
     @property
     def seed_state(self) -> np.ndarray:
@@ -196,7 +195,7 @@ class Maze(BatchedEnv):
 
     @property
     def mujoco_steps_per_env_step(self) -> float:
-        return self.engine.steps / max(self.env_steps, 1)
+        return self.engine.steps / max(self.engine.env_steps, 1)
 
     def settled(self, states: np.ndarray) -> np.ndarray:
         return ((np.linalg.norm(states[:, 7:10], axis=1) < self.settle_speed)
@@ -205,7 +204,7 @@ class Maze(BatchedEnv):
     def step(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
         e = self.engine
         n = len(states)
-        self.env_steps += n
+        e.count_env_steps(n)
         push = np.repeat(self.clip_actions(actions)[:, None, :], self.push_steps, axis=1)
         full = e.run(e.full_state(states[:, :7], states[:, 7:]), push)
         moving = np.arange(n)

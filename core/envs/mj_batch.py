@@ -1,12 +1,32 @@
-"""Batched MuJoCo stepping: one model, one MjData per thread, ``mujoco.rollout``.
+"""Batched MuJoCo stepping: one model, one ``mujoco.rollout`` call per lane.
 
 ``MjBatch.run(states, controls)`` advances a batch of full physics states
-(time, qpos, qvel) under per-step controls in one ``Rollout.rollout`` call; a
-persistent ``Rollout`` with preallocated outputs and ``skip_checks`` keeps the
-per-call overhead near zero, and ``nthread`` > 1 spreads the batch over threads.
+(time, qpos, qvel) under per-step controls. An engine has ``nthread`` lanes; each
+lane is a ``Rollout`` running on the thread that calls it, with its own ``MjData``
+and preallocated outputs (``skip_checks`` keeps the per-call overhead near zero).
+
+Two ways to use the lanes:
+
+- ``run`` from one thread cuts the batch into contiguous parts, runs the first on
+  the calling thread and the others on persistent helper threads
+  (``Rollout.rollout`` releases the GIL while it steps);
+- ``lane(k)`` is an engine of lane k alone, for a thread that steps its own group
+  of instances (``collect_rollouts`` plays one group per lane, policy included, so
+  no thread waits for another at every step).
+
+Why not ``Rollout(nthread=2)``: called once per policy step at batch 64 with 2
+steps per call, its pool hands work to threads the caller then waits on, and the
+wake-ups (about 45 us each on this 2-vCPU machine) eat most of the second thread;
+see ``docs/environments.md``. Each instance is stepped by the same C code whichever
+lane runs it, so results do not depend on how a batch is cut.
+
+Not thread-safe as a whole: one thread calls ``run``; other threads use their own
+``lane(k)``.
 """
 
 from __future__ import annotations
+
+from concurrent.futures import ThreadPoolExecutor
 
 import mujoco
 import numpy as np
@@ -14,20 +34,65 @@ from mujoco import rollout
 
 FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
 CTRL = int(mujoco.mjtState.mjSTATE_CTRL)
+MIN_LANE = 8
+"""Fewest instances worth a lane of their own in ``run``: below it the hand-off costs more."""
+
+
+class _Lane:
+    """One ``Rollout`` on one ``MjData``, with outputs kept per (n, nstep)."""
+
+    def __init__(self, model: mujoco.MjModel):
+        self.model = model
+        self.rollout = rollout.Rollout(nthread=None)
+        self.data = [mujoco.MjData(model)]
+        self.buffers: dict[tuple[int, int], tuple[list, np.ndarray]] = {}
+        self.steps = 0
+        self.env_steps = 0
+
+    def run(self, states: np.ndarray, controls: np.ndarray, out: np.ndarray) -> None:
+        n, nstep = controls.shape[:2]
+        key = (n, nstep)
+        if key not in self.buffers:
+            self.buffers[key] = ([self.model] * n, np.zeros((n, nstep, 0)))
+        models, sensors = self.buffers[key]
+        self.rollout.rollout(models, self.data, states, controls, nstep=nstep, skip_checks=True,
+                             state=out, sensordata=sensors, control_spec=CTRL)
+        self.steps += n * nstep
+
+    def close(self) -> None:
+        self.rollout.close()
 
 
 class MjBatch:
-    def __init__(self, model: mujoco.MjModel, *, nthread: int | None = None):
+    def __init__(self, model: mujoco.MjModel, *, nthread: int | None = None,
+                 _lanes: list[_Lane] | None = None):
         self.model = model
-        self.nthread = nthread if nthread and nthread > 1 else None
+        self._lanes = _lanes if _lanes is not None else [
+            _Lane(model) for _ in range(max(1, int(nthread or 1)))]
+        self.nthread = len(self._lanes)
         self.nstate = mujoco.mj_stateSize(model, FULL)
         self.qpos = slice(1, 1 + model.nq)               # after time
         self.qvel = slice(1 + model.nq, 1 + model.nq + model.nv)
-        self._rollout = rollout.Rollout(nthread=self.nthread)
-        self._datas = [mujoco.MjData(model) for _ in range(self.nthread or 1)]
-        self._buffers: dict[tuple[int, int], tuple[list, np.ndarray, np.ndarray]] = {}
-        self.steps = 0
-        """MuJoCo steps taken, over all instances (for measuring cost)."""
+        self._pool = (ThreadPoolExecutor(self.nthread - 1, thread_name_prefix="mjbatch")
+                      if self.nthread > 1 else None)
+        self._out: dict[tuple[int, int], np.ndarray] = {}
+
+    def lane(self, k: int) -> MjBatch:
+        """An engine stepping on lane k only, on its caller's thread."""
+        return MjBatch(self.model, _lanes=[self._lanes[k]])
+
+    @property
+    def steps(self) -> int:
+        """MuJoCo steps taken, over all instances and lanes (for measuring cost)."""
+        return sum(lane.steps for lane in self._lanes)
+
+    @property
+    def env_steps(self) -> int:
+        """Environment steps recorded with ``count_env_steps``, over all lanes."""
+        return sum(lane.env_steps for lane in self._lanes)
+
+    def count_env_steps(self, n: int) -> None:
+        self._lanes[0].env_steps += n
 
     def full_state(self, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
         out = np.zeros((len(qpos), self.nstate))
@@ -38,16 +103,53 @@ class MjBatch:
     def run(self, states: np.ndarray, controls: np.ndarray) -> np.ndarray:
         """Full states after ``controls.shape[1]`` steps; controls (n, nstep, nu)."""
         n, nstep = controls.shape[:2]
-        key = (n, nstep)
-        if key not in self._buffers:
-            self._buffers[key] = ([self.model] * n, np.zeros((n, nstep, self.nstate)),
-                                  np.zeros((n, nstep, 0)))
-        models, out, sensors = self._buffers[key]
-        self._rollout.rollout(models, self._datas, np.ascontiguousarray(states, dtype=np.float64),
-                              np.ascontiguousarray(controls, dtype=np.float64), nstep=nstep,
-                              skip_checks=True, state=out, sensordata=sensors, control_spec=CTRL)
-        self.steps += n * nstep
+        states = np.ascontiguousarray(states, dtype=np.float64)
+        controls = np.ascontiguousarray(controls, dtype=np.float64)
+        out = self._out.get((n, nstep))
+        if out is None:
+            out = self._out[(n, nstep)] = np.zeros((n, nstep, self.nstate))
+        parts = min(self.nthread, max(1, n // MIN_LANE))
+        if parts == 1:
+            self._lanes[0].run(states, controls, out)
+        else:
+            cut = [n * k // parts for k in range(parts + 1)]
+            futures = [self._pool.submit(self._lanes[k].run, states[cut[k]:cut[k + 1]],
+                                         controls[cut[k]:cut[k + 1]], out[cut[k]:cut[k + 1]])
+                       for k in range(1, parts)]
+            self._lanes[0].run(states[: cut[1]], controls[: cut[1]], out[: cut[1]])
+            for f in futures:
+                f.result()
         return out[:, -1, :].copy()
 
     def close(self) -> None:
-        self._rollout.close()
+        if self._pool is not None:
+            self._pool.shutdown()
+        for lane in self._lanes:
+            lane.close()
+
+
+class MjLanes:
+    """Thread lanes for a batched environment that steps through ``self.engine``.
+
+    ``lane(k)`` is a shallow copy of the environment whose engine is lane k of
+    ``self.engine``: the same model and parameters, safe to step on its own thread
+    beside the other lanes (see ``BatchedEnv.lane``).
+    """
+
+    engine: MjBatch
+
+    @property
+    def threads(self) -> int:
+        return self.engine.nthread
+
+    def lane(self, k: int):
+        if not 0 <= k < self.threads:
+            raise IndexError(f"lane {k} of {self.threads}")
+        cache = self.__dict__.setdefault("_lane_envs", {})
+        if k not in cache:
+            env = object.__new__(type(self))
+            env.__dict__.update(self.__dict__)
+            env.__dict__["_lane_envs"] = {}
+            env.engine = self.engine.lane(k)
+            cache[k] = env
+        return cache[k]

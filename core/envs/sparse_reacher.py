@@ -26,7 +26,7 @@ import mujoco
 import numpy as np
 
 from core.envs.base import BatchedEnv
-from core.envs.mj_batch import MjBatch
+from core.envs.mj_batch import MjBatch, MjLanes
 
 REACHER_XML = os.path.join(os.path.dirname(gymnasium.__file__), "envs", "mujoco", "assets",
                            "reacher.xml")
@@ -38,7 +38,7 @@ def wrap(angle: np.ndarray) -> np.ndarray:
     return (angle + np.pi) % (2 * np.pi) - np.pi
 
 
-class SparseReacher(BatchedEnv):
+class SparseReacher(MjLanes, BatchedEnv):
     name = "SparseReacher"
     state_dim = 4
     goal_dim = 2

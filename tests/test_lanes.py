@@ -1,0 +1,160 @@
+"""Thread lanes: a batch cut over lanes, lanes stepped on their own threads, and
+rollouts played in one group per lane, all giving results independent of timing."""
+
+import threading
+
+import numpy as np
+import pytest
+import torch
+
+from core.envs import PointRoom, make_env
+from core.policy import GaussianPolicy, ValueFunction
+from core.rollouts import collect_rollouts, lane_groups, run_in_lanes
+from core.sampler import sample_uniform_pairs
+
+
+@pytest.fixture(scope="module")
+def one():
+    return make_env("SparseReacher")
+
+
+@pytest.fixture(scope="module")
+def two():
+    return make_env("SparseReacher", nthread=2)
+
+
+def actions(rng, n):
+    return rng.uniform(-1.5, 1.5, size=(n, 2))
+
+
+@pytest.mark.parametrize("n", [1, 15, 16, 17, 64])
+def test_a_batch_cut_over_lanes_steps_exactly_as_one_lane(one, two, rng, n):
+    s = one.sample_uniform_states(n, rng)
+    s[:, 2:] = rng.normal(size=(n, 2))
+    a = actions(rng, n)
+    for _ in range(3):
+        want, got = one.step(s, a), two.step(s, a)
+        np.testing.assert_array_equal(got, want)
+        s = want
+
+
+def test_lanes_stepped_on_their_own_threads_match_one_lane(one, two, rng):
+    starts = [one.sample_uniform_states(32, rng) for _ in range(2)]
+    acts = [[actions(rng, 32) for _ in range(20)] for _ in range(2)]
+    got = [None, None]
+
+    def play(k):
+        lane, s = two.lane(k), starts[k]
+        for a in acts[k]:
+            s = lane.step(s, a)
+        got[k] = s
+
+    threads = [threading.Thread(target=play, args=(k,)) for k in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for k in range(2):
+        s = starts[k]
+        for a in acts[k]:
+            s = one.step(s, a)
+        np.testing.assert_array_equal(got[k], s)
+
+
+def test_lane_copies_share_the_model_and_the_step_counts():
+    maze = make_env("Maze", nthread=2)
+    assert maze.lane(1) is maze.lane(1) and maze.lane(1).model is maze.model
+    assert maze.lane(0).threads == 1 and maze.threads == 2
+    rng = np.random.default_rng(0)
+    s = maze.sample_uniform_states(4, rng)
+    maze.lane(1).step(s, np.ones((4, 2)))
+    assert maze.engine.env_steps == 4 and maze.engine.steps >= 4 * maze.push_steps
+    assert maze.mujoco_steps_per_env_step >= maze.push_steps
+    with pytest.raises(IndexError):
+        maze.lane(2)
+    with pytest.raises(IndexError):
+        PointRoom().lane(1)
+
+
+def test_lane_groups():
+    assert lane_groups(PointRoom(), 100) == [100]
+    two = make_env("SparseReacher", nthread=2)
+    assert lane_groups(two, 64) == [32, 32]
+    assert lane_groups(two, 17) == [8, 9]
+    assert lane_groups(two, 15) == [15]    # groups of fewer than 8 are not worth a thread
+
+
+def test_run_in_lanes_keeps_job_order_and_raises_a_failure(two):
+    seen = {}
+
+    def job(k):
+        def run(lane):
+            seen[k] = threading.current_thread().name
+            if k == 1:
+                raise RuntimeError("lane 1 failed")
+            return k, lane
+        return run
+
+    with pytest.raises(RuntimeError, match="lane 1 failed"):
+        run_in_lanes(two, [job(0), job(1)])
+    results = run_in_lanes(two, [lambda lane: (0, lane), lambda lane: (1, lane)])
+    assert [k for k, _ in results] == [0, 1]
+    assert results[0][1] is two.lane(0) and results[1][1] is two.lane(1)
+    assert run_in_lanes(two, [lambda lane: lane])[0] is two   # one job: the env itself
+    assert seen[0] == threading.current_thread().name != seen[1]   # job 0 on the caller
+
+
+def collect(env, *, n_envs, seed=0, batch_size=640):
+    torch.manual_seed(0)
+    policy = GaussianPolicy(env.obs_dim + env.goal_dim, 2, (16,), init_log_std=0.0)
+    value = ValueFunction(env.obs_dim + env.goal_dim, (16,))
+
+    def pairs(n, rng):
+        starts, goals = sample_uniform_pairs(n, env=env, rng=rng)
+        return starts, goals, np.arange(n)
+
+    rng = np.random.default_rng(seed)
+    gen = torch.Generator().manual_seed(seed)
+    batch, episodes = collect_rollouts(env, policy, value, pairs, batch_size=batch_size,
+                                       n_envs=n_envs, horizon=20, step_penalty=0.01,
+                                       gamma=0.99, lam=0.95, rng=rng, generator=gen)
+    return batch, episodes, rng, gen
+
+
+def test_grouped_rollouts_are_deterministic_and_hold_whole_episodes(two):
+    a, ea, rng_a, gen_a = collect(two, n_envs=32)
+    b, eb, rng_b, gen_b = collect(two, n_envs=32)
+    for x, y in [(a.obs, b.obs), (a.actions, b.actions), (a.advantages, b.advantages)]:
+        torch.testing.assert_close(x, y, rtol=0, atol=0)
+    np.testing.assert_array_equal(ea.lengths, eb.lengths)
+    # the caller's streams advance by the same draws: the next iteration is reproducible
+    assert rng_a.integers(1 << 30) == rng_b.integers(1 << 30)
+    assert torch.equal(torch.randn(3, generator=gen_a), torch.randn(3, generator=gen_b))
+    n = len(a.obs)
+    assert n >= 640 and ea.lengths.sum() == n
+    assert a.log_prob.shape == a.advantages.shape == a.returns.shape == (n,)
+    c, *_ = collect(two, n_envs=32, seed=1)
+    assert not torch.equal(a.obs[:16], c.obs[:16])
+
+
+def test_one_group_on_a_two_lane_env_is_the_single_lane_run(one, two):
+    """Below two groups' worth of instances the run is exactly the one-thread run."""
+    a, ea, *_ = collect(one, n_envs=12, batch_size=240)
+    b, eb, *_ = collect(two, n_envs=12, batch_size=240)
+    torch.testing.assert_close(a.obs, b.obs, rtol=0, atol=0)
+    torch.testing.assert_close(a.returns, b.returns, rtol=0, atol=0)
+    np.testing.assert_array_equal(ea.success, eb.success)
+
+
+def test_trainer_on_two_lanes_resumes_exactly():
+    from core.config import CurriculumConfig, EvalConfig, RolloutConfig, TrainConfig
+    from core.loop import Trainer
+    cfg = TrainConfig(env="SparseReacher", env_kwargs={"nthread": 2}, iterations=4,
+                      rollout=RolloutConfig(batch_size=320, n_envs=32, horizon=10),
+                      curriculum=CurriculumConfig(K=2, n_oversample=100),
+                      eval=EvalConfig(period=2, n_pairs=8))
+    full = [r.deterministic_part() for r in Trainer(cfg, seed=3)]
+    first = Trainer(cfg, seed=3)
+    first.step()
+    resumed = Trainer.from_checkpoint(first.checkpoint())
+    assert [r.deterministic_part() for r in resumed] == full[1:]
