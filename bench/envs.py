@@ -177,6 +177,7 @@ def main() -> None:
         verdicts.append((name, ratio >= target, ratio))
 
     maze = make_env("Maze")
+    maze2 = make_env("Maze", nthread=2)
     mpolicy = GaussianPolicy(maze.obs_dim + maze.goal_dim, 2, (64, 64), -0.5)
     batched(maze, 64, S, None)
     per_step = maze.mujoco_steps_per_env_step
@@ -187,6 +188,7 @@ def main() -> None:
         for b in BATCHES:
             mrows.setdefault(f"random b{b}", []).append(batched(maze, b, S, None))
             mrows.setdefault(f"policy b{b}", []).append(batched(maze, b, S, mpolicy))
+        mrows.setdefault("policy b64 2 threads", []).append(batched(maze2, 64, S, mpolicy))
     mraw = statistics.median(mrefs)
     print(f"Maze (env steps/s; {maze.mujoco_steps_per_env_step:.1f} MuJoCo steps per env step "
           f"on average: push {maze.push_steps}, settle in chunks of {maze.settle_chunk}, "
