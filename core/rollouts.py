@@ -79,7 +79,8 @@ class Played:
     """Policy inputs of the last states of episodes cut by the horizon (to bootstrap)."""
     final_at: list[tuple[int, np.ndarray]]
     """(step, slots) of each ``final_obs`` entry."""
-    episodes: Episodes
+    episodes: Episodes | None
+    """Set when the group is done."""
 
     @property
     def steps(self) -> int:
@@ -109,7 +110,7 @@ def play(env: BatchedEnv, actor: NumpyActor, sample_pairs: PairSampler, *, quota
 
     begin(np.arange(n_envs))
     steps = 0
-    out = Played(n_envs, [], [], [], [], [], [], [], [], Episodes(*[None] * 4))
+    out = Played(n_envs, [], [], [], [], [], [], [], [], episodes=None)
     ep_start, ep_success, ep_return, ep_length = [], [], [], []
     while active.any():
         idx = np.flatnonzero(active)
