@@ -6,7 +6,8 @@ The training loop is the core iterator; around it the job:
 - queues every record for a sender thread that posts them in batches (idempotent
   upserts, retried until they land: none is lost, a duplicate is harmless);
 - heartbeats from a thread every lease/3; a ``cancel`` answer or a lost lease stops
-  the loop at the next iteration boundary;
+  the loop at the next iteration boundary (after a cancel, the records, log part and
+  a checkpoint of what was done are stored first: a retry resumes there);
 - every ``checkpoint_every`` iterations waits until the records so far are stored,
   closes and uploads the log part, then uploads the checkpoint (in that order, so a
   checkpoint never runs ahead of the records and log it resumes after);
@@ -238,6 +239,10 @@ class Job:
             log.info("%s completed", self.name)
             return Outcome.COMPLETED
         except _Stopped as s:
+            if s.outcome is Outcome.CANCELLED and trainer is not None and part is not None:
+                self._keep(trainer, part, sender)
+                part = None
+                return Outcome.CANCELLED
             return self._refused() if s.outcome is Outcome.LOST else s.outcome
         except LeaseLost:
             return self._refused()
@@ -260,6 +265,23 @@ class Job:
             raise _Stopped(Outcome.CANCELLED)
         if beat.lost.is_set() or lost.is_set():
             raise _Stopped(Outcome.LOST)
+
+    def _keep(self, trainer: Trainer, part: LogPart, sender: Sender) -> None:
+        """The user cancelled: store what this attempt did (its records, its log part, a
+        checkpoint of the last finished iteration), which the server still takes from the
+        attempt that held the run, so the run's log keeps it and a retry resumes there."""
+        if not part.count:
+            part.writer.close()
+            part.path.unlink(missing_ok=True)
+            return
+        try:
+            self._checkpoint(trainer, part, sender)
+            log.info("%s: iterations up to %d stored after the cancel", self.name,
+                     trainer.iteration)
+        except (_Stopped, LeaseLost, GaveUp) as e:
+            kept = f"; its log part stays at {part.path}" if part.path.exists() else ""
+            log.warning("%s: could not store its last iterations after the cancel (%s)%s",
+                        self.name, type(e).__name__, kept)
 
     def _refused(self) -> Outcome:
         """A write was refused (409): the user cancelled the run, or its lease went to

@@ -1,5 +1,9 @@
 """The worker side: claim, heartbeat, iteration records, checkpoints, log parts, and the
-end of an attempt (complete, fail, release). Every write names (run, attempt)."""
+end of an attempt (complete, fail, release). Every write names (run, attempt).
+
+The attempt holding a run when the user cancels it may still store its records, log
+parts and checkpoint (it uploads them as it stops), so a cancelled run keeps what it
+did and a retry resumes from there; once the run is retried, that attempt is refused."""
 
 from __future__ import annotations
 
@@ -73,7 +77,7 @@ def heartbeat(run_id: RunId, body: HeartbeatIn, state: State) -> HeartbeatOut:
 @router.post("/runs/{run_id}/iterations", response_model=IngestOut, dependencies=[Writer])
 def post_iterations(run_id: RunId, body: IterationBatch, state: State) -> IngestOut:
     with state.db.write() as s:
-        run = queue.fence(s, run_id, body.attempt)
+        run = queue.fence(s, run_id, body.attempt, allow_cancelled=True)
         limit = state.experiment(s, run.experiment_id)[0]
         n = store.store_iterations(s, run=run, attempt=body.attempt, iterations_limit=limit,
                                    records=body.records, now=time.time())
@@ -86,14 +90,14 @@ async def _store_artifact(request: Request, state: AppState, *, run_id: int, att
     """Fence, stream the body to disk, fence again and record the file."""
     def check() -> None:
         with state.db.read() as s:
-            queue.fence(s, run_id, attempt)
+            queue.fence(s, run_id, attempt, allow_cancelled=True)
 
     await run_in_threadpool(check)
     tmp, size, digest = await state.store.receive(request.stream(), sha256=sha256)
 
     def record() -> tuple[Artifact, list[str]]:
         with state.db.write() as s:
-            queue.fence(s, run_id, attempt)
+            queue.fence(s, run_id, attempt, allow_cancelled=True)
             art = s.execute(select(Artifact).where(
                 Artifact.run_id == run_id, Artifact.kind == kind, Artifact.attempt == attempt,
                 Artifact.iteration == iteration)).scalar_one_or_none()

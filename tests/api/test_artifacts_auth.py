@@ -53,6 +53,22 @@ def test_stale_attempt_cannot_upload(make_client, sqlite_url):
     assert r.status_code == 409
 
 
+def test_the_holder_of_a_cancelled_run_may_still_upload_until_a_retry(client):
+    rid, attempt = _job(client)
+    assert client.post(f"/api/v1/runs/{rid}/cancel").json()["state"] == "cancelled"
+
+    def put(kind, **params):
+        return client.put(f"/api/v1/runs/{rid}/{kind}", params={"attempt": attempt, **params},
+                          content=b"x", headers={"X-Content-SHA256": sha(b"x")})
+
+    assert put("checkpoint", iteration=3).status_code == 201
+    assert put("log-parts", first_iteration=1).status_code == 201
+    assert client.get(f"/api/v1/runs/{rid}").json()["checkpoint_iteration"] == 3
+    assert client.post(f"/api/v1/runs/{rid}/retry").json()["state"] == "queued"
+    assert put("checkpoint", iteration=4).status_code == 409
+    assert put("log-parts", first_iteration=4).status_code == 409
+
+
 def test_artifact_size_limit(make_client, sqlite_url):
     c = make_client(sqlite_url, max_artifact_bytes=1000)
     rid, attempt = _job(c)

@@ -180,12 +180,18 @@ def test_cancel_and_retry(make_client, db_url):
     assert r.status_code == 200 and r.json()["state"] == "cancelled"
     hb = c.post(f"/api/v1/runs/{rid}/heartbeat", json={"attempt": 1})
     assert hb.status_code == 200 and hb.json()["cancel"] is True
+    # the attempt that held it may still store what it did; another attempt may not
     assert c.post(f"/api/v1/runs/{rid}/iterations",
-                  json={"attempt": 1, "records": [record(1)]}).status_code == 409
+                  json={"attempt": 1, "records": [record(1)]}).status_code == 200
+    assert c.post(f"/api/v1/runs/{rid}/iterations",
+                  json={"attempt": 2, "records": [record(1)]}).status_code == 409
+    assert c.post(f"/api/v1/runs/{rid}/complete", json={"attempt": 1}).status_code == 409
     r = c.post(f"/api/v1/runs/{other}/retry")
     assert r.status_code == 409  # queued runs cannot be retried
     r = c.post(f"/api/v1/runs/{rid}/retry")
     assert r.status_code == 200 and r.json()["state"] == "queued"
+    assert c.post(f"/api/v1/runs/{rid}/iterations",   # retried: the old attempt is out
+                  json={"attempt": 1, "records": [record(2)]}).status_code == 409
     c2 = claim(c)
     assert c2["run"]["id"] in (rid, other)
     r = c.post(f"/api/v1/experiments/{exp['id']}/cancel")

@@ -137,7 +137,13 @@ def test_cancel_stops_the_worker_within_a_heartbeat(server_factory, workers):
     # one heartbeat interval (lease / 3) plus the iteration in flight
     assert elapsed < lease / 3 + 1.5, elapsed
     assert "was cancelled" in log_of(proc)
-    assert api.run(run_id)["state"] == "cancelled"
+    run = api.run(run_id)
+    assert run["state"] == "cancelled"
+    # what the attempt did is kept: every record, the log, a checkpoint at its last iteration
+    done = run["checkpoint_iteration"]
+    assert done >= 3 and run["iteration"] == done and run["log_parts"] >= 1
+    logged = load_run(io.BytesIO(api.http.get(f"/runs/{run_id}/log.mcap").content))
+    assert logged.iterations.tolist() == list(range(1, done + 1))
 
 
 def test_worker_rides_out_a_server_restart(server_factory, workers):
