@@ -36,6 +36,7 @@ FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
 CTRL = int(mujoco.mjtState.mjSTATE_CTRL)
 MIN_LANE = 8
 """Fewest instances worth a lane of their own in ``run``: below it the hand-off costs more."""
+MAX_THREADS = 64
 
 
 class _Lane:
@@ -66,9 +67,13 @@ class _Lane:
 class MjBatch:
     def __init__(self, model: mujoco.MjModel, *, nthread: int | None = None,
                  _lanes: list[_Lane] | None = None):
+        if nthread is not None and (isinstance(nthread, bool) or not isinstance(nthread, int)
+                                    or not 1 <= nthread <= MAX_THREADS):
+            raise ValueError(f"nthread must be an integer from 1 to {MAX_THREADS}, "
+                             f"not {nthread!r}")
         self.model = model
         self._lanes = _lanes if _lanes is not None else [
-            _Lane(model) for _ in range(max(1, int(nthread or 1)))]
+            _Lane(model) for _ in range(nthread or 1)]
         self.nthread = len(self._lanes)
         self.nstate = mujoco.mj_stateSize(model, FULL)
         self.qpos = slice(1, 1 + model.nq)               # after time

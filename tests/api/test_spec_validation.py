@@ -28,6 +28,12 @@ from api_helpers import spec
          "needs sigma"),
         ({"iterations": "many"}, ["body", "iterations"], "integer"),
         ({"env_kwargs": {"nope": 1}}, ["body", "env_kwargs"], "does not fit"),
+        ({"env": "SparseReacher", "env_kwargs": {"nthread": 0}}, ["body", "env_kwargs"],
+         "nthread must be an integer from 1 to 64"),
+        ({"env": "SparseReacher", "env_kwargs": {"nthread": "2"}}, ["body", "env_kwargs"],
+         "nthread"),
+        ({"env": "SparseReacher", "env_kwargs": {"epsilon": -0.01}}, ["body", "env_kwargs"],
+         "must be positive"),
         ({"trpo": {"max_kl": -1}}, ["body", "trpo"], "max_kl"),
     ],
 )
