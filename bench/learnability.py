@@ -4,7 +4,7 @@ Trains the adaptive-sigma variant, multi-goal, with the core loop for a wall-clo
 budget and prints the evaluation success on uniform start-goal pairs against env
 steps. A figure for the notes, not a test.
 
-    python bench/learnability.py SparseReacher --minutes 25 [--seed 0]
+    python bench/learnability.py SparseReacher --minutes 25 [--seed 0] [--horizon 50]
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import time
 import torch
 
 from core import records as M
-from core.config import EvalConfig, TrainConfig, Variant
+from core.config import EvalConfig, RolloutConfig, TrainConfig, Variant
 from core.loop import Trainer
 
 
@@ -25,13 +25,17 @@ def main() -> None:
     parser.add_argument("--minutes", type=float, default=25.0)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--goal-mode", choices=["multi", "single"], default="multi")
+    parser.add_argument("--horizon", type=int, default=RolloutConfig.horizon,
+                        help="episode time limit T")
     args = parser.parse_args()
     torch.set_num_threads(1)
     cfg = TrainConfig(env=args.env, goal_mode=args.goal_mode, iterations=100_000,
-                      variant=Variant.adaptive_sigma(), eval=EvalConfig(period=10, n_pairs=200))
+                      variant=Variant.adaptive_sigma(), eval=EvalConfig(period=10, n_pairs=200),
+                      rollout=RolloutConfig(horizon=args.horizon))
     trainer = Trainer(cfg, seed=args.seed)
     t0 = time.monotonic()
-    print(f"{args.env}, {args.goal_mode}-goal, adaptive sigma, seed {args.seed}, "
+    print(f"{args.env}, {args.goal_mode}-goal, adaptive sigma, horizon {args.horizon}, "
+          f"seed {args.seed}, "
           f"{args.minutes:g} min on 1 core", flush=True)
     print("iteration  env_steps  minutes  train_success  sigma  eval_success", flush=True)
     while time.monotonic() - t0 < 60 * args.minutes:

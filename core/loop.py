@@ -56,6 +56,10 @@ def union_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return both[np.sort(first)]
 
 
+class TrainingDiverged(RuntimeError):
+    """The networks' parameters became non-finite: the run cannot go on meaningfully."""
+
+
 class Trainer:
     """One run of Algorithm 1: a function of (config, seed)."""
 
@@ -182,6 +186,7 @@ class Trainer:
         t2 = time.perf_counter()
 
         update_stats = self.learner.update_policy(batch)
+        self._check_finite(i, update_stats)
         t3 = time.perf_counter()
 
         metrics: dict[str, float] = {}
@@ -226,6 +231,17 @@ class Trainer:
             )
         return IterationRecord(iteration=i, env_steps=self.env_steps, metrics=metrics,
                                snapshot=snapshot)
+
+    def _check_finite(self, i: int, stats: dict[str, float]) -> None:
+        """Stop a diverged run loudly: with a NaN value net TRPO would refuse every step
+        (its surrogate is NaN) and the run would go on with a frozen policy."""
+        for name, net in (("policy", self.learner.policy), ("value network", self.learner.value)):
+            if not all(bool(torch.isfinite(p).all()) for p in net.parameters()):
+                shown = ", ".join(f"{k} = {v:.4g}" for k, v in stats.items()
+                                  if k.startswith("trpo/"))
+                hint = " (try a smaller trpo.vf_lr)" if net is self.learner.value else ""
+                raise TrainingDiverged(f"iteration {i}: the {name}'s parameters became "
+                                       f"non-finite{hint}; {shown}")
 
     def __iter__(self) -> Iterator[IterationRecord]:
         while self.iteration < self.config.iterations:

@@ -129,3 +129,12 @@ def test_baselines_run_and_improve(variant):
     evals = [r.metrics[M.EVAL_SUCCESS] for r in Trainer(cfg, seed=0)
              if M.EVAL_SUCCESS in r.metrics]
     assert max(evals[1:]) > evals[0] + 0.3, evals
+
+
+def test_a_diverging_value_network_stops_the_run_loudly():
+    from core.config import TRPOConfig
+    from core.loop import TrainingDiverged
+    trainer = Trainer(small(iterations=5, trpo=TRPOConfig(vf_lr=1e30)), seed=0)
+    with pytest.raises(TrainingDiverged, match="iteration 1: the value network's parameters "
+                                               "became non-finite .*vf_lr.*trpo/value_loss"):
+        trainer.step()

@@ -34,6 +34,8 @@ from api_helpers import spec
          "nthread"),
         ({"env": "SparseReacher", "env_kwargs": {"epsilon": -0.01}}, ["body", "env_kwargs"],
          "must be positive"),
+        ({"env": "PointRoom", "env_kwargs": {"walls": [[-1, -1, 0, 0]]}},
+         ["body", "env_kwargs"], "not in free space"),
         ({"trpo": {"max_kl": -1}}, ["body", "trpo"], "max_kl"),
     ],
 )

@@ -181,11 +181,12 @@ def test_a_stale_worker_cannot_change_the_run(server_factory, workers):
 def test_training_error_fails_the_run_with_the_traceback(server_factory, workers):
     server = server_factory()
     api = Api(server.url)
-    # a valid spec whose environment cannot be built: the seed position lies in a wall
-    exp = api.submit(spec(iterations=3, env_kwargs={"walls": [[-1, -1, 0, 0]]}))
+    # a valid spec whose training diverges: the value network's learning rate is absurd
+    exp = api.submit(spec(iterations=3, trpo={"vf_lr": 1e30}))
     w = workers(server.url)
     proc = w.start("--burst", name="unlucky")
     assert proc.wait(timeout=120) == 1
     run = api.runs(exp["id"])[0]
     assert run["state"] == "failed"
-    assert "Traceback" in run["error"] and "not in free space" in run["error"]
+    assert "Traceback" in run["error"] and "TrainingDiverged" in run["error"]
+    assert "value network's parameters became non-finite" in run["error"]
