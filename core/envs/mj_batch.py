@@ -72,6 +72,7 @@ class MjBatch:
             raise ValueError(f"nthread must be an integer from 1 to {MAX_THREADS}, "
                              f"not {nthread!r}")
         self.model = model
+        self._owns_lanes = _lanes is None
         self._lanes = _lanes if _lanes is not None else [
             _Lane(model) for _ in range(nthread or 1)]
         self.nthread = len(self._lanes)
@@ -127,10 +128,12 @@ class MjBatch:
         return out[:, -1, :].copy()
 
     def close(self) -> None:
+        """Stop the helper threads and free the lanes (a ``lane(k)`` view frees nothing)."""
         if self._pool is not None:
             self._pool.shutdown()
-        for lane in self._lanes:
-            lane.close()
+        if self._owns_lanes:
+            for lane in self._lanes:
+                lane.close()
 
 
 class MjLanes:
