@@ -12,7 +12,9 @@ The training loop is the core iterator; around it the job:
   closes and uploads the log part, then uploads the checkpoint (in that order, so a
   checkpoint never runs ahead of the records and log it resumes after);
 - on a stop request finishes the iteration, checkpoints and releases the run; on an
-  exception fails the run with the traceback.
+  exception fails the run with the traceback, except for an ``OSError`` (the worker's
+  own disk or installation): then it releases the run, which keeps its attempts, and
+  the worker stops claiming.
 """
 
 from __future__ import annotations
@@ -43,6 +45,8 @@ class Outcome(enum.StrEnum):
     CANCELLED = "cancelled"
     LOST = "lost"
     """The lease went to another attempt (or the server was gone too long): stop writing."""
+    BROKEN = "broken"
+    """This worker cannot write its local files: the run was given back; stop claiming."""
 
 
 @dataclass(frozen=True)
@@ -249,6 +253,12 @@ class Job:
         except GaveUp as e:
             log.error("%s: the server stayed unreachable (%s); stopping", self.name, e)
             return Outcome.LOST
+        except OSError as e:  # the worker's own disk or install, not the run: give it back
+            log.error("%s: this worker cannot go on (%s: %s); giving the run back and "
+                      "stopping", self.name, type(e).__name__, e)
+            with contextlib.suppress(Exception):
+                self.client.release(self.run_id, self.attempt)
+            return Outcome.BROKEN
         except Exception:
             error = traceback.format_exc()
             log.error("%s failed:\n%s", self.name, error)

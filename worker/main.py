@@ -88,7 +88,7 @@ class Worker:
                 continue
             idle = 0.5
             self.outcomes.append(outcome)
-            if outcome is Outcome.RELEASED:
+            if outcome in (Outcome.RELEASED, Outcome.BROKEN):
                 break
         return self.outcomes
 
@@ -169,4 +169,4 @@ def main(argv: list[str] | None = None) -> int:
     log.info("worker %s done: %d runs in %.0f s (%s)", name, len(outcomes),
              time.monotonic() - started, ", ".join(o.value for o in outcomes) or "none")
     client.close()
-    return 1 if Outcome.FAILED in outcomes else 0
+    return 1 if {Outcome.FAILED, Outcome.BROKEN} & set(outcomes) else 0

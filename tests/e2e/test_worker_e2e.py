@@ -178,6 +178,21 @@ def test_a_stale_worker_cannot_change_the_run(server_factory, workers):
     assert api.run(run_id)["state"] == "succeeded"
 
 
+def test_a_worker_that_cannot_write_gives_the_run_back_and_stops(server_factory, workers,
+                                                                  tmp_path):
+    server, api, _, run_id, w = one_run(server_factory, workers, iterations=4)
+    not_a_dir = tmp_path / "file"
+    not_a_dir.write_text("a file where the log directory should be")
+    broken = w.start("--log-dir", str(not_a_dir), name="broken")
+    assert broken.wait(timeout=120) == 1, log_of(broken)
+    assert "this worker cannot go on" in log_of(broken)
+    run = api.run(run_id)
+    assert run["state"] == "queued" and run["error"] is None   # not failed: given back
+    healthy = w.start("--burst", name="healthy")
+    assert healthy.wait(timeout=120) == 0, log_of(healthy)
+    assert api.run(run_id)["state"] == "succeeded"
+
+
 def test_training_error_fails_the_run_with_the_traceback(server_factory, workers):
     server = server_factory()
     api = Api(server.url)
