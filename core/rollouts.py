@@ -43,7 +43,7 @@ MIN_GROUP = 8
 
 @dataclass
 class Episodes:
-    """The finished episodes of one iteration, in the order they ended."""
+    """The finished episodes of one iteration, in the order they ended (lane by lane)."""
 
     start_index: np.ndarray
     success: np.ndarray
