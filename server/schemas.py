@@ -133,6 +133,8 @@ class IterationBatch(Strict):
 class IngestOut(BaseModel):
     stored: int
     iteration: int
+    cancel: bool = False
+    """True once the user cancelled the run: stop after this iteration, store what was done."""
 
 
 class CurveOut(BaseModel):

@@ -99,9 +99,11 @@ class ServerClient:
                           json={"attempt": attempt, "iteration": iteration})
         return bool(r.json()["cancel"])
 
-    def post_iterations(self, run_id: int, attempt: int, records: list[dict]) -> None:
-        self._request("POST", f"/runs/{run_id}/iterations",
-                      json={"attempt": attempt, "records": records})
+    def post_iterations(self, run_id: int, attempt: int, records: list[dict]) -> bool:
+        """Store records; True when the server answers that the run was cancelled."""
+        r = self._request("POST", f"/runs/{run_id}/iterations",
+                          json={"attempt": attempt, "records": records})
+        return bool(r.json().get("cancel", False))
 
     def put_checkpoint(self, run_id: int, attempt: int, iteration: int, blob: bytes) -> None:
         self._request("PUT", f"/runs/{run_id}/checkpoint", content=blob,

@@ -5,9 +5,10 @@ The training loop is the core iterator; around it the job:
 - writes every iteration to a local MCAP part, flushed each iteration;
 - queues every record for a sender thread that posts them in batches (idempotent
   upserts, retried until they land: none is lost, a duplicate is harmless);
-- heartbeats from a thread every lease/3; a ``cancel`` answer or a lost lease stops
-  the loop at the next iteration boundary (after a cancel, the records, log part and
-  a checkpoint of what was done are stored first: a retry resumes there);
+- heartbeats from a thread every lease/3; a ``cancel`` answer (to a heartbeat or to
+  a post of records) or a lost lease stops the loop at the next iteration boundary
+  (after a cancel, the records, log part and a checkpoint of what was done are stored
+  first: a retry resumes there);
 - every ``checkpoint_every`` iterations waits until the records so far are stored,
   closes and uploads the log part, then uploads the checkpoint (in that order, so a
   checkpoint never runs ahead of the records and log it resumes after);
@@ -72,10 +73,12 @@ class Sender(threading.Thread):
     every record queued so far is stored."""
 
     def __init__(self, client: ServerClient, run_id: int, attempt: int, batch: int,
-                 interval: float, lost: threading.Event):
+                 interval: float, lost: threading.Event, cancelled: threading.Event):
         super().__init__(daemon=True, name=f"sender-{run_id}")
         self.client, self.run_id, self.attempt = client, run_id, attempt
         self.batch, self.interval, self.lost = batch, interval, lost
+        self.cancelled = cancelled
+        """Set when a post is answered ``cancel``: the job stops at the next iteration."""
         self.cond = threading.Condition()
         self.pending: list[dict] = []
         self.inflight = 0
@@ -109,8 +112,9 @@ class Sender(threading.Thread):
     def run(self) -> None:
         while (batch := self._next_batch()) is not None:
             try:
-                if not self.lost.is_set():
-                    self.client.post_iterations(self.run_id, self.attempt, batch)
+                if not self.lost.is_set() and self.client.post_iterations(
+                        self.run_id, self.attempt, batch):
+                    self.cancelled.set()
             except BaseException as e:  # noqa: BLE001 - LeaseLost, GaveUp or a bug: stop posting
                 self.error = e
                 self.lost.set()
@@ -206,11 +210,12 @@ class Job:
 
     def execute(self) -> Outcome:
         lost = threading.Event()
-        sender = Sender(self.client, self.run_id, self.attempt, self.options.post_batch,
-                        self.options.post_interval, lost)
         progress = [0]
         beat = Heartbeat(self.client, self.run_id, self.attempt,
                          max(self.claim["lease_seconds"] / 3.0, 0.05), progress)
+        # a cancel reaches the job by the next post's answer or by the heartbeat
+        sender = Sender(self.client, self.run_id, self.attempt, self.options.post_batch,
+                        self.options.post_interval, lost, beat.cancelled)
         sender.start()
         beat.start()
         part: LogPart | None = None

@@ -20,7 +20,7 @@ from server import queue, store
 from server.artifacts import checkpoint_name, log_part_name
 from server.deps import AppState, RunId, State, Writer
 from server.errors import NotFound
-from server.models import Artifact
+from server.models import Artifact, RunState
 from server.schemas import (
     AttemptIn,
     CheckpointInfo,
@@ -81,7 +81,8 @@ def post_iterations(run_id: RunId, body: IterationBatch, state: State) -> Ingest
         limit = state.experiment(s, run.experiment_id)[0]
         n = store.store_iterations(s, run=run, attempt=body.attempt, iterations_limit=limit,
                                    records=body.records, now=time.time())
-        return IngestOut(stored=n, iteration=run.iteration)
+        return IngestOut(stored=n, iteration=run.iteration,
+                         cancel=run.state == RunState.CANCELLED)
 
 
 async def _store_artifact(request: Request, state: AppState, *, run_id: int, attempt: int,

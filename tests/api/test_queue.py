@@ -176,13 +176,16 @@ def test_cancel_and_retry(make_client, db_url):
     running = claim(c)
     rid = running["run"]["id"]
     other = 2 if rid == 1 else 1
+    r = c.post(f"/api/v1/runs/{rid}/iterations", json={"attempt": 1, "records": [record(1)]})
+    assert r.status_code == 200 and r.json()["cancel"] is False
     r = c.post(f"/api/v1/runs/{rid}/cancel")
     assert r.status_code == 200 and r.json()["state"] == "cancelled"
     hb = c.post(f"/api/v1/runs/{rid}/heartbeat", json={"attempt": 1})
     assert hb.status_code == 200 and hb.json()["cancel"] is True
     # the attempt that held it may still store what it did; another attempt may not
-    assert c.post(f"/api/v1/runs/{rid}/iterations",
-                  json={"attempt": 1, "records": [record(1)]}).status_code == 200
+    late = c.post(f"/api/v1/runs/{rid}/iterations",
+                  json={"attempt": 1, "records": [record(1)]})
+    assert late.status_code == 200 and late.json()["cancel"] is True   # and it is told to stop
     assert c.post(f"/api/v1/runs/{rid}/iterations",
                   json={"attempt": 2, "records": [record(1)]}).status_code == 409
     assert c.post(f"/api/v1/runs/{rid}/complete", json={"attempt": 1}).status_code == 409

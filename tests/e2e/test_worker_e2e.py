@@ -125,8 +125,8 @@ def test_sigterm_gives_the_run_back_without_using_an_attempt(server_factory, wor
     assert_matches(api, run_id, uninterrupted(body, "adaptive", 0))
 
 
-def test_cancel_stops_the_worker_within_a_heartbeat(server_factory, workers):
-    lease = 3.0
+def test_cancel_stops_the_worker_at_its_next_post(server_factory, workers):
+    lease = 60.0  # a heartbeat every 20 s: the cancel must come back with a post of records
     server, api, _, run_id, w = one_run(server_factory, workers, lease=lease, iterations=500)
     proc = w.start("--max-jobs", "1", name="cancelled")
     api.wait(lambda: api.run(run_id)["iteration"] >= 3, what="iteration 3")
@@ -134,8 +134,8 @@ def test_cancel_stops_the_worker_within_a_heartbeat(server_factory, workers):
     assert api.http.post(f"/runs/{run_id}/cancel").json()["state"] == "cancelled"
     assert proc.wait(timeout=30) == 0
     elapsed = time.monotonic() - t0
-    # one heartbeat interval (lease / 3) plus the iteration in flight
-    assert elapsed < lease / 3 + 1.5, elapsed
+    # one post interval (0.1 s here) plus the iteration in flight and the final uploads
+    assert elapsed < 3.0, elapsed
     assert "was cancelled" in log_of(proc)
     run = api.run(run_id)
     assert run["state"] == "cancelled"
