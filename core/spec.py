@@ -99,13 +99,13 @@ class ExperimentSpec(BaseModel):
     def _env_kwargs_fit(cls, kwargs: dict[str, Any], info: ValidationInfo) -> dict[str, Any]:
         name = info.data.get("env", "")
         if name in ENVIRONMENTS and kwargs:
-            cls = env_class(name)
+            make = env_class(name)
             try:
-                inspect.signature(cls).bind(**kwargs)
+                inspect.signature(make).bind(**kwargs)
             except TypeError as e:
                 raise ValueError(f"does not fit {name}: {e}") from None
             try:  # the values too: build it once (milliseconds), as a worker will
-                env = cls(**kwargs)
+                env = make(**kwargs)
             except (TypeError, ValueError) as e:
                 raise ValueError(f"does not fit {name}: {e}") from None
             close = getattr(getattr(env, "engine", None), "close", None)
