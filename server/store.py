@@ -53,10 +53,6 @@ def get_experiment(session: Session, experiment_id: int) -> Experiment:
     return exp
 
 
-def experiment_spec(exp: Experiment) -> ExperimentSpec:
-    return ExperimentSpec.model_validate_json(exp.spec)
-
-
 def _summaries(session: Session, experiment_ids: list[int]) -> dict[int, tuple[dict, int, int]]:
     """Per experiment: counts by state, stored iterations (capped per run), run count."""
     out: dict[int, tuple[dict, int, int]] = {i: ({}, 0, 0) for i in experiment_ids}
@@ -92,8 +88,9 @@ def list_experiments(session: Session, *, limit: int, offset: int
     return [experiment_out(e, summaries[e.id]) for e in exps], total
 
 
-def experiment_detail(session: Session, exp: Experiment) -> ExperimentDetail:
-    spec = experiment_spec(exp)
+def experiment_detail(session: Session, exp: Experiment, spec: ExperimentSpec
+                      ) -> ExperimentDetail:
+    """The experiment with its spec (parsed once by ``AppState.experiment``)."""
     base = experiment_out(exp, _summaries(session, [exp.id])[exp.id])
     return ExperimentDetail(**base.model_dump(), spec=spec,
                             variants=[v.name for v in spec.variants], seeds=spec.seeds)

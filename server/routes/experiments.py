@@ -27,7 +27,7 @@ DEFAULT_CURVES = [M.SUCCESS_RATE, M.EVAL_SUCCESS, M.SIGMA]
 def create_experiment(spec: ExperimentSpec, state: State) -> ExperimentDetail:
     with state.db.write() as s:
         exp = store.create_experiment(s, spec=spec, now=time.time())
-        return store.experiment_detail(s, exp)
+        return store.experiment_detail(s, exp, spec)
 
 
 @router.get("", response_model=ExperimentPage)
@@ -41,7 +41,8 @@ def list_experiments(state: State, limit: Annotated[int, Query(ge=1, le=200)] = 
 @router.get("/{experiment_id}", response_model=ExperimentDetail)
 def get_experiment(experiment_id: ExperimentId, state: State) -> ExperimentDetail:
     with state.db.read() as s:
-        return store.experiment_detail(s, store.get_experiment(s, experiment_id))
+        exp = store.get_experiment(s, experiment_id)
+        return store.experiment_detail(s, exp, state.experiment(s, exp.id)[1])
 
 
 @router.post("/{experiment_id}/cancel", response_model=ExperimentDetail, dependencies=[Writer])
@@ -52,7 +53,7 @@ def cancel_experiment(experiment_id: ExperimentId, state: State) -> ExperimentDe
         for run in s.query(Run).filter(Run.experiment_id == exp.id).all():
             queue.cancel(s, run, now=now)
         s.flush()
-        return store.experiment_detail(s, exp)
+        return store.experiment_detail(s, exp, state.experiment(s, exp.id)[1])
 
 
 @router.get("/{experiment_id}/geometry")
