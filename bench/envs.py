@@ -35,8 +35,9 @@ import numpy as np
 import torch
 
 from core.envs import make_env
+from core.envs.base import lane_sizes
 from core.policy import GaussianPolicy, NumpyActor
-from core.rollouts import lane_groups, policy_input, run_in_lanes
+from core.rollouts import policy_input, run_in_lanes
 
 BATCHES = (1, 16, 64, 256)
 
@@ -87,10 +88,10 @@ def batched(env, batch: int, seconds: float, policy: GaussianPolicy | None) -> f
 
     With a policy, each step acts as the training loop acts (``NumpyActor``, torch
     noise) and, as in ``collect_rollouts``, an environment with thread lanes steps one
-    group per lane (``lane_groups``, ``run_in_lanes``), each with the policy in its loop.
+    group per lane (``lane_sizes``, ``run_in_lanes``), each with the policy in its loop.
     """
     actor = NumpyActor(policy) if policy is not None else None
-    sizes = lane_groups(env, batch) if actor is not None else [batch]
+    sizes = lane_sizes(env.threads, batch) if actor is not None else [batch]
 
     def loop(j: int, lane) -> tuple[int, float]:
         n = sizes[j]

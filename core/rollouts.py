@@ -28,7 +28,7 @@ from typing import TypeVar
 import numpy as np
 import torch
 
-from core.envs.base import BatchedEnv
+from core.envs.base import BatchedEnv, lane_sizes
 from core.gae import gae
 from core.policy import GaussianPolicy, NumpyActor, ValueFunction
 from core.trpo import Batch
@@ -36,9 +36,6 @@ from core.trpo import Batch
 PairSampler = Callable[[int, np.random.Generator], tuple[np.ndarray, np.ndarray, np.ndarray]]
 """(n, rng) -> (starts, goals, start_index): start_index is the row of s, or -1 outside a
 region; every random draw comes from rng."""
-
-MIN_GROUP = 8
-"""Fewest instances worth a thread lane of their own."""
 
 
 @dataclass
@@ -178,12 +175,6 @@ def _advantages(p: Played, values_flat: np.ndarray, final_values: np.ndarray, *,
     return advantages[valid], returns[valid]
 
 
-def lane_groups(env: BatchedEnv, n_envs: int) -> list[int]:
-    """Instances per thread lane: one group per lane, each of at least ``MIN_GROUP``."""
-    k = max(1, min(env.threads, n_envs // MIN_GROUP))
-    return [n_envs * (j + 1) // k - n_envs * j // k for j in range(k)]
-
-
 T = TypeVar("T")
 
 
@@ -224,7 +215,7 @@ def collect_rollouts(
     depend on (seed, k), never on thread timing: groups are joined in a fixed order.
     """
     actor = NumpyActor(policy)
-    sizes = lane_groups(env, n_envs)
+    sizes = lane_sizes(env.threads, n_envs)
     if len(sizes) == 1:
         streams = [(rng, generator)]
     else:

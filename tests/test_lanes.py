@@ -8,8 +8,9 @@ import pytest
 import torch
 
 from core.envs import PointRoom, make_env
+from core.envs.base import lane_sizes
 from core.policy import GaussianPolicy, ValueFunction
-from core.rollouts import collect_rollouts, lane_groups, run_in_lanes
+from core.rollouts import collect_rollouts, run_in_lanes
 from core.sampler import sample_uniform_pairs
 
 
@@ -79,12 +80,12 @@ def test_lane_copies_share_the_model_and_the_step_counts():
         PointRoom().lane(1)
 
 
-def test_lane_groups():
-    assert lane_groups(PointRoom(), 100) == [100]
+def test_lane_sizes():
+    assert lane_sizes(PointRoom().threads, 100) == [100]
     two = make_env("SparseReacher", nthread=2)
-    assert lane_groups(two, 64) == [32, 32]
-    assert lane_groups(two, 17) == [8, 9]
-    assert lane_groups(two, 15) == [15]    # groups of fewer than 8 are not worth a thread
+    assert lane_sizes(two.threads, 64) == [32, 32]
+    assert lane_sizes(two.threads, 17) == [8, 9]
+    assert lane_sizes(two.threads, 15) == [15]    # groups of fewer than 8 are not worth a thread
 
 
 def test_run_in_lanes_keeps_job_order_and_raises_a_failure(two):

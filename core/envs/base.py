@@ -22,6 +22,16 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
+MIN_LANE = 8
+"""Fewest instances worth a thread lane of their own: below it the hand-off costs more."""
+
+
+def lane_sizes(lanes: int, n: int) -> list[int]:
+    """How n instances are shared out over up to ``lanes`` thread lanes: contiguous,
+    as even as can be, each of at least ``MIN_LANE`` (all in one when n is small)."""
+    k = max(1, min(lanes, n // MIN_LANE))
+    return [n * (j + 1) // k - n * j // k for j in range(k)]
+
 
 class BatchedEnv(ABC):
     """Batched, stateless environment. Arrays are float64 with a leading batch axis."""

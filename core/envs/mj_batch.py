@@ -32,10 +32,10 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
+from core.envs.base import lane_sizes
+
 FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
 CTRL = int(mujoco.mjtState.mjSTATE_CTRL)
-MIN_LANE = 8
-"""Fewest instances worth a lane of their own in ``run``: below it the hand-off costs more."""
 MAX_THREADS = 64
 
 
@@ -114,14 +114,14 @@ class MjBatch:
         out = self._out.get((n, nstep))
         if out is None:
             out = self._out[(n, nstep)] = np.zeros((n, nstep, self.nstate))
-        parts = min(self.nthread, max(1, n // MIN_LANE))
-        if parts == 1:
+        sizes = lane_sizes(self.nthread, n)
+        if len(sizes) == 1:
             self._lanes[0].run(states, controls, out)
         else:
-            cut = [n * k // parts for k in range(parts + 1)]
+            cut = np.cumsum([0, *sizes]).tolist()
             futures = [self._pool.submit(self._lanes[k].run, states[cut[k]:cut[k + 1]],
                                          controls[cut[k]:cut[k + 1]], out[cut[k]:cut[k + 1]])
-                       for k in range(1, parts)]
+                       for k in range(1, len(sizes))]
             self._lanes[0].run(states[: cut[1]], controls[: cut[1]], out[: cut[1]])
             for f in futures:
                 f.result()
