@@ -108,9 +108,7 @@ class ExperimentSpec(BaseModel):
                 env = make(**kwargs)
             except (TypeError, ValueError) as e:
                 raise ValueError(f"does not fit {name}: {e}") from None
-            close = getattr(getattr(env, "engine", None), "close", None)
-            if close is not None:
-                close()
+            env.close()
         return kwargs
 
     @field_validator("seeds")

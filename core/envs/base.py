@@ -95,5 +95,9 @@ class BatchedEnv(ABC):
             raise IndexError(f"lane {k} of 1")
         return self
 
+    def close(self) -> None:
+        """Free what the environment holds (threads, simulator handles); nothing here."""
+        return None
+
     def clip_actions(self, actions: np.ndarray) -> np.ndarray:
         return np.clip(actions, self.action_low, self.action_high)

@@ -150,6 +150,10 @@ class MjLanes:
     def threads(self) -> int:
         return self.engine.nthread
 
+    def close(self) -> None:
+        """Stop the engine's helper threads (a lane's copy frees nothing of its parent)."""
+        self.engine.close()
+
     def lane(self, k: int):
         if not 0 <= k < self.threads:
             raise IndexError(f"lane {k} of {self.threads}")

@@ -63,7 +63,11 @@ def get_geometry(experiment_id: ExperimentId, state: State) -> dict:
     with state.db.read() as s:
         spec = state.experiment(s, experiment_id)[1]
     try:
-        return make_env(spec.env, **spec.env_kwargs).geometry()
+        env = make_env(spec.env, **spec.env_kwargs)
+        try:
+            return env.geometry()
+        finally:
+            env.close()
     except Exception as e:  # a spec whose environment cannot be built: say so
         raise BadRequest(f"cannot build {spec.env}: {e}") from None
 
