@@ -2,9 +2,11 @@
 
 Trains the adaptive-sigma variant, multi-goal, with the core loop for a wall-clock
 budget and prints the evaluation success on uniform start-goal pairs against env
-steps. A figure for the notes, not a test.
+steps: with actions sampled from the policy (the headline) and with its mean action.
+A figure for the notes, not a test.
 
     python bench/learnability.py SparseReacher --minutes 25 [--seed 0] [--horizon 50]
+    python bench/learnability.py SparseReacher --env-steps 34e6   # a budget in env steps
 """
 
 from __future__ import annotations
@@ -23,6 +25,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("env", choices=["PointRoom", "SparseReacher", "Maze"])
     parser.add_argument("--minutes", type=float, default=25.0)
+    parser.add_argument("--env-steps", type=float, default=None,
+                        help="stop after this many learner env steps instead of --minutes")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--goal-mode", choices=["multi", "single"], default="multi")
     parser.add_argument("--horizon", type=int, default=RolloutConfig.horizon,
@@ -34,17 +38,25 @@ def main() -> None:
                       rollout=RolloutConfig(horizon=args.horizon))
     trainer = Trainer(cfg, seed=args.seed)
     t0 = time.monotonic()
+    budget = (f"{args.env_steps / 1e6:g}M env steps" if args.env_steps
+              else f"{args.minutes:g} min")
     print(f"{args.env}, {args.goal_mode}-goal, adaptive sigma, horizon {args.horizon}, "
-          f"seed {args.seed}, "
-          f"{args.minutes:g} min on 1 core", flush=True)
-    print("iteration  env_steps  minutes  train_success  sigma  eval_success", flush=True)
-    while time.monotonic() - t0 < 60 * args.minutes:
+          f"seed {args.seed}, {budget} on 1 core", flush=True)
+    print("iteration  env_steps  minutes  train_success  sigma  eval_success  "
+          "eval_mean_action", flush=True)
+
+    def more() -> bool:
+        if args.env_steps:
+            return trainer.env_steps < args.env_steps
+        return time.monotonic() - t0 < 60 * args.minutes
+
+    while more():
         rec = trainer.step()
         m = rec.metrics
         if M.EVAL_SUCCESS in m:
             print(f"{rec.iteration:9d}  {rec.env_steps:9d}  {(time.monotonic() - t0) / 60:7.1f}  "
-                  f"{m[M.SUCCESS_RATE]:13.2f}  {m[M.SIGMA]:5.2f}  {m[M.EVAL_SUCCESS]:12.2f}",
-                  flush=True)
+                  f"{m[M.SUCCESS_RATE]:13.2f}  {m[M.SIGMA]:5.2f}  {m[M.EVAL_SUCCESS]:12.2f}  "
+                  f"{m[M.EVAL_SUCCESS_MEAN_ACTION]:16.2f}", flush=True)
 
 
 if __name__ == "__main__":

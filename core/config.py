@@ -69,13 +69,26 @@ class CurriculumConfig:
     """Steps of one Brownian sampling rollout (the paper does not give it)."""
     n_oversample: int = 2000
     """Size the oversampled set grows to before N_new states are drawn from it."""
+    n_parallel: int = 25
+    """Sampling rollouts per round of ResampleStates. Each round starts from states of the
+    set grown so far, so with n_oversample / (n_parallel * brownian_horizon) = 4 rounds a
+    chain can reach four rollouts' lengths from the retained states."""
     inclusive_bounds: bool = True
     """Filter keeps R_min <= avg <= R_max when True, R_min < avg < R_max when False."""
     keep_unvisited: bool = False
     """Whether FilterStates keeps states of s that no finished episode started from."""
-    on_empty: Literal["closest", "s_old", "all"] = "closest"
+    on_empty: Literal["closest", "frontier", "novel", "s_old", "all"] = "frontier"
     """When no state passes the filter, propagate from: the states of s whose average is
-    nearest the band (``closest``), the pool s_old, or all of s."""
+    nearest the band (``closest``); if all are mastered, the mastered states most
+    Brownian steps from the seed (``frontier``) or whose goals lie farthest from those
+    of s_old (``novel``), else as ``closest``; the pool s_old; or all of s."""
+    frontier_fraction: float = 0.2
+    """Share of s that ``frontier`` and ``novel`` propagate from (at least one state)."""
+    fallback_to_s_old: bool = True
+    """Whether the states the ``on_empty`` rule keeps join s_old as the filtered ones do."""
+    P_rest: float = 1.0
+    """Probability that a training start drawn from s is brought to rest (its velocities
+    zeroed): 0 keeps the sampled states as they are, 1 starts every episode at rest."""
     reward_history: Literal["since_resample", "last_iteration"] = "since_resample"
     """Which episodes form r: all since s was last resampled, or the last iteration's."""
     r_avg_window: Literal["last_iteration", "since_resample"] = "last_iteration"
@@ -97,6 +110,10 @@ class CurriculumConfig:
         _check(self.sigma_min <= self.sigma_max, f"{prefix}.sigma_min", "must not exceed sigma_max")
         _check(self.brownian_horizon >= 1, f"{prefix}.brownian_horizon", "must be at least 1")
         _check(self.n_oversample >= 1, f"{prefix}.n_oversample", "must be at least 1")
+        _check(self.n_parallel >= 1, f"{prefix}.n_parallel", "must be at least 1")
+        _check(0.0 < self.frontier_fraction <= 1.0, f"{prefix}.frontier_fraction",
+               "must lie in (0, 1]")
+        _check(0.0 <= self.P_rest <= 1.0, f"{prefix}.P_rest", "must lie in [0, 1]")
 
 
 @dataclass(frozen=True)
@@ -177,6 +194,8 @@ class TRPOConfig:
     """Hidden layer widths of the policy and value MLPs (tanh)."""
     init_log_std: float = -0.5
     """Initial state-independent log std of the Gaussian policy."""
+    relative_goal: bool = False
+    """Give the policy and value networks the offset f_g(s) - g besides obs(s) and g."""
 
     def validate(self, prefix: str = "trpo") -> None:
         _check(self.max_kl > 0.0, f"{prefix}.max_kl", "must be positive")
@@ -219,16 +238,22 @@ class RolloutConfig:
 
 @dataclass(frozen=True)
 class EvalConfig:
-    """Evaluation against the real objective: uniform start-goal pairs."""
+    """Evaluation against the real objective: uniform start-goal pairs.
+
+    Both policies are measured on the same pairs: the trained Gaussian policy, its actions
+    sampled with a fixed evaluation seed (``eval/success_rate``, the headline), and its
+    mean action (``eval/success_rate_mean_action``); ``docs/algorithm.md`` says why.
+    """
 
     __pydantic_config__ = {"extra": "forbid"}  # as API overrides: unknown keys are errors
+    retired = frozenset({"deterministic"})
+    """Keys of earlier versions, accepted and dropped so old specs and checkpoints load:
+    ``deterministic`` chose one of the two evaluations, which now are both measured."""
 
     period: int = 10
     """Evaluate every this many iterations (E), and at the last iteration."""
     n_pairs: int = 100
     """Start-goal pairs, drawn once per run uniformly over feasible states."""
-    deterministic: bool = True
-    """Act with the policy's mean rather than sampling."""
 
     def validate(self, prefix: str = "eval") -> None:
         _check(self.period >= 1, f"{prefix}.period", "must be at least 1")
@@ -287,6 +312,7 @@ def _from_plain(cls: type, data: Any, path: str) -> Any:
     """Build dataclass ``cls`` from ``data``, rejecting unknown keys and wrong types."""
     where = path or "config"
     _check(isinstance(data, dict), where, "expected an object")
+    data = {k: v for k, v in data.items() if k not in getattr(cls, "retired", ())}
     hints = typing.get_type_hints(cls)
     names = {f.name for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - names)

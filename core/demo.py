@@ -35,7 +35,8 @@ def main(argv: list[str] | None = None) -> None:
         if M.SIGMA in m:
             line += f"  sigma {m[M.SIGMA]:.2f}  |s| {m[M.N_S]:.0f}  |s_old| {m[M.N_S_OLD]:.0f}"
         if M.EVAL_SUCCESS in m:
-            line += f"  eval success {m[M.EVAL_SUCCESS]:.2f}"
+            line += (f"  eval success {m[M.EVAL_SUCCESS]:.2f}"
+                     f" (mean action {m[M.EVAL_SUCCESS_MEAN_ACTION]:.2f})")
         print(line + f"  ({m[M.STEPS_PER_SECOND]:,.0f} steps/s)", flush=True)
 
 

@@ -14,7 +14,9 @@
 The ``uniform`` variant skips lines 1-10 and draws every start and goal
 uniformly over the feasible states. Every ``eval.period`` iterations (and at
 the last) the policy is evaluated on fixed uniform start-goal pairs: the real
-objective, since the training reward depends on the curriculum.
+objective, since the training reward depends on the curriculum. It is measured twice on
+the same pairs: with actions sampled from the Gaussian policy under a fixed evaluation
+seed (the headline), and with its mean action.
 
 A ``Trainer`` holds the complete training state; ``checkpoint()`` writes it to
 bytes and ``Trainer.from_checkpoint`` restores it, after which the run yields
@@ -35,10 +37,12 @@ from core.config import TrainConfig
 from core.envs import BatchedEnv, make_env
 from core.policy import GaussianPolicy, ValueFunction
 from core.records import IterationRecord, RegionSnapshot
-from core.rollouts import collect_rollouts, evaluate_policy
+from core.rollouts import collect_rollouts, evaluate_policy, input_dim
 from core.sampler import (
+    band_mask,
     closest_to_band,
-    filter_states,
+    deepest_mastered,
+    most_novel_mastered,
     resample_states,
     sample_region_pairs,
     sample_uniform_pairs,
@@ -46,14 +50,19 @@ from core.sampler import (
 )
 from core.trpo import TRPO
 
-CHECKPOINT_FORMAT = 1
+CHECKPOINT_FORMAT = 2
+"""2 added the Brownian depths of s and s_old; a format-1 checkpoint loads with depth 0."""
+
+
+def union_index(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Rows of concatenate([a, b]) that form a U b as sets of rows, in first-seen order."""
+    _, first = np.unique(np.concatenate([a, b], axis=0), axis=0, return_index=True)
+    return np.sort(first)
 
 
 def union_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a U b as sets of rows, keeping the order of first occurrence."""
-    both = np.concatenate([a, b], axis=0)
-    _, first = np.unique(both, axis=0, return_index=True)
-    return both[np.sort(first)]
+    return np.concatenate([a, b], axis=0)[union_index(a, b)]
 
 
 class TrainingDiverged(RuntimeError):
@@ -74,7 +83,7 @@ class Trainer:
         torch_seeds = [int(s.generate_state(1, dtype=np.uint64)[0] >> 1) for s in streams[2:]]
         self.action_generator = torch.Generator().manual_seed(torch_seeds[0])
 
-        in_dim = env.obs_dim + env.goal_dim
+        in_dim = input_dim(env, config.trpo.relative_goal)
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(torch_seeds[1])
             policy = GaussianPolicy(in_dim, env.action_dim, config.trpo.hidden,
@@ -88,6 +97,8 @@ class Trainer:
         self.single_goal = env.goal_of(seed_state[None])[0] if single else None
         self.eval_starts, self.eval_goals = sample_uniform_pairs(
             config.eval.n_pairs, env=env, rng=eval_rng, single_goal=self.single_goal)
+        # Every evaluation draws the same action noise: its changes are the policy's.
+        self.eval_action_seed = int(eval_rng.integers(2**62))
 
         self.iteration = 0
         self.env_steps = 0
@@ -98,11 +109,14 @@ class Trainer:
         # Line 1: s_old, s, r <- {s_seed}, {s_seed}, [1]; line 2: s <- ResampleStates(...).
         self.s_old = seed_state[None].copy()
         self.s = seed_state[None].copy()
+        # Brownian steps from s_seed on the chain that led to each state (``frontier``).
+        self.depth_old = np.zeros(1, dtype=np.int64)
+        self.depth = np.zeros(1, dtype=np.int64)
         self._reset_history()
         self.r_sum[:] = 1.0
         self.r_count[:] = 1
         if self.region:
-            self._resample(self.s)
+            self._resample(self.s, self.depth)
 
     # -- sampler ---------------------------------------------------------------------
 
@@ -115,14 +129,38 @@ class Trainer:
         with np.errstate(invalid="ignore", divide="ignore"):
             return np.where(self.r_count > 0, self.r_sum / np.maximum(self.r_count, 1), np.nan)
 
-    def _resample(self, retained: np.ndarray) -> None:
+    def _resample(self, retained: np.ndarray, depth: np.ndarray) -> None:
+        """s <- ResampleStates(retained, s_old, sigma)."""
         c = self.config.curriculum
-        self.s, steps = resample_states(
-            retained, self.s_old, self.sigma, env=self.env, rng=self.rng, N_new=c.N_new,
-            N_old=c.N_old, brownian_horizon=c.brownian_horizon, n_oversample=c.n_oversample,
-            n_parallel=self.config.rollout.n_envs)
+        self.s, self.depth, steps = resample_states(
+            retained, self.s_old, self.sigma, env=self.env, rng=self.rng,
+            N_new=c.N_new, N_old=c.N_old, brownian_horizon=c.brownian_horizon,
+            n_oversample=c.n_oversample, n_parallel=c.n_parallel,
+            depth=depth, depth_old=self.depth_old)
         self.sampler_env_steps += steps
         self._reset_history()
+
+    def _retain(self) -> tuple[np.ndarray, bool]:
+        """FilterStates as indices into s, and whether the ``on_empty`` rule chose them."""
+        c = self.config.curriculum
+        r_mean = self.r_mean()
+        kept = np.flatnonzero(band_mask(r_mean, R_min=c.R_min, R_max=c.R_max,
+                                        inclusive=c.inclusive_bounds,
+                                        keep_unvisited=c.keep_unvisited))
+        if len(kept):
+            return kept, False
+        if c.on_empty == "all":
+            return np.arange(len(self.s)), True
+        if c.on_empty == "frontier":
+            kept = deepest_mastered(r_mean, self.depth, R_max=c.R_max,
+                                    fraction=c.frontier_fraction)
+        elif c.on_empty == "novel":
+            kept = most_novel_mastered(r_mean, self.env.goal_of(self.s),
+                                       self.env.goal_of(self.s_old), R_max=c.R_max,
+                                       fraction=c.frontier_fraction)
+        if len(kept) == 0 and c.on_empty != "s_old":
+            kept = closest_to_band(r_mean, R_min=c.R_min, R_max=c.R_max)
+        return kept, True
 
     def _update_region(self) -> None:
         """Lines 4-10 of Algorithm 1."""
@@ -131,15 +169,17 @@ class Trainer:
             self.sigma = update_variance(
                 self.sigma, self.r_avg, R_pref=c.R_pref, k_sigma=c.k_sigma,
                 delta_sigma_max=c.delta_sigma_max, sigma_min=c.sigma_min, sigma_max=c.sigma_max)
-        r_mean = self.r_mean()
-        retained = filter_states(self.s, r_mean, R_min=c.R_min, R_max=c.R_max,
-                                 inclusive=c.inclusive_bounds, keep_unvisited=c.keep_unvisited)
-        if len(retained) == 0 and c.on_empty == "closest":
-            retained = closest_to_band(self.s, r_mean, R_min=c.R_min, R_max=c.R_max)
-        if len(retained) == 0:
-            retained = self.s if c.on_empty == "all" else self.s_old
-        self.s_old = union_rows(self.s_old, retained)
-        self._resample(retained)
+        kept, by_fallback = self._retain()
+        self.on_empty_used = by_fallback
+        if len(kept) == 0:  # nothing to go on (or on_empty = "s_old"): the pool
+            self._resample(self.s_old, self.depth_old)
+            return
+        retained, depth = self.s[kept], self.depth[kept]
+        if not by_fallback or c.fallback_to_s_old:
+            keep = union_index(self.s_old, retained)
+            self.s_old = np.concatenate([self.s_old, retained])[keep]
+            self.depth_old = np.concatenate([self.depth_old, depth])[keep]
+        self._resample(retained, depth)
 
     def _sample_pairs(self, n: int, rng: np.random.Generator
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -148,8 +188,9 @@ class Trainer:
             starts, goals = sample_uniform_pairs(n, env=self.env, rng=rng,
                                                  single_goal=self.single_goal)
             return starts, goals, np.full(n, -1, dtype=np.int64)
-        return sample_region_pairs(self.s, self.s_old, n, P_new=self.config.curriculum.P_new,
-                                   env=self.env, rng=rng, single_goal=self.single_goal)
+        c = self.config.curriculum
+        return sample_region_pairs(self.s, self.s_old, n, P_new=c.P_new, env=self.env,
+                                   rng=rng, single_goal=self.single_goal, P_rest=c.P_rest)
 
     # -- one iteration -----------------------------------------------------------------
 
@@ -162,6 +203,7 @@ class Trainer:
         t0 = time.perf_counter()
         sampler_steps_before = self.sampler_env_steps
         resampled = self.region and i % cfg.curriculum.K == 0
+        self.on_empty_used = False
         if resampled:
             self._update_region()
         t1 = time.perf_counter()
@@ -171,7 +213,7 @@ class Trainer:
             self.env, self.learner.policy, self.learner.value, self._sample_pairs,
             batch_size=r.batch_size, n_envs=r.n_envs, horizon=r.horizon,
             step_penalty=r.step_penalty, gamma=cfg.trpo.gamma, lam=cfg.trpo.gae_lambda,
-            rng=self.rng, generator=self.action_generator)
+            rng=self.rng, generator=self.action_generator, relative_goal=cfg.trpo.relative_goal)
         if self.region:
             if cfg.curriculum.reward_history == "last_iteration":
                 self._reset_history()
@@ -191,11 +233,7 @@ class Trainer:
 
         metrics: dict[str, float] = {}
         if i % cfg.eval.period == 0 or i == cfg.iterations:
-            gen = torch.Generator().manual_seed(self.seed * 1_000_003 + i)
-            reached = evaluate_policy(self.env, self.learner.policy, self.eval_starts,
-                                      self.eval_goals, horizon=r.horizon,
-                                      deterministic=cfg.eval.deterministic, generator=gen)
-            metrics[M.EVAL_SUCCESS] = float(reached.mean())
+            metrics.update(self.evaluate())
         t4 = time.perf_counter()
 
         self.iteration = i
@@ -223,6 +261,7 @@ class Trainer:
                 M.N_S: float(len(self.s)),
                 M.N_S_OLD: float(len(self.s_old)),
                 M.RESAMPLED: float(resampled),
+                M.ON_EMPTY: float(self.on_empty_used),
             })
             snapshot = RegionSnapshot(
                 states=self.s.astype(np.float32),
@@ -231,6 +270,18 @@ class Trainer:
             )
         return IterationRecord(iteration=i, env_steps=self.env_steps, metrics=metrics,
                                snapshot=snapshot)
+
+    def evaluate(self) -> dict[str, float]:
+        """Success on the fixed evaluation pairs, sampled actions and mean action."""
+        out = {}
+        for name, deterministic in ((M.EVAL_SUCCESS, False), (M.EVAL_SUCCESS_MEAN_ACTION, True)):
+            reached = evaluate_policy(
+                self.env, self.learner.policy, self.eval_starts, self.eval_goals,
+                horizon=self.config.rollout.horizon, deterministic=deterministic,
+                generator=torch.Generator().manual_seed(self.eval_action_seed),
+                relative_goal=self.config.trpo.relative_goal)
+            out[name] = float(reached.mean())
+        return out
 
     def _check_finite(self, i: int, stats: dict[str, float]) -> None:
         """Stop a diverged run loudly: with a NaN value net TRPO would refuse every step
@@ -266,6 +317,8 @@ class Trainer:
             "r_avg": float(self.r_avg),
             "s": torch.from_numpy(self.s),
             "s_old": torch.from_numpy(self.s_old),
+            "depth": torch.from_numpy(self.depth),
+            "depth_old": torch.from_numpy(self.depth_old),
             "r_sum": torch.from_numpy(self.r_sum),
             "r_count": torch.from_numpy(self.r_count),
             "rng": self.rng.bit_generator.state,
@@ -283,7 +336,7 @@ class Trainer:
         Loaded with ``weights_only=True``: a checkpoint from elsewhere cannot run code.
         """
         state = torch.load(io.BytesIO(data), weights_only=True)
-        if state.get("format") != CHECKPOINT_FORMAT:
+        if state.get("format") not in (1, CHECKPOINT_FORMAT):
             raise ValueError(f"unsupported checkpoint format {state.get('format')!r}")
         config = TrainConfig.from_dict(state["config"])
         trainer = cls(config, state["seed"], env=env)
@@ -294,6 +347,9 @@ class Trainer:
         trainer.r_avg = state["r_avg"]
         trainer.s = state["s"].numpy()
         trainer.s_old = state["s_old"].numpy()
+        zeros = torch.zeros(0, dtype=torch.int64)
+        trainer.depth = state.get("depth", zeros.new_zeros(len(trainer.s))).numpy()
+        trainer.depth_old = state.get("depth_old", zeros.new_zeros(len(trainer.s_old))).numpy()
         trainer.r_sum = state["r_sum"].numpy()
         trainer.r_count = state["r_count"].numpy()
         trainer.rng.bit_generator.state = state["rng"]

@@ -7,7 +7,8 @@ Topics, each with its own schema:
 |------------|--------------------|------------------------------------------------------|
 | ``/config``  | once, log time 0   | run identity, seed, the full TrainConfig              |
 | ``/metrics`` | every iteration    | ``iteration``, ``env_steps`` and every metric         |
-| ``/eval``    | every evaluation   | ``iteration``, ``success_rate``                       |
+| ``/eval``    | every evaluation   | ``iteration``, ``success_rate`` (sampled actions),    |
+|            |                    | ``success_rate_mean_action`` (absent in older logs)   |
 | ``/region``  | every snapshot     | ``iteration``, region states, goals, average rewards  |
 
 A metric named ``group/name`` (``core.records``) is the nested field
@@ -66,7 +67,8 @@ SCHEMAS: dict[str, dict[str, Any]] = {
     EVAL: {
         "title": "regrow.Eval",
         "type": "object",
-        "properties": {"iteration": {"type": "integer"}, "success_rate": {"type": "number"}},
+        "properties": {"iteration": {"type": "integer"}, "success_rate": {"type": "number"},
+                       "success_rate_mean_action": {"type": "number"}},
     },
     REGION: {
         "title": "regrow.Region",
@@ -151,8 +153,10 @@ class RunLogWriter:
             "iteration": record.iteration, "env_steps": record.env_steps,
             **nest_metrics(metrics)})
         if M.EVAL_SUCCESS in metrics:
-            self._add(EVAL, record.iteration, {"iteration": record.iteration,
-                                               "success_rate": metrics[M.EVAL_SUCCESS]})
+            evaluation = {"iteration": record.iteration, "success_rate": metrics[M.EVAL_SUCCESS]}
+            if M.EVAL_SUCCESS_MEAN_ACTION in metrics:
+                evaluation["success_rate_mean_action"] = metrics[M.EVAL_SUCCESS_MEAN_ACTION]
+            self._add(EVAL, record.iteration, evaluation)
         if record.snapshot is not None:
             snap = record.snapshot
             self._add(REGION, record.iteration, {
@@ -298,7 +302,13 @@ class RunLog:
     """Region snapshots by iteration."""
 
     def metric(self, name: str) -> tuple[np.ndarray, np.ndarray]:
-        """(iterations, values) of one metric where it is defined (e.g. evaluations)."""
+        """(iterations, values) of one metric where it is defined (e.g. evaluations).
+
+        A metric the log never recorded (``eval/success_rate_mean_action`` in a log
+        written before it existed) raises a KeyError that lists the ones it has."""
+        if name not in self.metrics:
+            raise KeyError(f"this log has no metric {name!r}; it has: "
+                           f"{', '.join(sorted(self.metrics))}")
         values = self.metrics[name]
         keep = ~np.isnan(values)
         return self.iterations[keep], values[keep]

@@ -18,6 +18,8 @@ N_S = "sampler/n_s"
 N_S_OLD = "sampler/n_s_old"
 SAMPLER_ENV_STEPS = "sampler/env_steps"
 RESAMPLED = "sampler/resampled"
+ON_EMPTY = "sampler/on_empty"
+"""1 on an iteration whose filter kept no state, so the ``on_empty`` rule chose them."""
 # Learner rollouts (line 13).
 SUCCESS_RATE = "train/success_rate"
 EPISODE_RETURN = "train/episode_return"
@@ -31,8 +33,10 @@ LS_ACCEPTED = "trpo/ls_accepted"
 LS_BACKTRACKS = "trpo/ls_backtracks"
 ENTROPY = "trpo/entropy"
 VALUE_LOSS = "trpo/value_loss"
-# The real objective, every E iterations.
+# The real objective, every E iterations, on the same fixed pairs: the Gaussian policy
+# with sampled actions (the headline), and its mean action.
 EVAL_SUCCESS = "eval/success_rate"
+EVAL_SUCCESS_MEAN_ACTION = "eval/success_rate_mean_action"
 # Machine-dependent.
 TIME_SAMPLING = "time/sampling"
 TIME_ROLLOUTS = "time/rollouts"

@@ -52,9 +52,19 @@ class Episodes:
         return float(self.success.mean()) if len(self.success) else 0.0
 
 
-def policy_input(env: BatchedEnv, states: np.ndarray, goals: np.ndarray) -> np.ndarray:
-    """The policy's input [obs(s), g] (float64)."""
-    return np.concatenate([env.observe(states), goals], axis=1)
+def policy_input(env: BatchedEnv, states: np.ndarray, goals: np.ndarray,
+                 relative_goal: bool = False) -> np.ndarray:
+    """The policy's input [obs(s), g] (float64); with ``relative_goal`` also the offset
+    f_g(s) - g, the goal as seen from where the agent is (``TRPOConfig.relative_goal``)."""
+    parts = [env.observe(states), goals]
+    if relative_goal:
+        parts.append(env.goal_of(states) - goals)
+    return np.concatenate(parts, axis=1)
+
+
+def input_dim(env: BatchedEnv, relative_goal: bool = False) -> int:
+    """Length of ``policy_input``."""
+    return env.obs_dim + env.goal_dim * (2 if relative_goal else 1)
 
 
 def _tensor(arrays: list[np.ndarray]) -> torch.Tensor:
@@ -86,7 +96,7 @@ class Played:
 
 def play(env: BatchedEnv, actor: NumpyActor, sample_pairs: PairSampler, *, quota: int,
          n_envs: int, horizon: int, step_penalty: float, rng: np.random.Generator,
-         generator: torch.Generator) -> Played:
+         generator: torch.Generator, relative_goal: bool = False) -> Played:
     """Step ``n_envs`` instances in whole episodes until at least ``quota`` steps are done.
 
     The policy acts once per step on every instance still running; an instance whose
@@ -111,7 +121,7 @@ def play(env: BatchedEnv, actor: NumpyActor, sample_pairs: PairSampler, *, quota
     ep_start, ep_success, ep_return, ep_length = [], [], [], []
     while active.any():
         idx = np.flatnonzero(active)
-        x = policy_input(env, states[idx], goals[idx])
+        x = policy_input(env, states[idx], goals[idx], relative_goal)
         a = actor.sample(x, generator)
         next_states = env.step(states[idx], a)
         success = env.is_success(next_states, goals[idx])
@@ -127,7 +137,8 @@ def play(env: BatchedEnv, actor: NumpyActor, sample_pairs: PairSampler, *, quota
         out.terminated.append(success)
         out.truncated.append(truncated)
         if truncated.any():
-            out.final_obs.append(policy_input(env, next_states[truncated], goals[idx[truncated]]))
+            out.final_obs.append(policy_input(env, next_states[truncated], goals[idx[truncated]],
+                                              relative_goal))
             out.final_at.append((len(out.slots) - 1, idx[truncated]))
 
         states[idx] = next_states
@@ -204,6 +215,7 @@ def collect_rollouts(
     lam: float,
     rng: np.random.Generator,
     generator: torch.Generator,
+    relative_goal: bool = False,
 ) -> tuple[Batch, Episodes]:
     """One iteration's batch of at least ``batch_size`` steps, in whole episodes.
 
@@ -227,7 +239,7 @@ def collect_rollouts(
     def job(n: int, rng: np.random.Generator, generator: torch.Generator):
         return lambda lane: play(lane, actor, sample_pairs, quota=-(-batch_size * n // n_envs),
                                  n_envs=n, horizon=horizon, step_penalty=step_penalty, rng=rng,
-                                 generator=generator)
+                                 generator=generator, relative_goal=relative_goal)
 
     played = run_in_lanes(env, [job(n, *s) for n, s in zip(sizes, streams, strict=True)])
 
@@ -269,6 +281,7 @@ def evaluate_policy(
     horizon: int,
     deterministic: bool,
     generator: torch.Generator,
+    relative_goal: bool = False,
 ) -> np.ndarray:
     """Whether the policy reaches each goal from its start within ``horizon`` steps."""
     states = starts.copy()
@@ -278,7 +291,7 @@ def evaluate_policy(
         idx = np.flatnonzero(~reached)
         if not len(idx):
             break
-        a = actor.sample(policy_input(env, states[idx], goals[idx]), generator,
+        a = actor.sample(policy_input(env, states[idx], goals[idx], relative_goal), generator,
                          deterministic=deterministic)
         states[idx] = env.step(states[idx], a)
         reached[idx] = env.is_success(states[idx], goals[idx])

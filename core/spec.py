@@ -118,6 +118,14 @@ class ExperimentSpec(BaseModel):
             raise ValueError("seeds must be unique")
         return seeds
 
+    @field_validator("eval", mode="before")
+    @classmethod
+    def _drop_retired(cls, value: Any) -> Any:
+        """Specs stored by earlier versions name ``eval.deterministic``: drop it."""
+        if isinstance(value, dict):
+            return {k: v for k, v in value.items() if k not in EvalConfig.retired}
+        return value
+
     @field_validator("curriculum", "trpo", "rollout", "eval")
     @classmethod
     def _consistent(cls, value: Any, info: ValidationInfo) -> Any:

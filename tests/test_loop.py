@@ -138,3 +138,78 @@ def test_a_diverging_value_network_stops_the_run_loudly():
     with pytest.raises(TrainingDiverged, match="iteration 1: the value network's parameters "
                                                "became non-finite .*vf_lr.*trpo/value_loss"):
         trainer.step()
+
+
+def test_evaluation_measures_sampled_and_mean_actions_on_the_same_pairs():
+    cfg = small(iterations=4)
+    t = Trainer(cfg, seed=2)
+    recs = list(t)
+    last = recs[-1].metrics
+    assert {M.EVAL_SUCCESS, M.EVAL_SUCCESS_MEAN_ACTION} <= set(last)
+    # A fixed evaluation seed: the same policy scores the same, call after call.
+    assert t.evaluate() == t.evaluate() == {M.EVAL_SUCCESS: last[M.EVAL_SUCCESS],
+                                            M.EVAL_SUCCESS_MEAN_ACTION:
+                                                last[M.EVAL_SUCCESS_MEAN_ACTION]}
+
+
+def test_sampled_and_mean_action_evaluations_differ_for_a_noisy_policy():
+    """With a wide Gaussian the sampled actions are not the mean: the two metrics are two
+    measurements, not one copied twice."""
+    from core.config import TRPOConfig
+    cfg = small(iterations=1, trpo=TRPOConfig(init_log_std=0.5), eval=EvalConfig(n_pairs=200))
+    t = Trainer(cfg, seed=0)
+    t.learner.policy.log_std.data[:] = 0.5
+    scores = t.evaluate()
+    assert scores[M.EVAL_SUCCESS] != scores[M.EVAL_SUCCESS_MEAN_ACTION]
+
+
+def _all_mastered(t: Trainer) -> None:
+    t.r_sum[:] = 4.0
+    t.r_count[:] = 4
+
+
+@pytest.mark.parametrize("rule", ["closest", "frontier", "novel"])
+def test_when_every_state_is_mastered_the_rules_choose_their_states(rule):
+    cfg = small(iterations=1, curriculum=CurriculumConfig(K=3, n_oversample=300, on_empty=rule,
+                                                          frontier_fraction=0.1))
+    t = Trainer(cfg, seed=0)
+    _all_mastered(t)
+    kept, by_fallback = t._retain()
+    assert by_fallback
+    if rule == "closest":       # all tie at 1.0: the whole of s
+        assert kept.tolist() == list(range(len(t.s)))
+    elif rule == "frontier":    # the 10% deepest states
+        assert len(kept) == 20 and t.depth[kept].min() >= np.sort(t.depth)[-20]
+    else:
+        assert len(kept) == 20
+
+
+@pytest.mark.parametrize("into_s_old", [True, False])
+def test_fallback_states_join_s_old_only_when_asked(into_s_old):
+    cfg = small(iterations=1, curriculum=CurriculumConfig(
+        K=3, n_oversample=300, on_empty="frontier", fallback_to_s_old=into_s_old))
+    t = Trainer(cfg, seed=0)
+    _all_mastered(t)
+    before = len(t.s_old)
+    t._update_region()
+    assert (len(t.s_old) > before) == into_s_old
+    assert len(t.depth_old) == len(t.s_old) and len(t.depth) == len(t.s)
+
+
+def test_a_format_1_checkpoint_with_the_retired_eval_key_still_resumes():
+    import io
+
+    import torch
+    cfg = small(iterations=3)
+    t = Trainer(cfg, seed=5)
+    t.step()
+    state = torch.load(io.BytesIO(t.checkpoint()), weights_only=True)
+    state["format"] = 1
+    del state["depth"], state["depth_old"]
+    state["config"]["eval"]["deterministic"] = True
+    buf = io.BytesIO()
+    torch.save(state, buf)
+    resumed = Trainer.from_checkpoint(buf.getvalue())
+    assert resumed.iteration == 1 and np.all(resumed.depth == 0)
+    assert len(resumed.depth) == len(resumed.s)
+    list(resumed)

@@ -105,3 +105,24 @@ def test_merge_takes_each_iteration_from_the_newest_attempt(records):
     assert [m.iteration for m in msgs if m.topic == "/metrics"] == [1, 2, 3, 4, 5, 6]
     assert [m.topic for m in msgs].count("/config") == 1
     assert make_reader(io.BytesIO(out.getvalue())).get_summary() is not None
+
+
+def test_both_evaluations_are_logged_and_an_older_log_with_one_still_loads(records):
+    import dataclasses
+
+    from core import records as M
+    cfg, recs = records
+    data = write(cfg, recs)
+    evals = [json.loads(m.data) for _, ch, m in make_reader(io.BytesIO(data)).iter_messages()
+             if ch.topic == "/eval"]
+    assert evals == [{"iteration": 6, "success_rate": recs[-1].metrics[M.EVAL_SUCCESS],
+                      "success_rate_mean_action":
+                          recs[-1].metrics[M.EVAL_SUCCESS_MEAN_ACTION]}]
+    # A log written before the mean-action evaluation existed: one eval metric only.
+    old = [dataclasses.replace(r, metrics={k: v for k, v in r.metrics.items()
+                                           if k != M.EVAL_SUCCESS_MEAN_ACTION}) for r in recs]
+    run = load_run(io.BytesIO(write(cfg, old)))
+    assert run.metric(M.EVAL_SUCCESS)[0].tolist() == [6]
+    with pytest.raises(KeyError, match="no metric 'eval/success_rate_mean_action'.*"
+                                       "eval/success_rate"):
+        run.metric(M.EVAL_SUCCESS_MEAN_ACTION)

@@ -11,10 +11,13 @@ import { uplotData } from "./lib/series.js";
 const API = "/api/v1";
 const POLL_MS = 3000;
 const MAX_POINTS = 500;
+// The headline is the evaluation with sampled actions (docs/algorithm.md, "Evaluation").
 const METRICS = [
   { name: "train/success_rate", title: "Training reward (success rate of training episodes)" },
-  { name: "eval/success_rate", title: "Evaluation success on uniform start-goal pairs" },
-  { name: "sampler/sigma", title: "Sampling sigma" },
+  { name: "eval/success_rate", title: "Evaluation success on uniform start-goal pairs (sampled actions)" },
+  { name: "eval/success_rate_mean_action", title: "Evaluation success, mean action",
+    empty: "No data yet (runs from before this metric existed never record it)." },
+  { name: "sampler/sigma", title: "Sampling sigma", empty: "No region variant reports sigma yet." },
 ];
 
 // State the browser tests read.
@@ -224,8 +227,7 @@ function updateCharts(curves) {
       const plot = $(".plot", holder);
       plot.replaceChildren();
       if (!variants.length) {
-        plot.append(el("p", { class: "muted" }, metric.name === "sampler/sigma"
-          ? "No region variant reports sigma yet." : "No data yet."));
+        plot.append(el("p", { class: "muted" }, metric.empty ?? "No data yet."));
         view.charts[metric.name] = { holder, variants, xKey: view.xKey, u: null, n, readout: readoutEl };
         continue;
       }

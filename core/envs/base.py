@@ -49,6 +49,8 @@ class BatchedEnv(ABC):
     action_high: np.ndarray
     threads: int = 1
     """Lanes that can step at the same time, each on its own thread (see ``lane``)."""
+    velocity_dims: slice = slice(0, 0)
+    """The state's velocity components, which ``at_rest`` zeroes (none by default)."""
 
     @property
     @abstractmethod
@@ -74,6 +76,12 @@ class BatchedEnv(ABC):
     @abstractmethod
     def is_feasible(self, states: np.ndarray) -> np.ndarray:
         """Boolean (n,): whether each state is physically possible (no wall overlap)."""
+
+    def at_rest(self, states: np.ndarray) -> np.ndarray:
+        """The same configurations with every velocity zeroed (``velocity_dims``)."""
+        rest = states.copy()
+        rest[:, self.velocity_dims] = 0.0
+        return rest
 
     def observe(self, states: np.ndarray) -> np.ndarray:
         """The policy's observation of each state; the full state by default."""

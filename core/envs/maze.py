@@ -151,6 +151,7 @@ class Maze(MjLanes, BatchedEnv):
     goal_dim = 2
     action_dim = 2
     obs_dim = 7
+    velocity_dims = slice(7, 13)  # the free joint's qvel
 
     def __init__(self, *, force_scale: float = 2.0, push_time: float = 0.1,
                  settle_speed: float = 0.01, settle_spin: float = 0.1,

@@ -32,6 +32,7 @@ class PointRoom(BatchedEnv):
     goal_dim = 2
     action_dim = 2
     obs_dim = 4
+    velocity_dims = slice(2, 4)
 
     def __init__(
         self,

@@ -44,6 +44,7 @@ class SparseReacher(MjLanes, BatchedEnv):
     goal_dim = 2
     action_dim = 2
     obs_dim = 8
+    velocity_dims = slice(2, 4)  # (qd0, qd1)
 
     def __init__(self, *, frame_skip: int = 2, epsilon: float = 0.02,
                  success_speed: float = 0.2, seed_angles: tuple[float, float] = (0.0, 0.0),

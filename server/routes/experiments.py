@@ -19,7 +19,7 @@ from server.schemas import CurvesOut, ExperimentDetail, ExperimentPage, MetricNa
 
 router = APIRouter(prefix="/api/v1/experiments", tags=["experiments"])
 
-DEFAULT_CURVES = [M.SUCCESS_RATE, M.EVAL_SUCCESS, M.SIGMA]
+DEFAULT_CURVES = [M.SUCCESS_RATE, M.EVAL_SUCCESS, M.EVAL_SUCCESS_MEAN_ACTION, M.SIGMA]
 
 
 @router.post("", status_code=status.HTTP_201_CREATED, response_model=ExperimentDetail,

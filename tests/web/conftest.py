@@ -51,6 +51,8 @@ def fabricate(url: str) -> dict:
                 metrics["sampler/sigma"] = float(0.1 + 0.9 * rng.uniform())
             if i % 5 == 0:
                 metrics["eval/success_rate"] = float(min(1.0, i / ITERATIONS + rng.uniform(0, .1)))
+                if region:  # the uniform runs stand for runs logged before this metric
+                    metrics["eval/success_rate_mean_action"] = float(i / ITERATIONS / 2)
             body = {"iteration": i, "env_steps": 1000 * i + 10 * k, "metrics": metrics}
             snap = None
             if region:

@@ -54,6 +54,19 @@ def test_band_values_equal_the_curves_endpoint(page, seeded, output_dir):
     page.screenshot(path=str(output_dir / "experiment.png"), full_page=True)
 
 
+def test_both_evaluations_are_plotted_and_runs_without_one_still_plot(page, seeded):
+    server, data = seeded
+    open_experiment(page, server, data["experiment"]["id"])
+    sampled = page.evaluate("window.regrow.chartData['eval/success_rate'].variants")
+    mean_action = page.evaluate(
+        "window.regrow.chartData['eval/success_rate_mean_action'].variants")
+    assert sampled == ["uniform", "sigma 0.5", "adaptive"]
+    assert mean_action == ["sigma 0.5", "adaptive"]  # uniform's runs never recorded it
+    titles = page.locator(".chart h3").all_inner_texts()
+    assert titles.index("Evaluation success on uniform start-goal pairs (sampled actions)") < \
+        titles.index("Evaluation success, mean action")
+
+
 def test_legend_toggles_a_variant(page, seeded):
     server, data = seeded
     open_experiment(page, server, data["experiment"]["id"])
