@@ -7,6 +7,8 @@
     regrow status [EXPERIMENT]        experiments, or one experiment's runs
     regrow cancel EXPERIMENT          cancel an experiment's runs (--run N: one run)
     regrow logs pull EXPERIMENT --out DIR    download every run's MCAP log
+    regrow report EXPERIMENT --out DIR       figures, curves (CSV) and a summary (--logs DIR:
+                                             from pulled MCAP logs instead of the server)
     regrow presets                    the bundled experiment presets
 
 Server URL and token come from --server / --token or REGROW_SERVER / REGROW_TOKEN.
@@ -109,6 +111,26 @@ def cmd_logs(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_report(args: argparse.Namespace) -> int:
+    from regrow import report
+    report._pyplot()  # fail before fetching anything when matplotlib is missing
+    if args.logs:
+        logs = Path(args.logs)
+        if not logs.is_dir():
+            raise CliError(f"--logs {logs}: no such directory")
+        title, runs = report.from_logs(logs)
+    elif args.experiment is None:
+        raise CliError("give an EXPERIMENT id, or --logs DIR")
+    else:
+        title, runs = report.from_api(_client(args), args.experiment)
+    out = Path(args.out) if args.out else Path(f"report-{args.experiment or 'logs'}")
+    written = report.write_report(out, title, runs, args.threshold)
+    variants = report.variants_of(runs)
+    print(f"{len(runs)} runs of {len(variants)} variants ({', '.join(variants)}): "
+          f"{len(written)} files in {out}")
+    return 0
+
+
 def cmd_presets(args: argparse.Namespace) -> int:
     from core.presets import load_spec, preset_names
     for name in preset_names():
@@ -159,6 +181,14 @@ def parser() -> argparse.ArgumentParser:
     pull.add_argument("--out", required=True, help="directory to write the logs into")
     remote(pull)
     pull.set_defaults(func=cmd_logs)
+    sp = sub.add_parser("report", help="an experiment's figures, curves and summary")
+    sp.add_argument("experiment", nargs="?", type=int)
+    sp.add_argument("--out", help="directory to write into (default report-EXPERIMENT)")
+    sp.add_argument("--logs", help="read pulled MCAP logs from this directory instead")
+    sp.add_argument("--threshold", type=float, default=0.5,
+                    help="the summary's 'env steps to reach' level (default %(default)s)")
+    remote(sp)
+    sp.set_defaults(func=cmd_report)
     sp = sub.add_parser("presets", help="list the bundled experiment presets")
     sp.set_defaults(func=cmd_presets)
     sp = sub.add_parser("up", help="server + local workers + an experiment, with progress")

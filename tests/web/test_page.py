@@ -10,7 +10,7 @@ import subprocess
 import httpx
 import numpy as np
 import pytest
-from conftest import ITERATIONS
+from fabricated import ITERATIONS
 from live_server import REPO
 
 

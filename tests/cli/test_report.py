@@ -1,0 +1,107 @@
+"""`regrow report` on fabricated runs stored through the real API, and from pulled logs."""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from fabricated import ITERATIONS, fabricate
+from live_server import REPO, LiveServer, free_port
+
+from regrow.report import RunSeries, aggregate, seed_stats
+
+REGROW = [sys.executable, "-m", "regrow.cli"]
+
+
+def run_cli(*args, timeout=120):
+    return subprocess.run([*REGROW, *args], capture_output=True, text=True, timeout=timeout,
+                          env=dict(os.environ), cwd=REPO)
+
+
+@pytest.fixture(scope="module")
+def seeded(tmp_path_factory):
+    with LiveServer(tmp_path_factory.mktemp("report")) as server:
+        yield server, fabricate(server.url)
+
+
+def series(variant, seed, values, steps_per_it=100.0):
+    its = np.arange(1, len(values) + 1)
+    return RunSeries(variant, seed, its, its * steps_per_it, {"m": np.array(values, float)})
+
+
+def test_curves_are_mean_and_sample_std_over_seeds():
+    runs = [series("a", 0, [0.0, 0.2, np.nan, 0.6]), series("a", 1, [0.2, 0.4, 0.5, 0.8]),
+            series("b", 0, [1.0, 1.0, 1.0, 1.0])]
+    c = aggregate(runs, "m")
+    np.testing.assert_allclose(c["a"].mean, [0.1, 0.3, 0.5, 0.7])
+    np.testing.assert_allclose(c["a"].std[[0, 1, 3]], [np.sqrt(0.02)] * 3)  # (0.1^2 * 2) / 1
+    assert math.isnan(c["a"].std[2]) and c["a"].n.tolist() == [2, 2, 1, 2]
+    assert c["b"].n.tolist() == [1, 1, 1, 1]
+
+
+def test_final_auc_and_steps_to_threshold_by_hand():
+    # 20 iterations: the last 10% are iterations 18, 19, 20.
+    values = [0.1 * (i // 2) for i in range(20)]          # 0, 0, 0.1, 0.1, ..., 0.9, 0.9
+    s = seed_stats([series("a", 0, values), series("a", 1, [0.0] * 20)], "m", threshold=0.5)
+    a = s["a"]
+    assert a.final[0] == pytest.approx((0.8 + 0.9 + 0.9) / 3)   # iterations 18, 19, 20
+    assert a.auc[0] == pytest.approx(np.mean(values))
+    assert a.steps_to_threshold[0] == 1100.0                  # value 0.5 first at iteration 11
+    assert math.isnan(a.steps_to_threshold[1]) and a.final[1] == 0.0
+
+
+def test_report_from_the_api_writes_figures_csv_and_summary(seeded, tmp_path):
+    server, data = seeded
+    exp = data["experiment"]["id"]
+    r = run_cli("report", str(exp), "--server", server.url, "--out", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    assert "fetching runs 9/9" in r.stderr  # the progress line
+    assert "runs of 3 variants (uniform, sigma 0.5, adaptive)" in r.stdout
+    for stem in ("reward", "eval", "eval_mean_action", "sigma"):
+        for ext in ("png", "svg"):
+            assert (tmp_path / f"{stem}.{ext}").stat().st_size > 1000
+    assert (tmp_path / "reward.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    rows = list(csv.DictReader((tmp_path / "curves.csv").read_text().splitlines()))
+    reward = [x for x in rows if x["metric"] == "train/success_rate" and x["variant"] == "uniform"]
+    assert [int(x["iteration"]) for x in reward] == list(range(1, ITERATIONS + 1))
+    assert {x["variant"] for x in rows if x["metric"] == "sampler/sigma"} == {"sigma 0.5",
+                                                                              "adaptive"}
+    summary = (tmp_path / "summary.md").read_text()
+    assert f"experiment {exp}: browser test" in summary
+    for metric in ("train/success_rate", "eval/success_rate", "sampler/sigma"):
+        assert f"## `{metric}`" in summary
+    assert "| uniform | 0, 1, 2 |" in summary
+
+
+def test_report_from_pulled_logs_matches_the_api(seeded, tmp_path):
+    server, data = seeded
+    exp = data["experiment"]["id"]
+    assert run_cli("logs", "pull", str(exp), "--server", server.url, "--out",
+                   str(tmp_path / "logs")).returncode == 0
+    r = run_cli("report", "--logs", str(tmp_path / "logs"), "--out", str(tmp_path / "out"))
+    assert r.returncode == 0, r.stderr
+    assert "reading logs" in r.stderr and (tmp_path / "out" / "eval.svg").exists()
+
+
+def test_report_fails_clearly(seeded, tmp_path):
+    server, _ = seeded
+    r = run_cli("report", "999", "--server", server.url, "--out", str(tmp_path))
+    assert r.returncode == 1 and "404" in r.stderr and "Traceback" not in r.stderr
+    dead = f"http://127.0.0.1:{free_port()}"
+    r = run_cli("report", "1", "--server", dead, "--out", str(tmp_path))
+    assert r.returncode == 1 and "cannot reach the regrow server" in r.stderr
+    r = run_cli("report", "--logs", str(tmp_path / "nothing"))
+    assert r.returncode == 1 and "no such directory" in r.stderr
+
+
+def test_report_without_matplotlib_says_how_to_install_it(tmp_path):
+    code = ("import sys; sys.modules['matplotlib'] = None\n"
+            "from regrow.cli import main; main(['report', '1', '--out', 'x'])")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO,
+                       timeout=60)
+    assert r.returncode == 1 and "pip install 'regrow[report]'" in r.stderr

@@ -1,0 +1,78 @@
+"""Fabricated runs stored through the real API: what the page's and the report's tests read."""
+
+from __future__ import annotations
+
+import base64
+import hashlib
+import io
+
+import httpx
+import numpy as np
+
+from core.mcap_log import RunLogWriter
+from core.records import IterationRecord, RegionSnapshot
+
+ITERATIONS = 30
+
+
+def fabricate(url: str) -> dict:
+    """An experiment of 3 variants x 3 seeds; 2 runs done, some running, one failed."""
+    http = httpx.Client(base_url=url + "/api/v1", timeout=30)
+    spec = {"name": "browser test", "env": "PointRoom", "iterations": ITERATIONS,
+            "seeds": [0, 1, 2],
+            "env_kwargs": {"walls": [[-0.1, -1.0, 0.1, 0.2]]},
+            "variants": [{"name": "uniform", "sampler": "uniform"},
+                         {"name": "sigma 0.5", "sampler": "region", "sigma": 0.5},
+                         {"name": "adaptive", "sampler": "region", "sigma": "adaptive"}]}
+    exp = http.post("/experiments", json=spec).json()
+    rng = np.random.default_rng(0)
+    jobs = []
+    while (r := http.post("/worker/claim", json={"worker": "fab"})).status_code == 200:
+        jobs.append(r.json())
+    for k, job in enumerate(jobs):
+        run, attempt = job["run"], job["attempt"]
+        region = run["variant"] != "uniform"
+        n_its = ITERATIONS if k < 2 else 10 + 2 * k
+        records, log_records = [], []
+        for i in range(1, n_its + 1):
+            success = float(np.clip(i / ITERATIONS + rng.normal(0, 0.1), 0, 1))
+            metrics = {"train/success_rate": success,
+                       "train/episode_return": float(i / ITERATIONS)}
+            if region:
+                metrics["sampler/sigma"] = float(0.1 + 0.9 * rng.uniform())
+            if i % 5 == 0:
+                metrics["eval/success_rate"] = float(min(1.0, i / ITERATIONS + rng.uniform(0, .1)))
+                if region:  # the uniform runs stand for runs logged before this metric
+                    metrics["eval/success_rate_mean_action"] = float(i / ITERATIONS / 2)
+            body = {"iteration": i, "env_steps": 1000 * i + 10 * k, "metrics": metrics}
+            snap = None
+            if region:
+                n = 40
+                xy = rng.uniform(-0.9, 0.9, size=(n, 2)) * (0.2 + 0.8 * i / ITERATIONS)
+                states = np.concatenate([xy, np.zeros((n, 2))], axis=1).astype(np.float32)
+                avg = rng.uniform(size=n).astype(np.float32)
+                snap = RegionSnapshot(states=states, goals=states[:, :2].copy(), avg_reward=avg)
+                body["snapshot"] = {"n": n, "state_dim": 4, "goal_dim": 2,
+                                    "data": base64.b64encode(snap.to_bytes()).decode()}
+            records.append(body)
+            log_records.append(IterationRecord(iteration=i, env_steps=body["env_steps"],
+                                               metrics=metrics, snapshot=snap))
+        http.post(f"/runs/{run['id']}/iterations",
+                  json={"attempt": attempt, "records": records}).raise_for_status()
+        buf = io.BytesIO()
+        with RunLogWriter(buf) as w:
+            w.write_config({"fabricated": True}, seed=run["seed"])
+            for rec in log_records:
+                w.write_iteration(rec)
+        data = buf.getvalue()
+        http.put(f"/runs/{run['id']}/log-parts", content=data,
+                 params={"attempt": attempt, "first_iteration": 1},
+                 headers={"X-Content-SHA256": hashlib.sha256(data).hexdigest()}
+                 ).raise_for_status()
+        if n_its == ITERATIONS:
+            http.post(f"/runs/{run['id']}/complete", json={"attempt": attempt}).raise_for_status()
+        elif k == len(jobs) - 1:
+            http.post(f"/runs/{run['id']}/fail", json={
+                "attempt": attempt, "error": "Traceback (most recent call last):\n"
+                                             "  ...\nRuntimeError: fabricated failure"})
+    return {"experiment": exp, "jobs": jobs}
