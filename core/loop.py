@@ -39,9 +39,9 @@ from core.policy import GaussianPolicy, ValueFunction
 from core.records import IterationRecord, RegionSnapshot
 from core.rollouts import collect_rollouts, evaluate_policy, input_dim
 from core.sampler import (
-    band_mask,
     closest_to_band,
     deepest_mastered,
+    filter_states,
     most_novel_mastered,
     resample_states,
     sample_region_pairs,
@@ -58,11 +58,6 @@ def union_index(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Rows of concatenate([a, b]) that form a U b as sets of rows, in first-seen order."""
     _, first = np.unique(np.concatenate([a, b], axis=0), axis=0, return_index=True)
     return np.sort(first)
-
-
-def union_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a U b as sets of rows, keeping the order of first occurrence."""
-    return np.concatenate([a, b], axis=0)[union_index(a, b)]
 
 
 class TrainingDiverged(RuntimeError):
@@ -101,6 +96,7 @@ class Trainer:
         self.eval_action_seed = int(eval_rng.integers(2**62))
 
         self.iteration = 0
+        self.on_empty_used = False  # whether this iteration's region came from on_empty
         self.env_steps = 0
         self.sampler_env_steps = 0
         self.sigma = config.variant.sigma
@@ -144,9 +140,8 @@ class Trainer:
         """FilterStates as indices into s, and whether the ``on_empty`` rule chose them."""
         c = self.config.curriculum
         r_mean = self.r_mean()
-        kept = np.flatnonzero(band_mask(r_mean, R_min=c.R_min, R_max=c.R_max,
-                                        inclusive=c.inclusive_bounds,
-                                        keep_unvisited=c.keep_unvisited))
+        kept = filter_states(r_mean, R_min=c.R_min, R_max=c.R_max,
+                             inclusive=c.inclusive_bounds, keep_unvisited=c.keep_unvisited)
         if len(kept):
             return kept, False
         if c.on_empty == "all":

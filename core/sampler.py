@@ -34,19 +34,7 @@ def update_variance(
     return min(max(sigma + delta_sigma, sigma_min), sigma_max)
 
 
-def band_mask(r_mean: np.ndarray, *, R_min: float, R_max: float, inclusive: bool = True,
-              keep_unvisited: bool = False) -> np.ndarray:
-    """FilterStates' test per state: R_min <= r_mean[j] <= R_max (strict when not
-    ``inclusive``); a NaN average (no finished episode) passes only when ``keep_unvisited``."""
-    if inclusive:
-        in_band = (r_mean >= R_min) & (r_mean <= R_max)
-    else:
-        in_band = (r_mean > R_min) & (r_mean < R_max)
-    return in_band | (np.isnan(r_mean) & keep_unvisited)
-
-
 def filter_states(
-    s: np.ndarray,
     r_mean: np.ndarray,
     *,
     R_min: float,
@@ -54,7 +42,8 @@ def filter_states(
     inclusive: bool = True,
     keep_unvisited: bool = False,
 ) -> np.ndarray:
-    """FilterStates (Sec. 4.1): the states of ``s`` whose average reward lies in the band.
+    """FilterStates (Sec. 4.1): indices of the states of s whose average reward lies in
+    the band, so the loop keeps each state's Brownian depth beside it.
 
     Keeps s_j with R_min <= r_mean[j] <= R_max (strict inequalities when
     ``inclusive`` is False): states neither too hard nor already mastered.
@@ -62,8 +51,11 @@ def filter_states(
     state is kept only when ``keep_unvisited``. The result may be empty; the
     loop decides what to propagate from then (``CurriculumConfig.on_empty``).
     """
-    return s[band_mask(r_mean, R_min=R_min, R_max=R_max, inclusive=inclusive,
-                       keep_unvisited=keep_unvisited)]
+    if inclusive:
+        in_band = (r_mean >= R_min) & (r_mean <= R_max)
+    else:
+        in_band = (r_mean > R_min) & (r_mean < R_max)
+    return np.flatnonzero(in_band | (np.isnan(r_mean) & keep_unvisited))
 
 
 def closest_to_band(r_mean: np.ndarray, *, R_min: float, R_max: float) -> np.ndarray:
@@ -128,11 +120,6 @@ def draw_index(n_pool: int, n: int, rng: np.random.Generator) -> np.ndarray:
     if n == 0:
         return np.zeros(0, dtype=np.int64)
     return rng.choice(n_pool, size=n, replace=n_pool < n)
-
-
-def draw_uniform(pool: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
-    """n rows drawn uniformly from ``pool`` (see ``draw_index``)."""
-    return pool[draw_index(len(pool), n, rng)]
 
 
 def brownian_rollouts(

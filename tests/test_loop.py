@@ -11,7 +11,7 @@ from core.config import (
     TrainConfig,
     Variant,
 )
-from core.loop import Trainer, union_rows
+from core.loop import Trainer, union_index
 
 SMALL = dict(
     rollout=RolloutConfig(batch_size=600, n_envs=20, horizon=30),
@@ -24,10 +24,12 @@ def small(**kw):
     return TrainConfig(**{**SMALL, **kw})
 
 
-def test_union_rows_is_a_set_union_in_first_seen_order():
+def test_union_index_is_a_set_union_in_first_seen_order():
     a = np.array([[1.0, 0.0], [1.0, 0.0], [0.0, 2.0]])
     b = np.array([[0.0, 2.0], [3.0, 3.0]])
-    np.testing.assert_array_equal(union_rows(a, b), [[1.0, 0.0], [0.0, 2.0], [3.0, 3.0]])
+    both = np.concatenate([a, b])
+    np.testing.assert_array_equal(both[union_index(a, b)], [[1.0, 0.0], [0.0, 2.0], [3.0, 3.0]])
+    assert union_index(a, b).tolist() == [0, 2, 4]
 
 
 def test_record_contents_and_region_bookkeeping():

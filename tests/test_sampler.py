@@ -10,7 +10,7 @@ from core.sampler import (
     brownian_rollouts,
     closest_to_band,
     deepest_mastered,
-    draw_uniform,
+    draw_index,
     filter_states,
     frontier_size,
     most_novel_mastered,
@@ -57,17 +57,16 @@ def test_update_variance_direction():
 def test_filter_states_keeps_exactly_the_band():
     s = np.arange(7, dtype=float)[:, None]
     r_mean = np.array([0.0, 0.3, 0.5, 0.9, 0.95, np.nan, 0.29])
-    kept = filter_states(s, r_mean, R_min=0.3, R_max=0.9)
+    kept = s[filter_states(r_mean, R_min=0.3, R_max=0.9)]
     assert kept[:, 0].tolist() == [1.0, 2.0, 3.0]  # inclusive bounds by default
-    strict = filter_states(s, r_mean, R_min=0.3, R_max=0.9, inclusive=False)
+    strict = s[filter_states(r_mean, R_min=0.3, R_max=0.9, inclusive=False)]
     assert strict[:, 0].tolist() == [2.0]
-    with_unvisited = filter_states(s, r_mean, R_min=0.3, R_max=0.9, keep_unvisited=True)
+    with_unvisited = s[filter_states(r_mean, R_min=0.3, R_max=0.9, keep_unvisited=True)]
     assert with_unvisited[:, 0].tolist() == [1.0, 2.0, 3.0, 5.0]
 
 
 def test_filter_states_can_leave_nothing():
-    s = np.zeros((3, 2))
-    assert len(filter_states(s, np.array([1.0, 0.95, np.nan]), R_min=0.3, R_max=0.9)) == 0
+    assert len(filter_states(np.array([1.0, 0.95, np.nan]), R_min=0.3, R_max=0.9)) == 0
 
 
 def test_closest_to_band_keeps_the_least_mastered_or_the_easiest():
@@ -117,12 +116,12 @@ def test_most_novel_mastered_keeps_goals_farthest_from_s_old():
                                    fraction=0.4)) == 0
 
 
-def test_draw_uniform_with_and_without_replacement(rng):
-    pool = np.arange(10, dtype=float)[:, None]
-    drawn = draw_uniform(pool, 10, rng)
-    assert sorted(drawn[:, 0].tolist()) == list(range(10))  # without replacement
-    seedonly = draw_uniform(pool[:1], 65, rng)  # s_old = {s_seed} at the start
-    assert len(seedonly) == 65 and np.all(seedonly == 0.0)
+def test_draw_index_with_and_without_replacement(rng):
+    drawn = draw_index(10, 10, rng)
+    assert sorted(drawn.tolist()) == list(range(10))  # without replacement
+    seedonly = draw_index(1, 65, rng)  # s_old = {s_seed} at the start
+    assert len(seedonly) == 65 and np.all(seedonly == 0)
+    assert len(draw_index(5, 0, rng)) == 0
 
 
 class RecordingRoom(PointRoom):
