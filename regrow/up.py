@@ -10,6 +10,7 @@ checkpoint and give their runs back; the server stops last.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import signal
@@ -43,8 +44,11 @@ def _start_server(directory: Path, port: int) -> tuple[subprocess.Popen, str]:
     env = {"REGROW_HOST": "127.0.0.1", "REGROW_PORT": str(port),
            "REGROW_DATABASE_URL": f"sqlite:///{(directory / 'regrow.db').resolve()}",
            "REGROW_DATA_DIR": str((directory / "regrow-data").resolve())}
+    # Its own session, as the workers': a terminal's Ctrl-C (SIGINT to the foreground
+    # group) reaches only `regrow up`, which stops the workers first and the server last.
     proc = subprocess.Popen([sys.executable, "-m", "server"], env={**os.environ, **env},
-                            stdout=log, stderr=subprocess.STDOUT, cwd=directory)
+                            stdout=log, stderr=subprocess.STDOUT, cwd=directory,
+                            start_new_session=True)
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:
         if proc.poll() is not None:
@@ -71,15 +75,23 @@ def _find_or_submit(client: UserClient, spec: ExperimentSpec) -> tuple[dict, boo
     return client.submit(wanted), True
 
 
+def _signal_group(proc: subprocess.Popen, sig: int) -> None:
+    """``sig`` to the child's whole process group (it leads one: ``start_new_session``)."""
+    with contextlib.suppress(ProcessLookupError):  # the group has ended already
+        os.killpg(proc.pid, sig)
+
+
 def _stop(proc: subprocess.Popen | None, sig=signal.SIGTERM, timeout: float = 60) -> None:
-    if proc is None or proc.poll() is not None:
+    """Stop a child we started in its own session: ``sig`` to it, then, after ``timeout``,
+    SIGKILL to its whole group, so no grandchild (a worker of ``--procs``) outlives it."""
+    if proc is None:
         return
-    proc.send_signal(sig)
-    try:
-        proc.wait(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
+    if proc.poll() is None:
+        proc.send_signal(sig)
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            proc.wait(timeout=timeout)
+    _signal_group(proc, signal.SIGKILL)
+    proc.wait()
 
 
 def up(args: argparse.Namespace, spec: ExperimentSpec) -> int:
@@ -92,8 +104,8 @@ def up(args: argparse.Namespace, spec: ExperimentSpec) -> int:
         nonlocal interrupted
         if interrupted:  # a second Ctrl-C: no more waiting
             for p in (workers, server):
-                if p is not None and p.poll() is None:
-                    p.kill()
+                if p is not None:
+                    _signal_group(p, signal.SIGKILL)
             raise SystemExit(130)
         interrupted = True
 

@@ -79,7 +79,26 @@ def test_regrow_up_demo_finishes_serves_the_page_and_resumes(tmp_path):
     assert db_counts(tmp_path / "regrow.db") == (1, n_runs, n_runs * spec.iterations)
 
 
+def processes_mentioning(text: str) -> list[str]:
+    """Command lines of the live processes whose arguments contain ``text``."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+            state = (entry / "stat").read_text().split(") ", 1)[1][0]
+        except (OSError, IndexError):
+            continue
+        if text in cmdline and state != "Z":
+            found.append(f"{entry.name}: {cmdline}")
+    return found
+
+
 def test_ctrl_c_stops_cleanly_and_up_resumes(tmp_path):
+    """Ctrl-C as a terminal sends it: SIGINT to the whole foreground process group,
+    mid-training. The workers give their runs back, then the server stops, and no
+    process of the command survives it."""
     spec = json.loads((REPO / "core/presets/demo.json").read_text())
     spec.update(name="interrupted", iterations=150, seeds=[0], variants=spec["variants"][1:])
     path = tmp_path / "spec.json"
@@ -87,7 +106,8 @@ def test_ctrl_c_stops_cleanly_and_up_resumes(tmp_path):
     port = free_port()
     proc = subprocess.Popen([*REGROW, "up", str(path), "--port", str(port), "--dir",
                              str(tmp_path), "--exit-when-done", "--workers", "2"], cwd=REPO,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            start_new_session=True)  # its own group, as a terminal job
     api = f"http://127.0.0.1:{port}/api/v1"
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline:
@@ -98,10 +118,12 @@ def test_ctrl_c_stops_cleanly_and_up_resumes(tmp_path):
         except (httpx.HTTPError, ValueError, KeyError, TypeError):
             pass
         time.sleep(0.3)
-    proc.send_signal(signal.SIGINT)
+    os.killpg(proc.pid, signal.SIGINT)
     out, _ = proc.communicate(timeout=120)
     assert proc.returncode == 130, out
     assert "run `regrow up` again" in out
+    assert processes_mentioning(str(tmp_path)) == []  # no stray worker or server
+    assert "Connection refused" not in (tmp_path / "regrow-worker.log").read_text()
     c = sqlite3.connect(tmp_path / "regrow.db")
     states = c.execute("SELECT state, attempt FROM runs").fetchall()
     c.close()
