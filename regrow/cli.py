@@ -194,7 +194,8 @@ def parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("up", help="server + local workers + an experiment, with progress")
     sp.add_argument("spec", nargs="?", default="demo",
                     help="a preset name or a spec file (default: demo)")
-    sp.add_argument("--port", type=int, default=int(os.environ.get("REGROW_PORT", 8000)))
+    sp.add_argument("--port", type=int, default=int(os.environ.get("REGROW_PORT", 8000)),
+                    help="the server's port on 127.0.0.1 (default $REGROW_PORT or %(default)s)")
     sp.add_argument("--workers", type=int, default=os.cpu_count() or 1,
                     help="local worker processes (default: one per core)")
     sp.add_argument("--dir", default=".", help="where the database and data live (default .)")
@@ -215,9 +216,9 @@ def main(argv: list[str] | None = None) -> None:
         from worker.main import main as work
         raise SystemExit(work(argv[1:]))
     args = parser().parse_args(argv)
-    if not getattr(args, "func", None):
-        parser().print_help()
-        raise SystemExit(0 if not argv else 2)
+    if not getattr(args, "func", None):  # no command: a usage error, as argparse's own
+        parser().print_help(sys.stderr)
+        raise SystemExit(2)
     if args.command == "cancel" and args.experiment is None and args.run is None:
         print("regrow cancel: give an EXPERIMENT id or --run RUN", file=sys.stderr)
         raise SystemExit(2)

@@ -22,6 +22,8 @@ def load_spec(name_or_path: str) -> ExperimentSpec:
     """
     path = Path(name_or_path)
     if not path.is_file():
+        if path.suffix == ".json" or len(path.parts) > 1:  # meant as a file
+            raise FileNotFoundError(f"{name_or_path}: no such spec file")
         candidate = HERE / f"{name_or_path}.json"
         if not candidate.is_file():
             raise FileNotFoundError(

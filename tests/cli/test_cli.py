@@ -191,6 +191,11 @@ def test_cli_error_paths_are_readable(tmp_path):
     assert "env:" in r.stderr and "iterations:" in r.stderr
     r = run_cli("submit", "no-such-preset", "--server", dead)
     assert r.returncode == 1 and "neither a spec file nor a preset" in r.stderr
+    r = run_cli("submit", str(tmp_path / "missing.json"), "--server", dead)
+    assert r.returncode == 1 and "missing.json: no such spec file" in r.stderr
+    r = run_cli()
+    assert r.returncode == 2 and "usage: regrow" in r.stderr
+    assert "the server's port" in run_cli("up", "--help").stdout
     with LiveServer(tmp_path / "tok", env={"REGROW_TOKEN": "right"}) as server:
         r = run_cli("submit", "demo", "--server", server.url, "--token", "wrong")
         assert r.returncode == 1 and "needs a token" in r.stderr and "Traceback" not in r.stderr
