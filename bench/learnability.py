@@ -12,9 +12,11 @@ A figure for the notes, not a test.
 from __future__ import annotations
 
 import argparse
+import json
 import time
 
 import torch
+from compare import arm_config
 
 from core import records as M
 from core.config import EvalConfig, RolloutConfig, TrainConfig, Variant
@@ -31,17 +33,23 @@ def main() -> None:
     parser.add_argument("--goal-mode", choices=["multi", "single"], default="multi")
     parser.add_argument("--horizon", type=int, default=RolloutConfig.horizon,
                         help="episode time limit T")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=JSON",
+                        help="override a config field, e.g. curriculum.P_rest=0.0")
     args = parser.parse_args()
     torch.set_num_threads(1)
     cfg = TrainConfig(env=args.env, goal_mode=args.goal_mode, iterations=100_000,
                       variant=Variant.adaptive_sigma(), eval=EvalConfig(period=10, n_pairs=200),
                       rollout=RolloutConfig(horizon=args.horizon))
+    if args.set:
+        cfg = arm_config(cfg.to_dict(), [(k, json.loads(v)) for k, v in
+                                         (s.split("=", 1) for s in args.set)])
     trainer = Trainer(cfg, seed=args.seed)
     t0 = time.monotonic()
     budget = (f"{args.env_steps / 1e6:g}M env steps" if args.env_steps
               else f"{args.minutes:g} min")
     print(f"{args.env}, {args.goal_mode}-goal, adaptive sigma, horizon {args.horizon}, "
-          f"seed {args.seed}, {budget} on 1 core", flush=True)
+          f"seed {args.seed}, {budget} on 1 core"
+          + (f", {', '.join(args.set)}" if args.set else ""), flush=True)
     print("iteration  env_steps  minutes  train_success  sigma  eval_success  "
           "eval_mean_action", flush=True)
 
