@@ -108,9 +108,12 @@ def most_novel_mastered(r_mean: np.ndarray, goals: np.ndarray, old_goals: np.nda
     mastered = np.flatnonzero(r_mean > R_max)
     if not len(mastered):
         return mastered
+    nearest = np.full(len(mastered), np.inf)
+    for start in range(0, len(old_goals), 4096):  # s_old grows all run: bound the memory
+        diff = goals[mastered, None, :] - old_goals[None, start:start + 4096, :]
+        nearest = np.minimum(nearest, np.min(np.sum(diff * diff, axis=2), axis=1))
     gap = np.full(len(r_mean), -np.inf)
-    diff = goals[mastered, None, :] - old_goals[None, :, :]
-    gap[mastered] = np.sqrt(np.min(np.sum(diff * diff, axis=2), axis=1))
+    gap[mastered] = np.sqrt(nearest)
     return _top(gap, mastered, frontier_size(len(r_mean), fraction))
 
 

@@ -59,6 +59,9 @@ class UserClient:
     def runs(self, experiment_id: int) -> list[dict]:
         return self.request("GET", f"/experiments/{experiment_id}/runs")
 
+    def run_metrics(self, run_id: int) -> dict:
+        return self.request("GET", f"/runs/{run_id}/metrics")
+
     def cancel(self, experiment_id: int) -> dict:
         return self.request("POST", f"/experiments/{experiment_id}/cancel")
 

@@ -90,7 +90,7 @@ def from_api(client: UserClient, experiment_id: int,
     out = []
     for k, run in enumerate(runs, start=1):
         progress(k, len(runs), "fetching runs")
-        data = client.request("GET", f"/runs/{run['id']}/metrics")
+        data = client.run_metrics(run["id"])
         if not data["iteration"]:
             continue
         metrics = {name: np.array([math.nan if v is None else v for v in values])

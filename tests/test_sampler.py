@@ -261,3 +261,13 @@ def test_training_starts_at_rest_with_probability_P_rest(rng):
     np.testing.assert_array_equal(starts[~resting], s[idx[~resting]])
     all_rest, _, _ = sample_region_pairs(s, s, 50, P_new=0.6, env=env, rng=rng, P_rest=1.0)
     assert np.all(all_rest[:, 2:] == 0.0)
+
+
+def test_most_novel_mastered_over_a_large_s_old_equals_the_direct_distances(rng):
+    goals = rng.uniform(-1, 1, size=(50, 2))
+    old_goals = rng.uniform(-1, 1, size=(10_000, 2))   # more than one chunk of 4,096
+    r_mean = np.ones(50)
+    direct = np.sqrt(((goals[:, None] - old_goals[None]) ** 2).sum(axis=2)).min(axis=1)
+    want = np.sort(np.argsort(-direct, kind="stable")[:10])
+    assert most_novel_mastered(r_mean, goals, old_goals, R_max=0.9, fraction=0.2
+                               ).tolist() == want.tolist()
