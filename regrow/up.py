@@ -161,7 +161,8 @@ def up(args: argparse.Namespace, spec: ExperimentSpec) -> int:
         counts = {}
         for r in runs:
             counts[r["state"]] = counts.get(r["state"], 0) + 1
-        print("\n".join(variant_lines(runs, [v.name for v in spec.variants])))
+        if not tty:  # a terminal shows the last block already, redrawn in place
+            print("\n".join(variant_lines(runs, [v.name for v in spec.variants])))
         print(f"regrow: done: {', '.join(f'{n} {s}' for s, n in sorted(counts.items()))}")
         ok = counts.get("succeeded", 0) == len(runs)
         if not args.exit_when_done:
