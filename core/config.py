@@ -32,6 +32,12 @@ class ConfigError(ValueError):
         self.message = message
 
 
+def drop_retired(cls: type, data: dict[str, Any]) -> dict[str, Any]:
+    """``data`` without the keys ``cls`` retired (``cls.retired``): earlier versions wrote
+    them, and specs and checkpoints of those versions must still load."""
+    return {k: v for k, v in data.items() if k not in getattr(cls, "retired", ())}
+
+
 def _check(ok: bool, field: str, message: str) -> None:
     if not ok:
         raise ConfigError(field, message)
@@ -312,7 +318,7 @@ def _from_plain(cls: type, data: Any, path: str) -> Any:
     """Build dataclass ``cls`` from ``data``, rejecting unknown keys and wrong types."""
     where = path or "config"
     _check(isinstance(data, dict), where, "expected an object")
-    data = {k: v for k, v in data.items() if k not in getattr(cls, "retired", ())}
+    data = drop_retired(cls, data)
     hints = typing.get_type_hints(cls)
     names = {f.name for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - names)

@@ -24,6 +24,7 @@ from core.config import (
     TrainConfig,
     TRPOConfig,
     Variant,
+    drop_retired,
 )
 from core.envs import ENVIRONMENTS, env_class
 
@@ -122,9 +123,7 @@ class ExperimentSpec(BaseModel):
     @classmethod
     def _drop_retired(cls, value: Any) -> Any:
         """Specs stored by earlier versions name ``eval.deterministic``: drop it."""
-        if isinstance(value, dict):
-            return {k: v for k, v in value.items() if k not in EvalConfig.retired}
-        return value
+        return drop_retired(EvalConfig, value) if isinstance(value, dict) else value
 
     @field_validator("curriculum", "trpo", "rollout", "eval")
     @classmethod

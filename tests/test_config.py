@@ -73,3 +73,19 @@ def test_from_dict_rejects_unknown_fields_and_wrong_types(data, field):
     with pytest.raises(ConfigError) as err:
         TrainConfig.from_dict(data)
     assert err.value.field == field
+
+
+def test_the_retired_eval_deterministic_key_still_loads_and_nothing_else_does():
+    from pydantic import ValidationError
+
+    from core.presets import load_spec
+    from core.spec import ExperimentSpec
+    stored = load_spec("demo").model_dump(mode="json")
+    stored["eval"]["deterministic"] = True      # as specs stored before 2026-12-12 say
+    assert ExperimentSpec.model_validate(stored).eval == load_spec("demo").eval
+    cfg = TrainConfig().to_dict()
+    cfg["eval"]["deterministic"] = False
+    assert TrainConfig.from_dict(cfg) == TrainConfig()
+    stored["eval"]["bogus"] = 1
+    with pytest.raises(ValidationError, match="bogus"):
+        ExperimentSpec.model_validate(stored)

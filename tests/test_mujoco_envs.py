@@ -238,3 +238,24 @@ def test_training_loop_runs_on_both(rng):
         assert recs[-1].snapshot is not None
         env = make_env(name)
         assert env.is_feasible(recs[-1].snapshot.states.astype(np.float64)).all()
+
+
+def test_at_rest_zeroes_exactly_the_velocities(reacher, maze, rng):
+    """P_rest's helper: the same configuration, standing still (SparseReacher's joint
+    speeds, the Maze cube's qvel, PointRoom's velocity), nothing else touched."""
+    from core.envs import PointRoom
+    moving = reacher.step(reacher.sample_uniform_states(16, rng),
+                          rng.uniform(-1, 1, size=(16, 2)))
+    assert np.linalg.norm(reacher.fingertip_velocity(moving), axis=1).min() > 0
+    rest = reacher.at_rest(moving)
+    np.testing.assert_array_equal(rest[:, :2], moving[:, :2])
+    np.testing.assert_array_equal(reacher.fingertip_velocity(rest), 0.0)
+    cube = maze.sample_uniform_states(4, rng)
+    cube[:, 7:13] = rng.normal(size=(4, 6))
+    assert not maze.settled(cube).any()
+    still = maze.at_rest(cube)
+    np.testing.assert_array_equal(still[:, :7], cube[:, :7])
+    assert maze.settled(still).all()
+    room = PointRoom()
+    s = np.array([[0.2, -0.3, 0.5, -0.4]])
+    np.testing.assert_array_equal(room.at_rest(s), [[0.2, -0.3, 0.0, 0.0]])

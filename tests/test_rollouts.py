@@ -6,7 +6,7 @@ import torch
 
 from core.envs import PointRoom
 from core.policy import GaussianPolicy
-from core.rollouts import collect_rollouts, evaluate_policy
+from core.rollouts import collect_rollouts, evaluate_policy, input_dim, policy_input
 
 
 class ConstantValue(torch.nn.Module):
@@ -111,3 +111,13 @@ def test_numpy_actor_acts_as_the_torch_policy():
     np.testing.assert_allclose(actor.sample(x, torch.Generator().manual_seed(5)), want, atol=1e-5)
     np.testing.assert_array_equal(actor.sample(x, torch.Generator(), deterministic=True),
                                   actor.mean(x))
+
+
+def test_policy_input_with_the_relative_goal_by_hand():
+    env = PointRoom()
+    s = np.array([[0.5, -0.25, 0.1, 0.0]])
+    g = np.array([[0.0, 0.25]])
+    np.testing.assert_array_equal(policy_input(env, s, g), [[0.5, -0.25, 0.1, 0.0, 0.0, 0.25]])
+    np.testing.assert_array_equal(policy_input(env, s, g, relative_goal=True),
+                                  [[0.5, -0.25, 0.1, 0.0, 0.0, 0.25, 0.5, -0.5]])
+    assert input_dim(env) == 6 and input_dim(env, relative_goal=True) == 8
