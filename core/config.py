@@ -85,7 +85,7 @@ class CurriculumConfig:
     """Whether FilterStates keeps states of s that no finished episode started from."""
     on_empty: Literal["closest", "frontier", "novel", "s_old", "all"] = "frontier"
     """When no state passes the filter, propagate from: the states of s whose average is
-    nearest the band (``closest``); if all are mastered, the mastered states most
+    nearest the band (``closest``); if any is mastered, the mastered states most
     Brownian steps from the seed (``frontier``) or whose goals lie farthest from those
     of s_old (``novel``), else as ``closest``; the pool s_old; or all of s."""
     frontier_fraction: float = 0.2
