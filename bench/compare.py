@@ -29,6 +29,8 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from multiprocessing import get_context
 from typing import Any
 
+import numpy as np
+
 from core import records as M
 from core.config import TrainConfig
 
@@ -49,7 +51,6 @@ def arm_config(base: dict[str, Any], overrides: list[tuple[str, Any]]) -> TrainC
 
 def coverage(trainer, radius: float) -> float:
     """Share of the evaluation goals within ``radius`` of a goal of s U s_old."""
-    import numpy as np
     if not trainer.region:
         return float("nan")
     region = trainer.env.goal_of(np.concatenate([trainer.s, trainer.s_old]))
@@ -84,7 +85,29 @@ def run_one(config: dict[str, Any], seed: int, radius: float | None) -> dict[str
     return out
 
 
-def _fmt(values: list[float]) -> str:
+def run_all(tasks: list[tuple[str, dict[str, Any], int]], procs: int,
+            radius: float | None = None) -> dict[str, list[dict[str, Any]]]:
+    """``run_one`` for every (name, config, seed), ``procs`` at a time; results by name,
+    with a progress line per finished run on stderr."""
+    t0 = time.monotonic()
+    results: dict[str, list[dict[str, Any]]] = {name: [] for name, _, _ in tasks}
+    with ProcessPoolExecutor(procs, mp_context=get_context("spawn")) as pool:
+        futures = {pool.submit(run_one, config, seed, radius): name
+                   for name, config, seed in tasks}
+        for done, f in enumerate(as_completed(futures), 1):
+            name = futures[f]
+            r = f.result()
+            results[name].append(r)
+            print(f"  [{done}/{len(futures)} {(time.monotonic() - t0) / 60:.1f} min] {name} "
+                  f"seed {r['seed']}: eval {r['final']:.2f} (mean action "
+                  f"{r['final_mean_action']:.2f}), auc {r['auc']:.2f}, train {r['train']:.2f},"
+                  f" coverage {r['coverage']:.2f}, on_empty {r['on_empty']:.2f}",
+                  file=sys.stderr, flush=True)
+    return results
+
+
+def fmt(values: list[float]) -> str:
+    """mean +/- sample std of the finite values ("-" when none)."""
     finite = [v for v in values if v == v]
     if not finite:
         return "-"
@@ -131,19 +154,8 @@ def main(argv: list[str] | None = None) -> None:
     for name, o in arms.items():
         print(f"  {name}: {', '.join(f'{k}={json.dumps(v)}' for k, v in o) or 'defaults'}")
     t0 = time.monotonic()
-    results: dict[str, list[dict[str, Any]]] = {name: [] for name in arms}
-    with ProcessPoolExecutor(args.procs, mp_context=get_context("spawn")) as pool:
-        futures = {pool.submit(run_one, configs[name], seed, args.radius): name
-                   for seed in args.seeds for name in arms}
-        for done, f in enumerate(as_completed(futures), 1):
-            name = futures[f]
-            r = f.result()
-            results[name].append(r)
-            print(f"  [{done}/{len(futures)} {(time.monotonic() - t0) / 60:.1f} min] {name} "
-                  f"seed {r['seed']}: eval {r['final']:.2f} (mean action "
-                  f"{r['final_mean_action']:.2f}), auc {r['auc']:.2f}, train {r['train']:.2f},"
-                  f" coverage {r['coverage']:.2f}, on_empty {r['on_empty']:.2f}",
-                  file=sys.stderr, flush=True)
+    results = run_all([(name, configs[name], seed) for seed in args.seeds for name in arms],
+                      args.procs, args.radius)
     steps = results[next(iter(arms))][0]["env_steps"]
     print(f"\n{steps / 1e6:.2f}M learner env steps per run; mean +/- std over "
           f"{len(args.seeds)} seeds ({(time.monotonic() - t0) / 60:.1f} min)\n")
@@ -151,7 +163,7 @@ def main(argv: list[str] | None = None) -> None:
           "| train success | sigma | coverage | share of resamples by on_empty |")
     print("|---|---|---|---|---|---|---|---|")
     for name, rs in results.items():
-        cols = [_fmt([r[k] for r in rs]) for k in
+        cols = [fmt([r[k] for r in rs]) for k in
                 ("final", "final_mean_action", "auc", "train", "sigma", "coverage", "on_empty")]
         print(f"| {name} | " + " | ".join(cols) + " |")
     period = TrainConfig.from_dict(configs[next(iter(arms))]).eval.period

@@ -15,17 +15,10 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from multiprocessing import get_context
 
-from compare import run_one
+from compare import fmt, run_all
 
 from core.presets import load_spec
-
-
-def _fmt(values: list[float]) -> str:
-    sd = statistics.stdev(values) if len(values) > 1 else 0.0
-    return f"{statistics.fmean(values):.2f} +/- {sd:.2f}"
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -38,23 +31,16 @@ def main(argv: list[str] | None = None) -> None:
     print(f"{spec.name}: {len(names)} variants x seeds {spec.seeds}, {spec.iterations} "
           f"iterations, {args.procs} processes", flush=True)
     t0 = time.monotonic()
-    results: dict[str, list[dict]] = {n: [] for n in names}
-    with ProcessPoolExecutor(args.procs, mp_context=get_context("spawn")) as pool:
-        futures = {pool.submit(run_one, spec.train_config(n).to_dict(), seed, None): n
-                   for seed in spec.seeds for n in names}
-        for done, f in enumerate(as_completed(futures), 1):
-            r = f.result()
-            results[futures[f]].append(r)
-            print(f"  [{done}/{len(futures)}, {time.monotonic() - t0:.0f} s] {futures[f]} seed "
-                  f"{r['seed']}: final {r['final']:.2f}, auc {r['auc']:.2f}", flush=True)
+    results = run_all([(n, spec.train_config(n).to_dict(), seed)
+                       for seed in spec.seeds for n in names], args.procs)
     print(f"\nwall time {time.monotonic() - t0:.0f} s; mean +/- std over {len(spec.seeds)} seeds\n")
     print("| variant | final eval success | AUC eval success | final, mean action "
           "| AUC, mean action |")
     print("|---|---|---|---|---|")
     for n, rs in results.items():
         aucs_mean = [statistics.fmean(r["curve_mean_action"]) for r in rs]
-        print(f"| {n} | {_fmt([r['final'] for r in rs])} | {_fmt([r['auc'] for r in rs])} | "
-              f"{_fmt([r['final_mean_action'] for r in rs])} | {_fmt(aucs_mean)} |")
+        print(f"| {n} | {fmt([r['final'] for r in rs])} | {fmt([r['auc'] for r in rs])} | "
+              f"{fmt([r['final_mean_action'] for r in rs])} | {fmt(aucs_mean)} |")
     final = {n: statistics.fmean(r["final"] for r in rs) for n, rs in results.items()}
     if "adaptive" in final and "uniform" in final:
         holds = final["adaptive"] > final["uniform"]
