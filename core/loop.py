@@ -342,9 +342,9 @@ class Trainer:
         trainer.r_avg = state["r_avg"]
         trainer.s = state["s"].numpy()
         trainer.s_old = state["s_old"].numpy()
-        zeros = torch.zeros(0, dtype=torch.int64)
-        trainer.depth = state.get("depth", zeros.new_zeros(len(trainer.s))).numpy()
-        trainer.depth_old = state.get("depth_old", zeros.new_zeros(len(trainer.s_old))).numpy()
+        for name, rows in (("depth", trainer.s), ("depth_old", trainer.s_old)):  # format 1: 0
+            setattr(trainer, name, state[name].numpy() if name in state
+                    else np.zeros(len(rows), dtype=np.int64))
         trainer.r_sum = state["r_sum"].numpy()
         trainer.r_count = state["r_count"].numpy()
         trainer.rng.bit_generator.state = state["rng"]
