@@ -30,9 +30,8 @@ from multiprocessing import get_context
 from typing import Any
 
 import numpy as np
-
-from core import records as M
-from core.config import TrainConfig
+from regrow.core import records as M
+from regrow.core.config import TrainConfig
 
 
 def _set(tree: dict[str, Any], dotted: str, value: Any) -> None:
@@ -60,8 +59,7 @@ def coverage(trainer, radius: float) -> float:
 
 def run_one(config: dict[str, Any], seed: int, radius: float | None) -> dict[str, Any]:
     import torch
-
-    from core.loop import Trainer
+    from regrow.core.loop import Trainer
     torch.set_num_threads(1)
     trainer = Trainer(TrainConfig.from_dict(config), seed)
     evals, evals_mean = [], []
@@ -124,7 +122,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--variant", default='{"name": "adaptive", "sampler": "region", '
                                              '"sigma": 0.1, "adaptive": true}',
-                        help="the variant, as JSON of core.config.Variant")
+                        help="the variant, as JSON of regrow.core.config.Variant")
     parser.add_argument("--arm", action="append", required=True,
                         help="NAME:key=json;key=json (no overrides: NAME:)")
     parser.add_argument("--set", action="append", default=[],
@@ -136,7 +134,7 @@ def main(argv: list[str] | None = None) -> None:
     base: dict[str, Any] = TrainConfig(env=args.env, iterations=args.iterations).to_dict()
     base["variant"] = json.loads(args.variant)
     if args.preset_room:
-        from core.presets import load_spec
+        from regrow.core.presets import load_spec
         spec = load_spec(args.preset_room)
         base["env_kwargs"] = dict(spec.env_kwargs)
         base["eval"] = TrainConfig(eval=spec.eval).to_dict()["eval"]

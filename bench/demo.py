@@ -17,8 +17,7 @@ import statistics
 import time
 
 from compare import fmt, run_all
-
-from core.presets import load_spec
+from regrow.core.presets import load_spec
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -33,11 +33,10 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 import torch
-
-from core.envs import make_env
-from core.envs.base import lane_sizes
-from core.policy import GaussianPolicy, NumpyActor
-from core.rollouts import policy_input, run_in_lanes
+from regrow.core.envs import make_env
+from regrow.core.envs.base import lane_sizes
+from regrow.core.policy import GaussianPolicy, NumpyActor
+from regrow.core.rollouts import policy_input, run_in_lanes
 
 BATCHES = (1, 16, 64, 256)
 

@@ -17,10 +17,9 @@ import time
 
 import torch
 from compare import arm_config
-
-from core import records as M
-from core.config import EvalConfig, RolloutConfig, TrainConfig, Variant
-from core.loop import Trainer
+from regrow.core import records as M
+from regrow.core.config import EvalConfig, RolloutConfig, TrainConfig, Variant
+from regrow.core.loop import Trainer
 
 
 def main() -> None:

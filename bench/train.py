@@ -20,10 +20,9 @@ import time
 
 import gymnasium as gym
 import torch
-
-from core import records as M
-from core.config import TrainConfig, Variant
-from core.loop import Trainer
+from regrow.core import records as M
+from regrow.core.config import TrainConfig, Variant
+from regrow.core.loop import Trainer
 
 
 def regrow_rate(seconds: float, seed: int, nthread: int = 1) -> tuple[float, float]:

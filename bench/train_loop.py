@@ -21,11 +21,10 @@ import time
 
 import numpy as np
 import torch
-
-from core import records as M
-from core.config import EvalConfig, TrainConfig, Variant
-from core.envs import PointRoom
-from core.loop import Trainer
+from regrow.core import records as M
+from regrow.core.config import EvalConfig, TrainConfig, Variant
+from regrow.core.envs import PointRoom
+from regrow.core.loop import Trainer
 
 
 def raw_step_rate(n_envs: int, seconds: float = 1.0) -> float:

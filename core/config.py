@@ -271,7 +271,7 @@ class TrainConfig:
     """Everything one run of Algorithm 1 depends on, apart from its seed."""
 
     env: str = "PointRoom"
-    """Registered batched environment (see ``core.envs.ENVIRONMENTS``)."""
+    """Registered batched environment (see ``regrow.core.envs.ENVIRONMENTS``)."""
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     """Keyword arguments of the environment's constructor."""
     goal_mode: GoalMode = "multi"

@@ -1,4 +1,4 @@
-"""A one-minute demonstration of Algorithm 1 on PointRoom: ``python -m core.demo``.
+"""A one-minute demonstration of Algorithm 1 on PointRoom: ``python -m regrow.core.demo``.
 
 Trains region growing with adaptive sigma from the seed corner and prints one
 line per iteration: training success, sigma, region sizes, evaluation success.
@@ -9,10 +9,9 @@ from __future__ import annotations
 import argparse
 
 import torch
-
-from core import records as M
-from core.config import TrainConfig, Variant
-from core.loop import Trainer
+from regrow.core import records as M
+from regrow.core.config import TrainConfig, Variant
+from regrow.core.loop import Trainer
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -31,14 +31,13 @@ from collections.abc import Iterator
 
 import numpy as np
 import torch
-
-from core import records as M
-from core.config import TrainConfig
-from core.envs import BatchedEnv, make_env
-from core.policy import GaussianPolicy, ValueFunction
-from core.records import IterationRecord, RegionSnapshot
-from core.rollouts import collect_rollouts, evaluate_policy, input_dim
-from core.sampler import (
+from regrow.core import records as M
+from regrow.core.config import TrainConfig
+from regrow.core.envs import BatchedEnv, make_env
+from regrow.core.policy import GaussianPolicy, ValueFunction
+from regrow.core.records import IterationRecord, RegionSnapshot
+from regrow.core.rollouts import collect_rollouts, evaluate_policy, input_dim
+from regrow.core.sampler import (
     closest_to_band,
     deepest_mastered,
     filter_states,
@@ -48,7 +47,7 @@ from core.sampler import (
     sample_uniform_pairs,
     update_variance,
 )
-from core.trpo import TRPO
+from regrow.core.trpo import TRPO
 
 CHECKPOINT_FORMAT = 2
 """2 added the Brownian depths of s and s_old; a format-1 checkpoint loads with depth 0."""

@@ -11,7 +11,7 @@ Topics, each with its own schema:
 |            |                    | ``success_rate_mean_action`` (absent in older logs)   |
 | ``/region``  | every snapshot     | ``iteration``, region states, goals, average rewards  |
 
-A metric named ``group/name`` (``core.records``) is the nested field
+A metric named ``group/name`` (``regrow.core.records``) is the nested field
 ``group.name`` of ``/metrics``, so Foxglove's Plot panel reads it as
 ``/metrics.train.success_rate``. Log time is ``iteration * 1 s``: derived from
 the iteration, never the wall clock, so segments written by different attempts
@@ -37,9 +37,8 @@ import numpy as np
 from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
-
-from core import records as M
-from core.records import IterationRecord, RegionSnapshot
+from regrow.core import records as M
+from regrow.core.records import IterationRecord, RegionSnapshot
 
 ITERATION_NS = 1_000_000_000
 """Log time of iteration i is i * ITERATION_NS nanoseconds."""

@@ -27,11 +27,10 @@ from typing import TypeVar
 
 import numpy as np
 import torch
-
-from core.envs.base import BatchedEnv, lane_sizes
-from core.gae import gae
-from core.policy import GaussianPolicy, NumpyActor, ValueFunction
-from core.trpo import Batch
+from regrow.core.envs.base import BatchedEnv, lane_sizes
+from regrow.core.gae import gae
+from regrow.core.policy import GaussianPolicy, NumpyActor, ValueFunction
+from regrow.core.trpo import Batch
 
 PairSampler = Callable[[int, np.random.Generator], tuple[np.ndarray, np.ndarray, np.ndarray]]
 """(n, rng) -> (starts, goals, start_index): start_index is the row of s, or -1 outside a

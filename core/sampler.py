@@ -8,8 +8,7 @@ against a hand-computed case.
 from __future__ import annotations
 
 import numpy as np
-
-from core.envs.base import BatchedEnv
+from regrow.core.envs.base import BatchedEnv
 
 
 def update_variance(

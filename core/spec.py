@@ -15,8 +15,7 @@ import inspect
 from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
-
-from core.config import (
+from regrow.core.config import (
     ConfigError,
     CurriculumConfig,
     EvalConfig,
@@ -26,7 +25,7 @@ from core.config import (
     Variant,
     drop_retired,
 )
-from core.envs import ENVIRONMENTS, env_class
+from regrow.core.envs import ENVIRONMENTS, env_class
 
 MAX_ITERATIONS = 100_000
 """Upper limit of ``iterations`` per run (the paper's longest runs were under 1,000)."""
@@ -98,19 +97,30 @@ class ExperimentSpec(BaseModel):
     @field_validator("env_kwargs")
     @classmethod
     def _env_kwargs_fit(cls, kwargs: dict[str, Any], info: ValidationInfo) -> dict[str, Any]:
+        """The names must fit the environment's constructor. The values are checked by
+        ``check_env``, which builds it: parsing a stored spec (the server's cache, a claim)
+        builds no environment."""
         name = info.data.get("env", "")
         if name in ENVIRONMENTS and kwargs:
-            make = env_class(name)
             try:
-                inspect.signature(make).bind(**kwargs)
+                inspect.signature(env_class(name)).bind(**kwargs)
             except TypeError as e:
                 raise ValueError(f"does not fit {name}: {e}") from None
-            try:  # the values too: build it once (milliseconds), as a worker will
-                env = make(**kwargs)
-            except (TypeError, ValueError) as e:
-                raise ValueError(f"does not fit {name}: {e}") from None
-            env.close()
         return kwargs
+
+    def check_env(self) -> None:
+        """Build the environment once with ``env_kwargs`` (milliseconds), as a worker will:
+        values that fit the signature but not the environment (a seed inside a wall, a
+        thread count of 0) fail here, before the experiment is stored. Raises ValueError
+        whose message starts ``does not fit ENV``; the server answers it with a 422 at
+        ``env_kwargs``."""
+        if not self.env_kwargs:
+            return
+        try:
+            env = env_class(self.env)(**self.env_kwargs)
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"does not fit {self.env}: {e}") from None
+        env.close()
 
     @field_validator("seeds")
     @classmethod

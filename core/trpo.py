@@ -21,10 +21,9 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import torch
+from regrow.core.config import TRPOConfig
+from regrow.core.policy import GaussianPolicy, ValueFunction, gaussian_entropy, gaussian_kl
 from torch.nn.utils import parameters_to_vector, vector_to_parameters
-
-from core.config import TRPOConfig
-from core.policy import GaussianPolicy, ValueFunction, gaussian_entropy, gaussian_kl
 
 
 @dataclass

@@ -19,6 +19,7 @@ dependencies, a server machine only the server's.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import os
 import sys
 from pathlib import Path
@@ -36,7 +37,7 @@ def _client(args: argparse.Namespace) -> UserClient:
 def _load(target: str):
     from pydantic import ValidationError
 
-    from core.presets import load_spec
+    from regrow.core.presets import load_spec
     try:
         return load_spec(target)
     except FileNotFoundError as e:
@@ -132,7 +133,7 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 
 def cmd_presets(args: argparse.Namespace) -> int:
-    from core.presets import load_spec, preset_names
+    from regrow.core.presets import load_spec, preset_names
     for name in preset_names():
         spec = load_spec(name)
         print(f"{name}: {spec.name}")
@@ -144,8 +145,18 @@ def cmd_presets(args: argparse.Namespace) -> int:
 
 
 def cmd_up(args: argparse.Namespace) -> int:
+    require_extra("up", "server,worker", "fastapi", "sqlalchemy", "uvicorn", "torch")
     from regrow.up import up
     return up(args, _load(args.spec))
+
+
+def require_extra(command: str, extra: str, *modules: str) -> None:
+    """Exit 1 with the install line when a command's extra is not installed."""
+    missing = [m for m in modules if importlib.util.find_spec(m) is None]
+    if missing:
+        print(f"regrow {command}: needs {', '.join(missing)}, which the {extra!r} extra "
+              f"installs: pip install 'regrow[{extra}]'", file=sys.stderr)
+        raise SystemExit(1)
 
 
 def parser() -> argparse.ArgumentParser:
@@ -209,11 +220,13 @@ def parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> None:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == "serve":
-        from server.__main__ import main as serve
+        require_extra("serve", "server", "fastapi", "sqlalchemy", "uvicorn")
+        from regrow.server.__main__ import main as serve
         serve(argv[1:])
         return
     if argv and argv[0] == "worker":
-        from worker.main import main as work
+        require_extra("worker", "worker", "torch")
+        from regrow.worker.main import main as work
         raise SystemExit(work(argv[1:]))
     args = parser().parse_args(argv)
     if not getattr(args, "func", None):  # no command: a usage error, as argparse's own

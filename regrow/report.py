@@ -29,8 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-from core import records as M
 from regrow.client import CliError, UserClient
+from regrow.core import records as M
 
 FINAL_SHARE = 0.1
 """``final`` averages the iterations in the last 10% of a run's budget."""
@@ -103,7 +103,7 @@ def from_api(client: UserClient, experiment_id: int,
 def from_logs(directory: Path, progress: Callable[[int, int, str], None] = _progress
               ) -> tuple[str, list[RunSeries]]:
     """Every ``*.mcap`` run log in ``directory`` (as ``regrow logs pull`` writes them)."""
-    from core.mcap_log import load_run
+    from regrow.core.mcap_log import load_run
     paths = sorted(directory.glob("*.mcap"))
     if not paths:
         raise CliError(f"no .mcap files in {directory} (regrow logs pull EXPERIMENT --out DIR)")

@@ -21,8 +21,8 @@ from pathlib import Path
 
 import httpx
 
-from core.spec import ExperimentSpec
 from regrow.client import CliError, UserClient
+from regrow.core.spec import ExperimentSpec
 from regrow.progress import variant_lines
 
 ACTIVE = ("queued", "running")
@@ -46,7 +46,7 @@ def _start_server(directory: Path, port: int) -> tuple[subprocess.Popen, str]:
            "REGROW_DATA_DIR": str((directory / "regrow-data").resolve())}
     # Its own session, as the workers': a terminal's Ctrl-C (SIGINT to the foreground
     # group) reaches only `regrow up`, which stops the workers first and the server last.
-    proc = subprocess.Popen([sys.executable, "-m", "server"], env={**os.environ, **env},
+    proc = subprocess.Popen([sys.executable, "-m", "regrow.server"], env={**os.environ, **env},
                             stdout=log, stderr=subprocess.STDOUT, cwd=directory,
                             start_new_session=True)
     deadline = time.monotonic() + 60
@@ -124,8 +124,8 @@ def up(args: argparse.Namespace, spec: ExperimentSpec) -> int:
         if left:
             wlog = open(directory / "regrow-worker.log", "ab")  # noqa: SIM115
             workers = subprocess.Popen(
-                [sys.executable, "-m", "worker", "--server", url, "--procs", str(args.workers),
-                 "--log-dir", str(directory / "regrow-worker")],
+                [sys.executable, "-m", "regrow.worker", "--server", url,
+                 "--procs", str(args.workers), "--log-dir", str(directory / "regrow-worker")],
                 stdout=wlog, stderr=subprocess.STDOUT, cwd=directory,
                 start_new_session=True)  # Ctrl-C reaches them through us, as SIGTERM
             print(f"regrow: {args.workers} local worker process(es); logs in "

@@ -1,4 +1,5 @@
-"""``python -m server``: serve the API (and the page) with uvicorn, settings from REGROW_*."""
+"""``python -m regrow.server``: serve the API (and the page) with uvicorn, settings from
+REGROW_*."""
 
 from __future__ import annotations
 
@@ -6,9 +7,8 @@ import argparse
 import logging
 
 import uvicorn
-
-from server.app import create_app
-from server.settings import Settings, check_bind
+from regrow.server.app import create_app
+from regrow.server.settings import Settings, check_bind
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -4,24 +4,29 @@ from __future__ import annotations
 
 import logging
 from contextlib import asynccontextmanager
+from importlib import resources
 from pathlib import Path
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from fastapi.staticfiles import StaticFiles
-
-from server import migrate
-from server.artifacts import ArtifactStore
-from server.db import Database
-from server.deps import AppState
-from server.errors import ApiError
-from server.limits import BodyLimit
-from server.routes import experiments, health, runs, worker
-from server.settings import Settings
+from regrow.server import migrate
+from regrow.server.artifacts import ArtifactStore
+from regrow.server.db import Database
+from regrow.server.deps import AppState
+from regrow.server.errors import ApiError
+from regrow.server.limits import BodyLimit
+from regrow.server.routes import experiments, health, runs, worker
+from regrow.server.settings import Settings
 
 log = logging.getLogger("regrow.server")
-REPO_WEB = Path(__file__).resolve().parent.parent / "web"
+
+
+def packaged_web() -> Path:
+    """The page's folder: ``web/`` of the checkout, or its copy inside an installed wheel
+    (both are the package ``regrow.server.web``)."""
+    return Path(str(resources.files("regrow.server.web")))
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -66,7 +71,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.include_router(module.router)
     app.add_middleware(BodyLimit, json_limit=settings.max_body_bytes,
                        artifact_limit=settings.max_artifact_bytes)
-    web = settings.web_dir or REPO_WEB
+    web = settings.web_dir or packaged_web()
     if web.is_dir():
         app.mount("/", StaticFiles(directory=web, html=True), name="web")
     return app

@@ -13,7 +13,7 @@ import tempfile
 from collections.abc import AsyncIterator
 from pathlib import Path
 
-from server.errors import BadRequest, TooLarge
+from regrow.server.errors import BadRequest, TooLarge
 
 SHA256 = re.compile(r"^[0-9a-f]{64}$")
 

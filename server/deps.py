@@ -7,14 +7,14 @@ from dataclasses import dataclass, field
 from typing import Annotated
 
 from fastapi import Depends, Header, Path, Request
+from regrow.core.envs import make_env
+from regrow.core.spec import ExperimentSpec
+from regrow.server.artifacts import ArtifactStore
+from regrow.server.db import Database
+from regrow.server.errors import ApiError, NotFound
+from regrow.server.models import Experiment
+from regrow.server.settings import Settings
 from sqlalchemy.orm import Session
-
-from core.spec import ExperimentSpec
-from server.artifacts import ArtifactStore
-from server.db import Database
-from server.errors import ApiError, NotFound
-from server.models import Experiment
-from server.settings import Settings
 
 MAX_ID = 2**53  # ids beyond this cannot be stored: answer 404-free 422 instead of overflowing
 
@@ -25,6 +25,7 @@ class AppState:
     db: Database
     store: ArtifactStore
     _specs: dict[int, tuple[int, ExperimentSpec]] = field(default_factory=dict)
+    _geometry: dict[int, dict] = field(default_factory=dict)
     _last_sweep: float = 0.0
 
     def sweep_due(self, now: float, period: float = 1.0) -> bool:
@@ -43,6 +44,23 @@ class AppState:
                 raise NotFound(f"experiment {experiment_id} not found")
             hit = (exp.iterations, ExperimentSpec.model_validate_json(exp.spec))
             self._specs[experiment_id] = hit
+        return hit
+
+    def geometry(self, session: Session, experiment_id: int) -> dict:
+        """The experiment's environment drawn in goal space, built once: specs never change.
+        Raises ValueError when the environment cannot be built."""
+        hit = self._geometry.get(experiment_id)
+        if hit is None:
+            spec = self.experiment(session, experiment_id)[1]
+            try:
+                env = make_env(spec.env, **spec.env_kwargs)
+            except Exception as e:  # a spec stored by an older version that no longer builds
+                raise ValueError(f"cannot build {spec.env}: {e}") from None
+            try:
+                hit = env.geometry()
+            finally:
+                env.close()
+            self._geometry[experiment_id] = hit
         return hit
 
 

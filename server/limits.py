@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from server.errors import TooLarge
+from regrow.server.errors import TooLarge
 
 ARTIFACT_SUFFIXES = ("/checkpoint", "/log-parts")
 

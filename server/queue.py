@@ -18,11 +18,10 @@ attempt still holds the run.
 
 from __future__ import annotations
 
+from regrow.server.errors import Conflict, NotFound
+from regrow.server.models import ACTIVE_STATES, Artifact, Run, RunState
 from sqlalchemy import and_, delete, func, or_, select, update
 from sqlalchemy.orm import Session
-
-from server.errors import Conflict, NotFound
-from server.models import ACTIVE_STATES, Artifact, Run, RunState
 
 
 def fail_exhausted(session: Session, *, now: float, max_attempts: int) -> int:

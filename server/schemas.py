@@ -1,12 +1,11 @@
-"""Request and response bodies of the HTTP API (the experiment spec itself is core.spec)."""
+"""Request and response bodies of the HTTP API (the experiment spec itself is regrow.core.spec)."""
 
 from __future__ import annotations
 
 from typing import Annotated, Any
 
 from pydantic import BaseModel, ConfigDict, Field
-
-from core.spec import MAX_ITERATIONS, ExperimentSpec
+from regrow.core.spec import MAX_ITERATIONS, ExperimentSpec
 
 MetricName = Annotated[str, Field(pattern=r"^[a-z][a-z0-9_]*/[a-z][a-z0-9_]*$", max_length=64)]
 Attempt = Annotated[int, Field(ge=1, le=1_000_000)]

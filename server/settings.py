@@ -28,7 +28,7 @@ class Settings(BaseSettings):
                               description="attempts (claims) per run before it fails")
     max_body_bytes: int = Field(default=16 << 20, description="JSON request bodies")
     max_artifact_bytes: int = Field(default=1 << 30, description="one checkpoint or segment")
-    web_dir: Path | None = Field(default=None, description="static page; default ./web")
+    web_dir: Path | None = Field(default=None, description="static page; default the packaged web/")
 
     @property
     def is_sqlite(self) -> bool:

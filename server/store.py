@@ -8,14 +8,10 @@ from __future__ import annotations
 import base64
 import binascii
 
-from sqlalchemy import func, select
-from sqlalchemy.dialects import postgresql, sqlite
-from sqlalchemy.orm import Session
-
-from core.spec import ExperimentSpec
-from server import queue
-from server.errors import BadRequest, NotFound
-from server.models import (
+from regrow.core.spec import ExperimentSpec
+from regrow.server import queue
+from regrow.server.errors import BadRequest, NotFound
+from regrow.server.models import (
     Artifact,
     Experiment,
     IterationRow,
@@ -24,13 +20,16 @@ from server.models import (
     RunState,
     SnapshotRow,
 )
-from server.schemas import (
+from regrow.server.schemas import (
     ExperimentDetail,
     ExperimentOut,
     IterationIn,
     RunCounts,
     RunOut,
 )
+from sqlalchemy import func, select
+from sqlalchemy.dialects import postgresql, sqlite
+from sqlalchemy.orm import Session
 
 
 def create_experiment(session: Session, *, spec: ExperimentSpec, now: float) -> Experiment:

@@ -8,9 +8,8 @@ import io
 
 import httpx
 import numpy as np
-
-from core.mcap_log import RunLogWriter
-from core.records import IterationRecord, RegionSnapshot
+from regrow.core.mcap_log import RunLogWriter
+from regrow.core.records import IterationRecord, RegionSnapshot
 
 ITERATIONS = 30
 

@@ -56,7 +56,7 @@ def free_port() -> int:
 
 
 class LiveServer:
-    """``python -m server`` as a subprocess; ``stop()`` (or the context) ends it."""
+    """``python -m regrow.server`` as a subprocess; ``stop()`` (or the context) ends it."""
 
     def __init__(self, workdir: Path, *, port: int | None = None, env: dict | None = None,
                  database_url: str | None = None):
@@ -72,7 +72,7 @@ class LiveServer:
     def start(self, timeout: float = 30.0) -> LiveServer:
         self.workdir.mkdir(parents=True, exist_ok=True)
         with open(self.log, "ab") as out:
-            self.proc = subprocess.Popen([sys.executable, "-m", "server"], cwd=REPO,
+            self.proc = subprocess.Popen([sys.executable, "-m", "regrow.server"], cwd=REPO,
                                          env=self.env, stdout=out, stderr=subprocess.STDOUT)
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:

@@ -1,6 +1,5 @@
 import pytest
-
-from core.config import (
+from regrow.core.config import (
     ConfigError,
     CurriculumConfig,
     RolloutConfig,
@@ -77,9 +76,8 @@ def test_from_dict_rejects_unknown_fields_and_wrong_types(data, field):
 
 def test_the_retired_eval_deterministic_key_still_loads_and_nothing_else_does():
     from pydantic import ValidationError
-
-    from core.presets import load_spec
-    from core.spec import ExperimentSpec
+    from regrow.core.presets import load_spec
+    from regrow.core.spec import ExperimentSpec
     stored = load_spec("demo").model_dump(mode="json")
     stored["eval"]["deterministic"] = True      # as specs stored before 2026-12-12 say
     assert ExperimentSpec.model_validate(stored).eval == load_spec("demo").eval

@@ -2,8 +2,7 @@
 
 import numpy as np
 import pytest
-
-from core.gae import gae
+from regrow.core.gae import gae
 
 
 def explicit_gae(rewards, values, last_value, gamma, lam):

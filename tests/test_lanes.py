@@ -6,12 +6,11 @@ import threading
 import numpy as np
 import pytest
 import torch
-
-from core.envs import PointRoom, make_env
-from core.envs.base import lane_sizes
-from core.policy import GaussianPolicy, ValueFunction
-from core.rollouts import collect_rollouts, run_in_lanes
-from core.sampler import sample_uniform_pairs
+from regrow.core.envs import PointRoom, make_env
+from regrow.core.envs.base import lane_sizes
+from regrow.core.policy import GaussianPolicy, ValueFunction
+from regrow.core.rollouts import collect_rollouts, run_in_lanes
+from regrow.core.sampler import sample_uniform_pairs
 
 
 @pytest.fixture(scope="module")
@@ -151,8 +150,8 @@ def test_one_group_on_a_two_lane_env_is_the_single_lane_run(one, two):
 
 
 def test_trainer_on_two_lanes_resumes_exactly():
-    from core.config import CurriculumConfig, EvalConfig, RolloutConfig, TrainConfig
-    from core.loop import Trainer
+    from regrow.core.config import CurriculumConfig, EvalConfig, RolloutConfig, TrainConfig
+    from regrow.core.loop import Trainer
     cfg = TrainConfig(env="SparseReacher", env_kwargs={"nthread": 2}, iterations=4,
                       rollout=RolloutConfig(batch_size=320, n_envs=32, horizon=10),
                       curriculum=CurriculumConfig(K=2, n_oversample=100),

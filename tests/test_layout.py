@@ -15,10 +15,19 @@ def imported_modules(package: str) -> set[str]:
         tree = ast.parse(path.read_text())
         for node in ast.walk(tree):
             if isinstance(node, ast.Import):
-                names.update(a.name.split(".")[0] for a in node.names)
+                names.update(top_name(a.name) for a in node.names)
             elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-                names.add(node.module.split(".")[0])
+                names.add(top_name(node.module))
     return names
+
+
+def top_name(module: str) -> str:
+    """``regrow.core.loop`` -> ``core``, ``regrow.cli`` -> ``regrow``, ``fastapi.x`` ->
+    ``fastapi``."""
+    parts = module.split(".")
+    if parts[0] == "regrow" and len(parts) > 1 and parts[1] in ("core", "server", "worker"):
+        return parts[1]
+    return parts[0]
 
 
 def test_core_imports_neither_server_nor_worker():
@@ -30,8 +39,9 @@ def test_worker_imports_no_server_code():
 
 
 def test_a_running_worker_loads_no_server_dependencies():
-    code = ("import sys, worker.main, worker.job, core.loop, core.envs.maze; "
-            "bad = [m for m in ('fastapi', 'sqlalchemy', 'alembic', 'server', 'uvicorn') "
+    code = ("import sys, regrow.worker.main, regrow.worker.job, regrow.core.loop, "
+            "regrow.core.envs.maze; "
+            "bad = [m for m in ('fastapi', 'sqlalchemy', 'alembic', 'regrow.server', 'uvicorn') "
             "if m in sys.modules]; print(bad); sys.exit(1 if bad else 0)")
     r = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True)
     assert r.returncode == 0, r.stdout + r.stderr

@@ -2,16 +2,15 @@
 
 import numpy as np
 import pytest
-
-from core import records as M
-from core.config import (
+from regrow.core import records as M
+from regrow.core.config import (
     CurriculumConfig,
     EvalConfig,
     RolloutConfig,
     TrainConfig,
     Variant,
 )
-from core.loop import Trainer, union_index
+from regrow.core.loop import Trainer, union_index
 
 SMALL = dict(
     rollout=RolloutConfig(batch_size=600, n_envs=20, horizon=30),
@@ -48,7 +47,7 @@ def test_record_contents_and_region_bookkeeping():
         assert r.metrics[M.TIME_ROLLOUTS] > 0 and r.metrics[M.STEPS_PER_SECOND] > 0
     assert [r.metrics[M.RESAMPLED] for r in recs] == [0.0, 0.0, 1.0, 0.0]
     # Eq. 2 ran at i = 3 from the r_avg of iteration 2.
-    from core.sampler import update_variance
+    from regrow.core.sampler import update_variance
     c = cfg.curriculum
     want = update_variance(0.1, recs[1].metrics[M.R_AVG], R_pref=c.R_pref, k_sigma=c.k_sigma,
                            delta_sigma_max=c.delta_sigma_max, sigma_min=c.sigma_min,
@@ -134,8 +133,8 @@ def test_baselines_run_and_improve(variant):
 
 
 def test_a_diverging_value_network_stops_the_run_loudly():
-    from core.config import TRPOConfig
-    from core.loop import TrainingDiverged
+    from regrow.core.config import TRPOConfig
+    from regrow.core.loop import TrainingDiverged
     trainer = Trainer(small(iterations=5, trpo=TRPOConfig(vf_lr=1e30)), seed=0)
     with pytest.raises(TrainingDiverged, match="iteration 1: the value network's parameters "
                                                "became non-finite .*vf_lr.*trpo/value_loss"):
@@ -157,7 +156,7 @@ def test_evaluation_measures_sampled_and_mean_actions_on_the_same_pairs():
 def test_sampled_and_mean_action_evaluations_differ_for_a_noisy_policy():
     """With a wide Gaussian the sampled actions are not the mean: the two metrics are two
     measurements, not one copied twice."""
-    from core.config import TRPOConfig
+    from regrow.core.config import TRPOConfig
     cfg = small(iterations=1, trpo=TRPOConfig(init_log_std=0.5), eval=EvalConfig(n_pairs=200))
     t = Trainer(cfg, seed=0)
     t.learner.policy.log_std.data[:] = 0.5
@@ -222,7 +221,7 @@ def test_region_growing_beats_uniform_sampling_on_the_demo_puck():
     the goal a skill random exploration rarely shows), adaptive region growing ends well
     above uniform sampling on the headline evaluation, and its region passes the door.
     ``bench/demo.py`` measures all seeds; about 15 s here."""
-    from core.presets import load_spec
+    from regrow.core.presets import load_spec
     spec = load_spec("demo")
     final, beyond_door = {}, 0
     for name in ("uniform", "adaptive"):

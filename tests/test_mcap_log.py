@@ -6,10 +6,9 @@ import json
 import numpy as np
 import pytest
 from mcap.reader import make_reader
-
-from core.config import CurriculumConfig, RolloutConfig, TrainConfig
-from core.loop import Trainer
-from core.mcap_log import (
+from regrow.core.config import CurriculumConfig, RolloutConfig, TrainConfig
+from regrow.core.loop import Trainer
+from regrow.core.mcap_log import (
     ITERATION_NS,
     RunLogWriter,
     flatten_metrics,
@@ -110,7 +109,7 @@ def test_merge_takes_each_iteration_from_the_newest_attempt(records):
 def test_both_evaluations_are_logged_and_an_older_log_with_one_still_loads(records):
     import dataclasses
 
-    from core import records as M
+    from regrow.core import records as M
     cfg, recs = records
     data = write(cfg, recs)
     evals = [json.loads(m.data) for _, ch, m in make_reader(io.BytesIO(data)).iter_messages()

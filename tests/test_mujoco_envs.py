@@ -5,11 +5,10 @@ import mujoco
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
-
-from core.envs import make_env
-from core.envs.gym_env import ENV_IDS
-from core.envs.maze import ASSET, MazeParams, maze_xml
-from core.envs.sparse_reacher import L1, L2, SparseReacher
+from regrow.core.envs import make_env
+from regrow.core.envs.gym_env import ENV_IDS
+from regrow.core.envs.maze import ASSET, MazeParams, maze_xml
+from regrow.core.envs.sparse_reacher import L1, L2, SparseReacher
 
 
 @pytest.fixture(scope="module")
@@ -227,8 +226,8 @@ def test_wrapper_single_goal_and_vectorised_compute_reward():
 
 
 def test_training_loop_runs_on_both(rng):
-    from core.config import CurriculumConfig, EvalConfig, RolloutConfig, TrainConfig
-    from core.loop import Trainer
+    from regrow.core.config import CurriculumConfig, EvalConfig, RolloutConfig, TrainConfig
+    from regrow.core.loop import Trainer
     for name in ("SparseReacher", "Maze"):
         cfg = TrainConfig(env=name, iterations=2,
                           rollout=RolloutConfig(batch_size=200, n_envs=16, horizon=10),
@@ -243,7 +242,7 @@ def test_training_loop_runs_on_both(rng):
 def test_at_rest_zeroes_exactly_the_velocities(reacher, maze, rng):
     """P_rest's helper: the same configuration, standing still (SparseReacher's joint
     speeds, the Maze cube's qvel, PointRoom's velocity), nothing else touched."""
-    from core.envs import PointRoom
+    from regrow.core.envs import PointRoom
     moving = reacher.step(reacher.sample_uniform_states(16, rng),
                           rng.uniform(-1, 1, size=(16, 2)))
     assert np.linalg.norm(reacher.fingertip_velocity(moving), axis=1).min() > 0

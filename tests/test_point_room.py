@@ -2,8 +2,7 @@
 
 import numpy as np
 import pytest
-
-from core.envs import PointRoom, make_env
+from regrow.core.envs import PointRoom, make_env
 
 
 def test_dynamics_hand_case():

@@ -3,10 +3,9 @@
 import numpy as np
 import pytest
 import torch
-
-from core.envs import PointRoom
-from core.policy import GaussianPolicy
-from core.rollouts import collect_rollouts, evaluate_policy, input_dim, policy_input
+from regrow.core.envs import PointRoom
+from regrow.core.policy import GaussianPolicy
+from regrow.core.rollouts import collect_rollouts, evaluate_policy, input_dim, policy_input
 
 
 class ConstantValue(torch.nn.Module):
@@ -96,7 +95,7 @@ def test_evaluate_policy_counts_reached_goals():
 
 
 def test_numpy_actor_acts_as_the_torch_policy():
-    from core.policy import NumpyActor
+    from regrow.core.policy import NumpyActor
     torch.manual_seed(3)
     policy = GaussianPolicy(6, 2, (16, 16), init_log_std=-0.3)
     with torch.no_grad():

@@ -2,11 +2,10 @@
 
 import numpy as np
 import pytest
-
-from core.config import CurriculumConfig
-from core.envs import PointRoom
-from core.envs.base import BatchedEnv
-from core.sampler import (
+from regrow.core.config import CurriculumConfig
+from regrow.core.envs import PointRoom
+from regrow.core.envs.base import BatchedEnv
+from regrow.core.sampler import (
     brownian_rollouts,
     closest_to_band,
     deepest_mastered,

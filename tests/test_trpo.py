@@ -3,11 +3,10 @@
 import numpy as np
 import pytest
 import torch
+from regrow.core.config import TRPOConfig
+from regrow.core.policy import GaussianPolicy, ValueFunction, gaussian_kl
+from regrow.core.trpo import TRPO, Batch, conjugate_gradient, fisher_vector_product
 from torch.nn.utils import parameters_to_vector
-
-from core.config import TRPOConfig
-from core.policy import GaussianPolicy, ValueFunction, gaussian_kl
-from core.trpo import TRPO, Batch, conjugate_gradient, fisher_vector_product
 
 
 def test_conjugate_gradient_matches_a_direct_solve():

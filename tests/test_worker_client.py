@@ -5,9 +5,8 @@ import random
 import httpx
 import numpy as np
 import pytest
-
-from core.records import IterationRecord, RegionSnapshot
-from worker.client import GaveUp, LeaseLost, ServerClient, ServerError, record_json
+from regrow.core.records import IterationRecord, RegionSnapshot
+from regrow.worker.client import GaveUp, LeaseLost, ServerClient, ServerError, record_json
 
 
 def client_with(handler, **kw):

@@ -1,3 +1,3 @@
-from worker.main import main
+from regrow.worker.main import main
 
 raise SystemExit(main())

@@ -12,8 +12,7 @@ from collections.abc import Callable
 from typing import Any
 
 import httpx
-
-from core.records import IterationRecord
+from regrow.core.records import IterationRecord
 
 log = logging.getLogger("regrow.worker")
 

@@ -29,12 +29,12 @@ import traceback
 from dataclasses import dataclass
 from pathlib import Path
 
-from core import records as M
-from core.loop import Trainer
-from core.mcap_log import RunLogWriter
-from core.records import IterationRecord
-from core.spec import ExperimentSpec
-from worker.client import GaveUp, LeaseLost, ServerClient, record_json
+from regrow.core import records as M
+from regrow.core.loop import Trainer
+from regrow.core.mcap_log import RunLogWriter
+from regrow.core.records import IterationRecord
+from regrow.core.spec import ExperimentSpec
+from regrow.worker.client import GaveUp, LeaseLost, ServerClient, record_json
 
 log = logging.getLogger("regrow.worker")
 

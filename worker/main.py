@@ -21,9 +21,8 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import torch
-
-from worker.client import GaveUp, ServerClient
-from worker.job import JobOptions, Outcome, claim_and_run
+from regrow.worker.client import GaveUp, ServerClient
+from regrow.worker.job import JobOptions, Outcome, claim_and_run
 
 log = logging.getLogger("regrow.worker")
 
@@ -125,7 +124,7 @@ def run_procs(args: argparse.Namespace, argv: list[str]) -> int:
             child_argv[i + 1] = "1"
         elif a.startswith("--procs="):
             child_argv[i] = "--procs=1"
-    children = [subprocess.Popen([sys.executable, "-m", "worker", *child_argv,
+    children = [subprocess.Popen([sys.executable, "-m", "regrow.worker", *child_argv,
                                   "--name", f"{args.name or socket.gethostname()}-{k}"])
                 for k in range(args.procs)]
     signalled = [0]

@@ -6,14 +6,14 @@ import importlib
 from collections.abc import Callable
 from typing import Any
 
-from core.envs.base import BatchedEnv
-from core.envs.point_room import PointRoom
+from regrow.core.envs.base import BatchedEnv
+from regrow.core.envs.point_room import PointRoom
 
 # name -> "module:Class"; MuJoCo environments are imported only when used.
 ENVIRONMENTS: dict[str, str] = {
-    "PointRoom": "core.envs.point_room:PointRoom",
-    "SparseReacher": "core.envs.sparse_reacher:SparseReacher",
-    "Maze": "core.envs.maze:Maze",
+    "PointRoom": "regrow.core.envs.point_room:PointRoom",
+    "SparseReacher": "regrow.core.envs.sparse_reacher:SparseReacher",
+    "Maze": "regrow.core.envs.maze:Maze",
 }
 
 

@@ -1,8 +1,8 @@
 """Single-environment Gymnasium wrappers of the batched environments (GoalEnv style).
 
 Importing this module registers the ids (Gymnasium 1.x has no plugin entry points):
-``import core.envs.gym_env`` then ``gym.make("regrow/Maze-v0")``, or in one step
-``gym.make("core.envs.gym_env:regrow/Maze-v0")``. Time limit: the default episode
+``import regrow.core.envs.gym_env`` then ``gym.make("regrow/Maze-v0")``, or in one step
+``gym.make("regrow.core.envs.gym_env:regrow/Maze-v0")``. Time limit: the default episode
 horizon, 50 steps.
 
 | id | environment | goals |
@@ -30,9 +30,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
-
-from core.config import RolloutConfig
-from core.envs import make_env
+from regrow.core.config import RolloutConfig
+from regrow.core.envs import make_env
 
 DEFAULT_PENALTY = RolloutConfig().step_penalty
 DEFAULT_HORIZON = RolloutConfig().horizon
@@ -127,7 +126,7 @@ def register_envs() -> None:
     """Register every id with Gymnasium (done on import)."""
     for env_id, (name, mode) in ENV_IDS.items():
         if env_id not in gym.registry:
-            gym.register(id=env_id, entry_point="core.envs.gym_env:RegrowGoalEnv",
+            gym.register(id=env_id, entry_point="regrow.core.envs.gym_env:RegrowGoalEnv",
                          kwargs={"env_name": name, "goal_mode": mode},
                          max_episode_steps=DEFAULT_HORIZON)
 

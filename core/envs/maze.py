@@ -25,9 +25,8 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
-
-from core.envs.base import BatchedEnv
-from core.envs.mj_batch import MjBatch, MjLanes
+from regrow.core.envs.base import BatchedEnv
+from regrow.core.envs.mj_batch import MjBatch, MjLanes
 
 ASSET = Path(__file__).parent / "assets" / "maze.xml"
 

@@ -22,8 +22,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-
-from core.envs.base import BatchedEnv
+from regrow.core.envs.base import BatchedEnv
 
 
 class PointRoom(BatchedEnv):

@@ -24,9 +24,8 @@ import os
 import gymnasium
 import mujoco
 import numpy as np
-
-from core.envs.base import BatchedEnv
-from core.envs.mj_batch import MjBatch, MjLanes
+from regrow.core.envs.base import BatchedEnv
+from regrow.core.envs.mj_batch import MjBatch, MjLanes
 
 REACHER_XML = os.path.join(os.path.dirname(gymnasium.__file__), "envs", "mujoco", "assets",
                            "reacher.xml")

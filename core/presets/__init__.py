@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from core.spec import ExperimentSpec
+from regrow.core.spec import ExperimentSpec
 
 HERE = Path(__file__).parent
 

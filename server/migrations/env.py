@@ -1,8 +1,7 @@
-"""Alembic environment: runs on the connection ``server.migrate.upgrade`` hands it."""
+"""Alembic environment: runs on the connection ``regrow.server.migrate.upgrade`` hands it."""
 
 from alembic import context
-
-from server.models import Base
+from regrow.server.models import Base
 
 connection = context.config.attributes["connection"]
 context.configure(connection=connection, target_metadata=Base.metadata,

@@ -7,15 +7,14 @@ import time
 from typing import Annotated
 
 from fastapi import APIRouter, Query, status
-
-from core import records as M
-from core.envs import make_env
-from core.spec import ExperimentSpec
-from server import curves, queue, store
-from server.deps import ExperimentId, State, Writer
-from server.errors import BadRequest
-from server.models import Run
-from server.schemas import CurvesOut, ExperimentDetail, ExperimentPage, MetricName, RunOut
+from fastapi.exceptions import RequestValidationError
+from regrow.core import records as M
+from regrow.core.spec import ExperimentSpec
+from regrow.server import curves, queue, store
+from regrow.server.deps import ExperimentId, State, Writer
+from regrow.server.errors import BadRequest
+from regrow.server.models import Run
+from regrow.server.schemas import CurvesOut, ExperimentDetail, ExperimentPage, MetricName, RunOut
 
 router = APIRouter(prefix="/api/v1/experiments", tags=["experiments"])
 
@@ -25,6 +24,11 @@ DEFAULT_CURVES = [M.SUCCESS_RATE, M.EVAL_SUCCESS, M.EVAL_SUCCESS_MEAN_ACTION, M.
 @router.post("", status_code=status.HTTP_201_CREATED, response_model=ExperimentDetail,
              dependencies=[Writer])
 def create_experiment(spec: ExperimentSpec, state: State) -> ExperimentDetail:
+    try:  # the one environment build of an experiment's life on the server
+        spec.check_env()
+    except ValueError as e:
+        raise RequestValidationError([{"loc": ("body", "env_kwargs"), "msg": f"Value error, {e}",
+                                       "type": "value_error", "input": spec.env_kwargs}]) from None
     with state.db.write() as s:
         exp = store.create_experiment(s, spec=spec, now=time.time())
         return store.experiment_detail(s, exp, spec)
@@ -61,15 +65,10 @@ def get_geometry(experiment_id: ExperimentId, state: State) -> dict:
     """The environment drawn top-down in goal space (walls, bounds, seed), for the region
     viewer."""
     with state.db.read() as s:
-        spec = state.experiment(s, experiment_id)[1]
-    try:
-        env = make_env(spec.env, **spec.env_kwargs)
         try:
-            return env.geometry()
-        finally:
-            env.close()
-    except Exception as e:  # a spec whose environment cannot be built: say so
-        raise BadRequest(f"cannot build {spec.env}: {e}") from None
+            return state.geometry(s, experiment_id)
+        except ValueError as e:  # a spec whose environment cannot be built: say so
+            raise BadRequest(str(e)) from None
 
 
 @router.get("/{experiment_id}/runs", response_model=list[RunOut])

@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 from fastapi import APIRouter, Response
+from regrow.server.deps import State
+from regrow.server.schemas import Health
 from sqlalchemy import text
-
-from server.deps import State
-from server.schemas import Health
 
 router = APIRouter(prefix="/api/v1", tags=["health"])
 VERSION = "0.1.0"

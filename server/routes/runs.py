@@ -11,16 +11,15 @@ from typing import Annotated
 import numpy as np
 from fastapi import APIRouter, Path, Query
 from fastapi.responses import FileResponse
+from regrow.core.mcap_log import merge_segments
+from regrow.core.records import RegionSnapshot
+from regrow.server import queue, store
+from regrow.server.artifacts import merged_log_name
+from regrow.server.deps import RunId, State, Writer
+from regrow.server.errors import NotFound
+from regrow.server.models import Artifact, IterationRow, MetricRow, SnapshotRow
+from regrow.server.schemas import MetricName, RunMetricsOut, RunOut, SnapshotList, SnapshotOut
 from sqlalchemy import select
-
-from core.mcap_log import merge_segments
-from core.records import RegionSnapshot
-from server import queue, store
-from server.artifacts import merged_log_name
-from server.deps import RunId, State, Writer
-from server.errors import NotFound
-from server.models import Artifact, IterationRow, MetricRow, SnapshotRow
-from server.schemas import MetricName, RunMetricsOut, RunOut, SnapshotList, SnapshotOut
 
 router = APIRouter(prefix="/api/v1/runs", tags=["runs"])
 

@@ -13,15 +13,13 @@ from typing import Annotated
 from fastapi import APIRouter, Header, Query, Request, Response, status
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse
-from sqlalchemy import select
-
-from core.spec import MAX_ITERATIONS
-from server import queue, store
-from server.artifacts import checkpoint_name, log_part_name
-from server.deps import AppState, RunId, State, Writer
-from server.errors import NotFound
-from server.models import Artifact, RunState
-from server.schemas import (
+from regrow.core.spec import MAX_ITERATIONS
+from regrow.server import queue, store
+from regrow.server.artifacts import checkpoint_name, log_part_name
+from regrow.server.deps import AppState, RunId, State, Writer
+from regrow.server.errors import NotFound
+from regrow.server.models import Artifact, RunState
+from regrow.server.schemas import (
     AttemptIn,
     CheckpointInfo,
     ClaimIn,
@@ -33,6 +31,7 @@ from server.schemas import (
     IterationBatch,
     RunOut,
 )
+from sqlalchemy import select
 
 router = APIRouter(prefix="/api/v1", tags=["worker"])
 AttemptQ = Annotated[int, Query(ge=1, le=1_000_000)]

@@ -6,8 +6,7 @@ import base64
 import hashlib
 
 import numpy as np
-
-from core.records import RegionSnapshot
+from regrow.core.records import RegionSnapshot
 
 
 def spec(**kw) -> dict:

@@ -8,9 +8,8 @@ from collections.abc import Callable, Iterator
 import pytest
 from fastapi.testclient import TestClient
 from live_server import pg_schema_url, pg_unreachable
-
-from server.app import create_app
-from server.settings import Settings
+from regrow.server.app import create_app
+from regrow.server.settings import Settings
 
 PG_REASON = pg_unreachable()
 

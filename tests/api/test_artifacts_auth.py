@@ -4,11 +4,10 @@ import io
 
 import pytest
 from api_helpers import claim, create, record, sha
-
-from core.config import CurriculumConfig, RolloutConfig, TrainConfig
-from core.loop import Trainer
-from core.mcap_log import RunLogWriter, load_run, read_messages
-from server.settings import Settings, check_bind, is_loopback
+from regrow.core.config import CurriculumConfig, RolloutConfig, TrainConfig
+from regrow.core.loop import Trainer
+from regrow.core.mcap_log import RunLogWriter, load_run, read_messages
+from regrow.server.settings import Settings, check_bind, is_loopback
 
 
 def _job(client, **kw):

@@ -3,8 +3,7 @@
 import numpy as np
 import pytest
 from api_helpers import claim, create, record
-
-from server.curves import downsample_index
+from regrow.server.curves import downsample_index
 
 
 def test_curves_match_numpy_with_seeds_of_different_lengths(make_client, db_url):

@@ -3,11 +3,10 @@
 from alembic.autogenerate import compare_metadata
 from alembic.migration import MigrationContext
 from api_helpers import create
+from regrow.server.db import Database
+from regrow.server.migrate import upgrade
+from regrow.server.models import Base
 from sqlalchemy import inspect
-
-from server.db import Database
-from server.migrate import upgrade
-from server.models import Base
 
 
 def test_migrations_match_the_models(db_url):

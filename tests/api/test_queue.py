@@ -4,12 +4,11 @@ import threading
 import time
 
 from api_helpers import claim, create, record
+from regrow.server import queue
+from regrow.server.db import Database
+from regrow.server.migrate import upgrade
+from regrow.server.models import Experiment, Run
 from sqlalchemy import func, select
-
-from server import queue
-from server.db import Database
-from server.migrate import upgrade
-from server.models import Experiment, Run
 
 
 def test_experiment_expands_into_variant_x_seed_runs_seed_major(make_client, db_url):

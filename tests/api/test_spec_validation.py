@@ -61,6 +61,6 @@ def test_valid_spec_with_overrides_round_trips(client):
     assert r.status_code == 201, r.text
     body = r.json()
     assert body["spec"]["curriculum"]["K"] == 3 and body["spec"]["trpo"]["hidden"] == [32, 32]
-    from core.spec import ExperimentSpec
+    from regrow.core.spec import ExperimentSpec
     cfg = ExperimentSpec.model_validate(body["spec"]).train_config("adaptive")
     assert cfg.variant.adaptive and cfg.variant.sigma == 0.5 and cfg.curriculum.N_new == 50

@@ -17,8 +17,7 @@ import httpx
 import pytest
 import yaml
 from live_server import REPO, LiveServer, free_port, pg_schema_url, pg_unreachable
-
-from core.presets import load_spec, preset_names
+from regrow.core.presets import load_spec, preset_names
 
 REGROW = [sys.executable, "-m", "regrow.cli"]
 
@@ -156,15 +155,15 @@ def test_cli_against_a_server(tmp_path):
 
 
 def test_logs_pull_downloads_every_run(tmp_path):
-    from core.mcap_log import load_run
+    from regrow.core.mcap_log import load_run
     with LiveServer(tmp_path / "s") as server:
         spec = json.loads((REPO / "core/presets/demo.json").read_text())
         spec.update(iterations=3, seeds=[0], variants=spec["variants"][:2])
         path = tmp_path / "tiny.json"
         path.write_text(json.dumps(spec))
         assert run_cli("submit", str(path), "--server", server.url).returncode == 0
-        w = subprocess.run([sys.executable, "-m", "worker", "--server", server.url, "--burst",
-                            "--log-dir", str(tmp_path / "parts")], cwd=REPO,
+        w = subprocess.run([sys.executable, "-m", "regrow.worker", "--server", server.url,
+                            "--burst", "--log-dir", str(tmp_path / "parts")], cwd=REPO,
                            capture_output=True, timeout=300)
         assert w.returncode == 0, w.stdout[-2000:]
         r = run_cli("logs", "pull", "1", "--out", str(tmp_path / "logs"), "--server", server.url)

@@ -62,7 +62,7 @@ class Workers:
     def start(self, *args: str, name: str = "w") -> subprocess.Popen:
         log = open(self.tmp / f"worker-{name}-{len(self.procs)}.log", "wb")  # noqa: SIM115
         proc = subprocess.Popen(
-            [sys.executable, "-m", "worker", "--server", self.url, "--name", name,
+            [sys.executable, "-m", "regrow.worker", "--server", self.url, "--name", name,
              "--log-dir", str(self.tmp / f"parts-{name}"), "--retry-for", "60",
              "--post-interval", "0.1", *args],
             cwd=REPO, stdout=log, stderr=subprocess.STDOUT,

@@ -10,11 +10,10 @@ import time
 import numpy as np
 import pytest
 from conftest import Api, log_of, spec
-
-from core.loop import Trainer
-from core.mcap_log import load_run, read_messages
-from core.records import TIMING_METRICS
-from core.spec import ExperimentSpec
+from regrow.core.loop import Trainer
+from regrow.core.mcap_log import load_run, read_messages
+from regrow.core.records import TIMING_METRICS
+from regrow.core.spec import ExperimentSpec
 
 
 def uninterrupted(body: dict, variant: str, seed: int) -> dict[int, dict[str, float]]:

@@ -111,7 +111,7 @@ def test_mcap_link_downloads_the_runs_log(page, seeded, tmp_path):
     info.value.save_as(path)
     direct = httpx.get(f"{server.url}/api/v1/runs/{run_id}/log.mcap").content
     assert path.read_bytes() == direct
-    from core.mcap_log import load_run
+    from regrow.core.mcap_log import load_run
     assert len(load_run(path).iterations) > 0
 
 
