@@ -30,6 +30,7 @@ from multiprocessing import get_context
 from typing import Any
 
 import numpy as np
+
 from regrow.core import records as M
 from regrow.core.config import TrainConfig
 
@@ -59,6 +60,7 @@ def coverage(trainer, radius: float) -> float:
 
 def run_one(config: dict[str, Any], seed: int, radius: float | None) -> dict[str, Any]:
     import torch
+
     from regrow.core.loop import Trainer
     torch.set_num_threads(1)
     trainer = Trainer(TrainConfig.from_dict(config), seed)

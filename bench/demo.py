@@ -17,6 +17,7 @@ import statistics
 import time
 
 from compare import fmt, run_all
+
 from regrow.core.presets import load_spec
 
 

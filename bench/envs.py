@@ -33,6 +33,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 import torch
+
 from regrow.core.envs import make_env
 from regrow.core.envs.base import lane_sizes
 from regrow.core.policy import GaussianPolicy, NumpyActor

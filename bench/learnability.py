@@ -17,6 +17,7 @@ import time
 
 import torch
 from compare import arm_config
+
 from regrow.core import records as M
 from regrow.core.config import EvalConfig, RolloutConfig, TrainConfig, Variant
 from regrow.core.loop import Trainer

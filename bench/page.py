@@ -28,6 +28,7 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
 sys.path.insert(0, str(_HERE.parent / "tests"))
 from live_server import LiveServer  # noqa: E402
 from playwright.sync_api import sync_playwright  # noqa: E402
+
 from regrow.core.spec import ExperimentSpec  # noqa: E402
 from regrow.server.migrate import upgrade  # noqa: E402
 from regrow.server.models import Experiment, IterationRow, MetricRow, Run, SnapshotRow  # noqa: E402

@@ -20,6 +20,7 @@ import time
 
 import gymnasium as gym
 import torch
+
 from regrow.core import records as M
 from regrow.core.config import TrainConfig, Variant
 from regrow.core.loop import Trainer

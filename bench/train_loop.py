@@ -21,6 +21,7 @@ import time
 
 import numpy as np
 import torch
+
 from regrow.core import records as M
 from regrow.core.config import EvalConfig, TrainConfig, Variant
 from regrow.core.envs import PointRoom

@@ -31,6 +31,7 @@ _HERE = Path(__file__).resolve().parent
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
 sys.path.insert(0, str(_HERE.parent / "tests"))
 from live_server import LiveServer  # noqa: E402
+
 from regrow.core.loop import Trainer  # noqa: E402
 from regrow.core.mcap_log import RunLogWriter, load_run  # noqa: E402
 from regrow.core.spec import ExperimentSpec  # noqa: E402

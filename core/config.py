@@ -170,6 +170,9 @@ class TRPOConfig:
     """The learner: TRPO (Schulman et al., 2015) with GAE (Schulman et al., 2016)."""
 
     __pydantic_config__ = {"extra": "forbid"}  # as API overrides: unknown keys are errors
+    retired = frozenset({"vf_optimizer"})
+    """Keys of earlier versions, accepted and dropped so old specs and checkpoints load:
+    ``vf_optimizer`` had the one choice ``adam``, which the value network always uses."""
 
     max_kl: float = 0.01
     """Trust-region bound delta on the mean KL(pi_old || pi_new)."""
@@ -188,10 +191,8 @@ class TRPOConfig:
     """Discount factor."""
     gae_lambda: float = 0.97
     """GAE lambda."""
-    vf_optimizer: Literal["adam"] = "adam"
-    """Optimiser of the separate value network."""
     vf_lr: float = 1e-3
-    """Value-network learning rate."""
+    """Value-network learning rate (Adam)."""
     vf_epochs: int = 5
     """Passes over the batch when fitting the value network."""
     vf_minibatch: int = 512
@@ -212,7 +213,6 @@ class TRPOConfig:
         _check(self.ls_tries >= 1, f"{prefix}.ls_tries", "must be at least 1")
         _check(0.0 < self.gamma <= 1.0, f"{prefix}.gamma", "must lie in (0, 1]")
         _check(0.0 <= self.gae_lambda <= 1.0, f"{prefix}.gae_lambda", "must lie in [0, 1]")
-        _check(self.vf_optimizer == "adam", f"{prefix}.vf_optimizer", "only 'adam' is available")
         _check(self.vf_lr > 0.0, f"{prefix}.vf_lr", "must be positive")
         _check(self.vf_epochs >= 1, f"{prefix}.vf_epochs", "must be at least 1")
         _check(self.vf_minibatch >= 1, f"{prefix}.vf_minibatch", "must be at least 1")

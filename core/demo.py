@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 
 import torch
+
 from regrow.core import records as M
 from regrow.core.config import TrainConfig, Variant
 from regrow.core.loop import Trainer

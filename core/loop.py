@@ -31,6 +31,7 @@ from collections.abc import Iterator
 
 import numpy as np
 import torch
+
 from regrow.core import records as M
 from regrow.core.config import TrainConfig
 from regrow.core.envs import BatchedEnv, make_env
@@ -350,9 +351,3 @@ class Trainer:
         trainer.action_generator.set_state(state["action_generator"])
         trainer.learner.load_state_dict(state["learner"])
         return trainer
-
-
-def train(config: TrainConfig, seed: int, env: BatchedEnv | None = None
-          ) -> Iterator[IterationRecord]:
-    """Run Algorithm 1 for ``config.iterations`` iterations, yielding one record each."""
-    yield from Trainer(config, seed, env)

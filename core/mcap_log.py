@@ -37,6 +37,7 @@ import numpy as np
 from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
+
 from regrow.core import records as M
 from regrow.core.records import IterationRecord, RegionSnapshot
 

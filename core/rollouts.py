@@ -27,6 +27,7 @@ from typing import TypeVar
 
 import numpy as np
 import torch
+
 from regrow.core.envs.base import BatchedEnv, lane_sizes
 from regrow.core.gae import gae
 from regrow.core.policy import GaussianPolicy, NumpyActor, ValueFunction

@@ -8,6 +8,7 @@ against a hand-computed case.
 from __future__ import annotations
 
 import numpy as np
+
 from regrow.core.envs.base import BatchedEnv
 
 

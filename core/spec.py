@@ -15,6 +15,7 @@ import inspect
 from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
+
 from regrow.core.config import (
     ConfigError,
     CurriculumConfig,
@@ -129,11 +130,13 @@ class ExperimentSpec(BaseModel):
             raise ValueError("seeds must be unique")
         return seeds
 
-    @field_validator("eval", mode="before")
+    @field_validator("eval", "trpo", mode="before")
     @classmethod
-    def _drop_retired(cls, value: Any) -> Any:
-        """Specs stored by earlier versions name ``eval.deterministic``: drop it."""
-        return drop_retired(EvalConfig, value) if isinstance(value, dict) else value
+    def _drop_retired(cls, value: Any, info: ValidationInfo) -> Any:
+        """Specs stored by earlier versions name ``eval.deterministic`` or
+        ``trpo.vf_optimizer``: drop them."""
+        config = {"eval": EvalConfig, "trpo": TRPOConfig}[info.field_name]
+        return drop_retired(config, value) if isinstance(value, dict) else value
 
     @field_validator("curriculum", "trpo", "rollout", "eval")
     @classmethod

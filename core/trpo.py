@@ -21,9 +21,10 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import torch
+from torch.nn.utils import parameters_to_vector, vector_to_parameters
+
 from regrow.core.config import TRPOConfig
 from regrow.core.policy import GaussianPolicy, ValueFunction, gaussian_entropy, gaussian_kl
-from torch.nn.utils import parameters_to_vector, vector_to_parameters
 
 
 @dataclass

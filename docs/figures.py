@@ -14,6 +14,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Circle, Rectangle  # noqa: E402
+
 from regrow.core.envs import make_env  # noqa: E402
 
 HERE = Path(__file__).parent

@@ -7,6 +7,7 @@ import argparse
 import logging
 
 import uvicorn
+
 from regrow.server.app import create_app
 from regrow.server.settings import Settings, check_bind
 

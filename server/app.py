@@ -11,6 +11,7 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from fastapi.staticfiles import StaticFiles
+
 from regrow.server import migrate
 from regrow.server.artifacts import ArtifactStore
 from regrow.server.db import Database

@@ -7,10 +7,11 @@ the seeds that reached it, and ``n`` says how many did.
 from __future__ import annotations
 
 import numpy as np
-from regrow.server.models import IterationRow, MetricRow, Run
-from regrow.server.schemas import CurveOut
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
+
+from regrow.server.models import IterationRow, MetricRow, Run
+from regrow.server.schemas import CurveOut
 
 
 def downsample_index(length: int, max_points: int | None) -> np.ndarray:

@@ -7,6 +7,8 @@ from dataclasses import dataclass, field
 from typing import Annotated
 
 from fastapi import Depends, Header, Path, Request
+from sqlalchemy.orm import Session
+
 from regrow.core.envs import make_env
 from regrow.core.spec import ExperimentSpec
 from regrow.server.artifacts import ArtifactStore
@@ -14,7 +16,6 @@ from regrow.server.db import Database
 from regrow.server.errors import ApiError, NotFound
 from regrow.server.models import Experiment
 from regrow.server.settings import Settings
-from sqlalchemy.orm import Session
 
 MAX_ID = 2**53  # ids beyond this cannot be stored: answer 404-free 422 instead of overflowing
 

@@ -18,10 +18,11 @@ attempt still holds the run.
 
 from __future__ import annotations
 
-from regrow.server.errors import Conflict, NotFound
-from regrow.server.models import ACTIVE_STATES, Artifact, Run, RunState
 from sqlalchemy import and_, delete, func, or_, select, update
 from sqlalchemy.orm import Session
+
+from regrow.server.errors import Conflict, NotFound
+from regrow.server.models import ACTIVE_STATES, Artifact, Run, RunState
 
 
 def fail_exhausted(session: Session, *, now: float, max_attempts: int) -> int:
@@ -140,7 +141,7 @@ def cancel(session: Session, run: Run, *, now: float) -> bool:
     return True
 
 
-def retry(session: Session, run: Run, *, now: float) -> Run:
+def retry(run: Run) -> Run:
     """Queue a failed or cancelled run again, with a fresh budget of attempts.
 
     Its stored iterations and checkpoint stay: the next attempt resumes from the

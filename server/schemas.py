@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
 from regrow.core.spec import MAX_ITERATIONS, ExperimentSpec
 
 MetricName = Annotated[str, Field(pattern=r"^[a-z][a-z0-9_]*/[a-z][a-z0-9_]*$", max_length=64)]
@@ -95,7 +96,14 @@ class AttemptIn(Strict):
 
 class HeartbeatIn(Strict):
     attempt: Attempt
-    iteration: Annotated[int, Field(ge=0, le=MAX_ITERATIONS)] | None = None
+
+    @model_validator(mode="before")
+    @classmethod
+    def _drop_retired(cls, data: Any) -> Any:
+        """Workers of earlier versions also send ``iteration``, which nothing used."""
+        if isinstance(data, dict):
+            data = {k: v for k, v in data.items() if k != "iteration"}
+        return data
 
 
 class HeartbeatOut(BaseModel):

@@ -8,6 +8,10 @@ from __future__ import annotations
 import base64
 import binascii
 
+from sqlalchemy import func, select
+from sqlalchemy.dialects import postgresql, sqlite
+from sqlalchemy.orm import Session
+
 from regrow.core.spec import ExperimentSpec
 from regrow.server import queue
 from regrow.server.errors import BadRequest, NotFound
@@ -27,9 +31,6 @@ from regrow.server.schemas import (
     RunCounts,
     RunOut,
 )
-from sqlalchemy import func, select
-from sqlalchemy.dialects import postgresql, sqlite
-from sqlalchemy.orm import Session
 
 
 def create_experiment(session: Session, *, spec: ExperimentSpec, now: float) -> Experiment:

@@ -8,6 +8,7 @@ import io
 
 import httpx
 import numpy as np
+
 from regrow.core.mcap_log import RunLogWriter
 from regrow.core.records import IterationRecord, RegionSnapshot
 

@@ -1,4 +1,5 @@
 import pytest
+
 from regrow.core.config import (
     ConfigError,
     CurriculumConfig,
@@ -74,15 +75,19 @@ def test_from_dict_rejects_unknown_fields_and_wrong_types(data, field):
     assert err.value.field == field
 
 
-def test_the_retired_eval_deterministic_key_still_loads_and_nothing_else_does():
+def test_the_retired_keys_still_load_and_nothing_else_does():
     from pydantic import ValidationError
+
     from regrow.core.presets import load_spec
     from regrow.core.spec import ExperimentSpec
     stored = load_spec("demo").model_dump(mode="json")
     stored["eval"]["deterministic"] = True      # as specs stored before 2026-12-12 say
-    assert ExperimentSpec.model_validate(stored).eval == load_spec("demo").eval
+    stored["trpo"]["vf_optimizer"] = "adam"
+    spec = ExperimentSpec.model_validate(stored)
+    assert (spec.eval, spec.trpo) == (load_spec("demo").eval, load_spec("demo").trpo)
     cfg = TrainConfig().to_dict()
     cfg["eval"]["deterministic"] = False
+    cfg["trpo"]["vf_optimizer"] = "adam"
     assert TrainConfig.from_dict(cfg) == TrainConfig()
     stored["eval"]["bogus"] = 1
     with pytest.raises(ValidationError, match="bogus"):

@@ -6,6 +6,7 @@ import threading
 import numpy as np
 import pytest
 import torch
+
 from regrow.core.envs import PointRoom, make_env
 from regrow.core.envs.base import lane_sizes
 from regrow.core.policy import GaussianPolicy, ValueFunction

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+
 from regrow.core import records as M
 from regrow.core.config import (
     CurriculumConfig,

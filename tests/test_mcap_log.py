@@ -6,6 +6,7 @@ import json
 import numpy as np
 import pytest
 from mcap.reader import make_reader
+
 from regrow.core.config import CurriculumConfig, RolloutConfig, TrainConfig
 from regrow.core.loop import Trainer
 from regrow.core.mcap_log import (

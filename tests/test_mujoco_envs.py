@@ -5,6 +5,7 @@ import mujoco
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+
 from regrow.core.envs import make_env
 from regrow.core.envs.gym_env import ENV_IDS
 from regrow.core.envs.maze import ASSET, MazeParams, maze_xml

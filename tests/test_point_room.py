@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+
 from regrow.core.envs import PointRoom, make_env
 
 

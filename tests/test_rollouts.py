@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 import torch
+
 from regrow.core.envs import PointRoom
 from regrow.core.policy import GaussianPolicy
 from regrow.core.rollouts import collect_rollouts, evaluate_policy, input_dim, policy_input

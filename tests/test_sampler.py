@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+
 from regrow.core.config import CurriculumConfig
 from regrow.core.envs import PointRoom
 from regrow.core.envs.base import BatchedEnv

@@ -3,10 +3,11 @@
 import numpy as np
 import pytest
 import torch
+from torch.nn.utils import parameters_to_vector
+
 from regrow.core.config import TRPOConfig
 from regrow.core.policy import GaussianPolicy, ValueFunction, gaussian_kl
 from regrow.core.trpo import TRPO, Batch, conjugate_gradient, fisher_vector_product
-from torch.nn.utils import parameters_to_vector
 
 
 def test_conjugate_gradient_matches_a_direct_solve():

@@ -5,6 +5,7 @@ import random
 import httpx
 import numpy as np
 import pytest
+
 from regrow.core.records import IterationRecord, RegionSnapshot
 from regrow.worker.client import GaveUp, LeaseLost, ServerClient, ServerError, record_json
 

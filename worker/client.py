@@ -12,6 +12,7 @@ from collections.abc import Callable
 from typing import Any
 
 import httpx
+
 from regrow.core.records import IterationRecord
 
 log = logging.getLogger("regrow.worker")
@@ -92,10 +93,9 @@ class ServerClient:
         r = self._request("POST", "/worker/claim", json={"worker": worker})
         return None if r.status_code == 204 else r.json()
 
-    def heartbeat(self, run_id: int, attempt: int, iteration: int | None = None) -> bool:
+    def heartbeat(self, run_id: int, attempt: int) -> bool:
         """Extend the lease; True when the user cancelled the run."""
-        r = self._request("POST", f"/runs/{run_id}/heartbeat",
-                          json={"attempt": attempt, "iteration": iteration})
+        r = self._request("POST", f"/runs/{run_id}/heartbeat", json={"attempt": attempt})
         return bool(r.json()["cancel"])
 
     def post_iterations(self, run_id: int, attempt: int, records: list[dict]) -> bool:

@@ -141,11 +141,9 @@ class Sender(threading.Thread):
 
 
 class Heartbeat(threading.Thread):
-    def __init__(self, client: ServerClient, run_id: int, attempt: int, interval: float,
-                 progress: list[int]):
+    def __init__(self, client: ServerClient, run_id: int, attempt: int, interval: float):
         super().__init__(daemon=True, name=f"heartbeat-{run_id}")
         self.client, self.run_id, self.attempt, self.interval = client, run_id, attempt, interval
-        self.progress = progress
         self.cancelled = threading.Event()
         self.lost = threading.Event()
         self.done = threading.Event()
@@ -153,7 +151,7 @@ class Heartbeat(threading.Thread):
     def run(self) -> None:
         while not self.done.wait(self.interval):
             try:
-                if self.client.heartbeat(self.run_id, self.attempt, self.progress[0]):
+                if self.client.heartbeat(self.run_id, self.attempt):
                     self.cancelled.set()
                     return
             except (LeaseLost, GaveUp):
@@ -210,9 +208,8 @@ class Job:
 
     def execute(self) -> Outcome:
         lost = threading.Event()
-        progress = [0]
         beat = Heartbeat(self.client, self.run_id, self.attempt,
-                         max(self.claim["lease_seconds"] / 3.0, 0.05), progress)
+                         max(self.claim["lease_seconds"] / 3.0, 0.05))
         # a cancel reaches the job by the next post's answer or by the heartbeat
         sender = Sender(self.client, self.run_id, self.attempt, self.options.post_batch,
                         self.options.post_interval, lost, beat.cancelled)
@@ -232,7 +229,6 @@ class Job:
                     log.info("%s released after iteration %d", self.name, trainer.iteration)
                     return Outcome.RELEASED
                 record = trainer.step()
-                progress[0] = record.iteration
                 part.write(record)
                 sender.put(record)
                 self._log(record, trainer)

@@ -21,6 +21,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import torch
+
 from regrow.worker.client import GaveUp, ServerClient
 from regrow.worker.job import JobOptions, Outcome, claim_and_run
 

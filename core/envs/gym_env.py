@@ -30,6 +30,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+
 from regrow.core.config import RolloutConfig
 from regrow.core.envs import make_env
 

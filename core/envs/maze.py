@@ -20,11 +20,12 @@ Success: the centre within ``epsilon`` of the goal and the cube still.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 import mujoco
 import numpy as np
+
 from regrow.core.envs.base import BatchedEnv
 from regrow.core.envs.mj_batch import MjBatch, MjLanes
 
@@ -261,8 +262,3 @@ class Maze(MjLanes, BatchedEnv):
     def geometry(self) -> dict:
         L = self.params.h_table / 2
         return {**super().geometry(), "bounds": [-L, L, -L, L], "walls": self.walls.tolist()}
-
-    def describe(self) -> dict:
-        return {**asdict(self.params), "force_scale": self.force_scale,
-                "push_steps": self.push_steps, "settle_chunk": self.settle_chunk,
-                "settle_cap_steps": self.settle_chunks * self.settle_chunk}

@@ -31,6 +31,7 @@ from concurrent.futures import ThreadPoolExecutor
 import mujoco
 import numpy as np
 from mujoco import rollout
+
 from regrow.core.envs.base import lane_sizes
 
 FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS

@@ -24,6 +24,7 @@ import os
 import gymnasium
 import mujoco
 import numpy as np
+
 from regrow.core.envs.base import BatchedEnv
 from regrow.core.envs.mj_batch import MjBatch, MjLanes
 

@@ -1,6 +1,7 @@
 """Alembic environment: runs on the connection ``regrow.server.migrate.upgrade`` hands it."""
 
 from alembic import context
+
 from regrow.server.models import Base
 
 connection = context.config.attributes["connection"]

@@ -8,6 +8,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Query, status
 from fastapi.exceptions import RequestValidationError
+
 from regrow.core import records as M
 from regrow.core.spec import ExperimentSpec
 from regrow.server import curves, queue, store

@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 from fastapi import APIRouter, Response
+from sqlalchemy import text
+
 from regrow.server.deps import State
 from regrow.server.schemas import Health
-from sqlalchemy import text
 
 router = APIRouter(prefix="/api/v1", tags=["health"])
 VERSION = "0.1.0"

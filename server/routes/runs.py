@@ -11,6 +11,8 @@ from typing import Annotated
 import numpy as np
 from fastapi import APIRouter, Path, Query
 from fastapi.responses import FileResponse
+from sqlalchemy import select
+
 from regrow.core.mcap_log import merge_segments
 from regrow.core.records import RegionSnapshot
 from regrow.server import queue, store
@@ -19,7 +21,6 @@ from regrow.server.deps import RunId, State, Writer
 from regrow.server.errors import NotFound
 from regrow.server.models import Artifact, IterationRow, MetricRow, SnapshotRow
 from regrow.server.schemas import MetricName, RunMetricsOut, RunOut, SnapshotList, SnapshotOut
-from sqlalchemy import select
 
 router = APIRouter(prefix="/api/v1/runs", tags=["runs"])
 
@@ -41,7 +42,7 @@ def cancel_run(run_id: RunId, state: State) -> RunOut:
 @router.post("/{run_id}/retry", response_model=RunOut, dependencies=[Writer])
 def retry_run(run_id: RunId, state: State) -> RunOut:
     with state.db.write() as s:
-        run = queue.retry(s, queue.get_run(s, run_id, lock=True), now=time.time())
+        run = queue.retry(queue.get_run(s, run_id, lock=True))
         return store.run_out(s, run)
 
 

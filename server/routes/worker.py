@@ -13,6 +13,8 @@ from typing import Annotated
 from fastapi import APIRouter, Header, Query, Request, Response, status
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse
+from sqlalchemy import select
+
 from regrow.core.spec import MAX_ITERATIONS
 from regrow.server import queue, store
 from regrow.server.artifacts import checkpoint_name, log_part_name
@@ -31,7 +33,6 @@ from regrow.server.schemas import (
     IterationBatch,
     RunOut,
 )
-from sqlalchemy import select
 
 router = APIRouter(prefix="/api/v1", tags=["worker"])
 AttemptQ = Annotated[int, Query(ge=1, le=1_000_000)]

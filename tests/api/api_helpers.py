@@ -6,6 +6,7 @@ import base64
 import hashlib
 
 import numpy as np
+
 from regrow.core.records import RegionSnapshot
 
 

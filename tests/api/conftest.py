@@ -8,6 +8,7 @@ from collections.abc import Callable, Iterator
 import pytest
 from fastapi.testclient import TestClient
 from live_server import pg_schema_url, pg_unreachable
+
 from regrow.server.app import create_app
 from regrow.server.settings import Settings
 

@@ -4,6 +4,7 @@ import io
 
 import pytest
 from api_helpers import claim, create, record, sha
+
 from regrow.core.config import CurriculumConfig, RolloutConfig, TrainConfig
 from regrow.core.loop import Trainer
 from regrow.core.mcap_log import RunLogWriter, load_run, read_messages

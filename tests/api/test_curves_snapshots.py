@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 from api_helpers import claim, create, record
+
 from regrow.server.curves import downsample_index
 
 

@@ -3,10 +3,11 @@
 from alembic.autogenerate import compare_metadata
 from alembic.migration import MigrationContext
 from api_helpers import create
+from sqlalchemy import inspect
+
 from regrow.server.db import Database
 from regrow.server.migrate import upgrade
 from regrow.server.models import Base
-from sqlalchemy import inspect
 
 
 def test_migrations_match_the_models(db_url):

@@ -4,11 +4,12 @@ import threading
 import time
 
 from api_helpers import claim, create, record
+from sqlalchemy import func, select
+
 from regrow.server import queue
 from regrow.server.db import Database
 from regrow.server.migrate import upgrade
 from regrow.server.models import Experiment, Run
-from sqlalchemy import func, select
 
 
 def test_experiment_expands_into_variant_x_seed_runs_seed_major(make_client, db_url):
@@ -117,6 +118,11 @@ def test_heartbeat_extends_the_lease(make_client, db_url):
         hb = c.post(f"/api/v1/runs/{rid}/heartbeat", json={"attempt": 1})
         assert hb.status_code == 200 and hb.json()["cancel"] is False
     assert claim(c) is None  # 2 s later, past the first lease, the run is still held
+    # workers of earlier versions also sent the iteration, which is dropped
+    old = c.post(f"/api/v1/runs/{rid}/heartbeat", json={"attempt": 1, "iteration": 3})
+    assert old.status_code == 200
+    bogus = c.post(f"/api/v1/runs/{rid}/heartbeat", json={"attempt": 1, "bogus": 3})
+    assert bogus.status_code == 422
 
 
 def test_repeated_iteration_posts_are_idempotent(make_client, db_url):

@@ -17,6 +17,7 @@ import httpx
 import pytest
 import yaml
 from live_server import REPO, LiveServer, free_port, pg_schema_url, pg_unreachable
+
 from regrow.core.presets import load_spec, preset_names
 
 REGROW = [sys.executable, "-m", "regrow.cli"]

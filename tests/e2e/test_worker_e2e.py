@@ -10,6 +10,7 @@ import time
 import numpy as np
 import pytest
 from conftest import Api, log_of, spec
+
 from regrow.core.loop import Trainer
 from regrow.core.mcap_log import load_run, read_messages
 from regrow.core.records import TIMING_METRICS
