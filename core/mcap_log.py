@@ -84,16 +84,12 @@ SCHEMAS: dict[str, dict[str, Any]] = {
 SCHEMA_NAMES = {topic: schema["title"] for topic, schema in SCHEMAS.items()}
 
 
-def _finite_or_none(x: float) -> float | None:
-    return float(x) if math.isfinite(x) else None
-
-
 def nest_metrics(metrics: dict[str, float]) -> dict[str, dict[str, float | None]]:
     """``{"train/success_rate": 0.5}`` -> ``{"train": {"success_rate": 0.5}}``."""
     nested: dict[str, dict[str, float | None]] = {}
     for name, value in metrics.items():
         group, _, leaf = name.partition("/")
-        nested.setdefault(group, {})[leaf] = _finite_or_none(value)
+        nested.setdefault(group, {})[leaf] = M.finite_or_none(value)
     return nested
 
 
@@ -115,7 +111,7 @@ def _opened(target: IO[bytes] | str | Path, mode: str) -> Iterator[IO[bytes]]:
 
 
 def _rows(a: np.ndarray) -> list:
-    return [[_finite_or_none(x) for x in row] for row in a.tolist()]
+    return [[M.finite_or_none(x) for x in row] for row in a.tolist()]
 
 
 class RunLogWriter:
@@ -162,7 +158,7 @@ class RunLogWriter:
             self._add(REGION, record.iteration, {
                 "iteration": record.iteration, "states": _rows(snap.states),
                 "goals": _rows(snap.goals),
-                "avg_reward": [_finite_or_none(x) for x in snap.avg_reward.tolist()]})
+                "avg_reward": [M.finite_or_none(x) for x in snap.avg_reward.tolist()]})
         self.flush()
 
     def flush(self) -> None:
@@ -332,8 +328,7 @@ def load_run(path: str | Path | IO[bytes]) -> RunLog:
             snapshots[int(body["iteration"])] = RegionSnapshot(
                 states=np.array(body["states"], dtype=np.float32),
                 goals=np.array(body["goals"], dtype=np.float32),
-                avg_reward=np.array([np.nan if x is None else x for x in body["avg_reward"]],
-                                    dtype=np.float32),
+                avg_reward=M.none_to_nan(body["avg_reward"]).astype(np.float32),
             )
     iterations = np.array(sorted(rows), dtype=np.int64)
     names = sorted({name for _, m in rows.values() for name in m})

@@ -7,6 +7,8 @@ all others are a function of (config, seed).
 
 from __future__ import annotations
 
+import math
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -48,6 +50,22 @@ TIMING_METRICS = frozenset({TIME_SAMPLING, TIME_ROLLOUTS, TIME_UPDATE, TIME_EVAL
                             STEPS_PER_SECOND})
 
 
+def finite_or_none(x: float) -> float | None:
+    """JSON has no NaN or infinity: a metric that is not finite travels as null."""
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def none_to_nan(values: Iterable[float | None]) -> np.ndarray:
+    """The inverse, for arrays: nulls back to NaN (float64)."""
+    return np.array([math.nan if v is None else v for v in values], dtype=np.float64)
+
+
+def snapshot_nbytes(n: int, state_dim: int, goal_dim: int) -> int:
+    """Size of a region snapshot's bytes: n rows of float32 state, goal and avg_reward."""
+    return 4 * n * (state_dim + goal_dim + 1)
+
+
 @dataclass(frozen=True)
 class RegionSnapshot:
     """The reachability region after an iteration, for plots like the paper's Fig. 2."""
@@ -66,7 +84,7 @@ class RegionSnapshot:
 
     @classmethod
     def from_bytes(cls, data: bytes, n: int, state_dim: int, goal_dim: int) -> RegionSnapshot:
-        expected = 4 * n * (state_dim + goal_dim + 1)
+        expected = snapshot_nbytes(n, state_dim, goal_dim)
         if len(data) != expected:
             raise ValueError(f"snapshot of {n} states x ({state_dim} + {goal_dim} + 1) floats "
                              f"needs {expected} bytes, got {len(data)}")

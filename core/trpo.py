@@ -23,6 +23,7 @@ from typing import Protocol
 import torch
 from torch.nn.utils import parameters_to_vector, vector_to_parameters
 
+from regrow.core import records as M
 from regrow.core.config import TRPOConfig
 from regrow.core.policy import GaussianPolicy, ValueFunction, gaussian_entropy, gaussian_kl
 
@@ -136,7 +137,7 @@ class TRPO:
 
     def update_policy(self, batch: Batch) -> dict[str, float]:
         stats = self._policy_step(batch)
-        stats["trpo/value_loss"] = self._fit_value(batch)
+        stats[M.VALUE_LOSS] = self._fit_value(batch)
         return stats
 
     def _policy_step(self, batch: Batch) -> dict[str, float]:
@@ -175,11 +176,11 @@ class TRPO:
         with torch.no_grad():
             entropy = gaussian_entropy(self.policy.log_std).item()
         return {
-            "trpo/kl": kl,
-            "trpo/surrogate_gain": gain,
-            "trpo/ls_accepted": float(accepted),
-            "trpo/ls_backtracks": float(backtracks),
-            "trpo/entropy": entropy,
+            M.KL: kl,
+            M.SURROGATE_GAIN: gain,
+            M.LS_ACCEPTED: float(accepted),
+            M.LS_BACKTRACKS: float(backtracks),
+            M.ENTROPY: entropy,
         }
 
     def _fit_value(self, batch: Batch) -> float:

@@ -93,7 +93,7 @@ def from_api(client: UserClient, experiment_id: int,
         data = client.run_metrics(run["id"])
         if not data["iteration"]:
             continue
-        metrics = {name: np.array([math.nan if v is None else v for v in values])
+        metrics = {name: M.none_to_nan(values)
                    for name, values in data["metrics"].items()}
         out.append(RunSeries(run["variant"], run["seed"], np.array(data["iteration"]),
                              np.array(data["env_steps"], dtype=np.float64), metrics))

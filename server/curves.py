@@ -10,6 +10,7 @@ import numpy as np
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
+from regrow.core.records import finite_or_none
 from regrow.server.models import IterationRow, MetricRow, Run
 from regrow.server.schemas import CurveOut
 
@@ -67,7 +68,7 @@ def experiment_curves(session: Session, *, experiment_id: int, metrics: list[str
                 iteration=iteration,
                 env_steps=[steps.get(variant, {}).get(i) for i in iteration],
                 mean=agg["mean"][keep].tolist(),
-                std=[None if np.isnan(x) else x for x in agg["std"][keep].tolist()],
+                std=[finite_or_none(x) for x in agg["std"][keep].tolist()],
                 min=agg["min"][keep].tolist(),
                 max=agg["max"][keep].tolist(),
                 n=agg["n"][keep].tolist())

@@ -12,6 +12,7 @@ from sqlalchemy import func, select
 from sqlalchemy.dialects import postgresql, sqlite
 from sqlalchemy.orm import Session
 
+from regrow.core.records import snapshot_nbytes
 from regrow.core.spec import ExperimentSpec
 from regrow.server import queue
 from regrow.server.errors import BadRequest, NotFound
@@ -181,7 +182,7 @@ def store_iterations(session: Session, *, run: Run, attempt: int, iterations_lim
             except (binascii.Error, ValueError):
                 raise BadRequest(f"iteration {rec.iteration}: snapshot data is not base64"
                                  ) from None
-            expected = 4 * s.n * (s.state_dim + s.goal_dim + 1)
+            expected = snapshot_nbytes(s.n, s.state_dim, s.goal_dim)
             if len(data) != expected:
                 raise BadRequest(f"iteration {rec.iteration}: snapshot of {s.n} states needs "
                                  f"{expected} bytes, got {len(data)}")

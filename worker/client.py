@@ -13,7 +13,7 @@ from typing import Any
 
 import httpx
 
-from regrow.core.records import IterationRecord
+from regrow.core.records import IterationRecord, finite_or_none
 
 log = logging.getLogger("regrow.worker")
 
@@ -37,8 +37,7 @@ class GaveUp(Exception):
 
 def record_json(record: IterationRecord) -> dict[str, Any]:
     """An iteration record as the API takes it (the snapshot as base64 float32)."""
-    metrics = {k: (v if v == v and abs(v) != float("inf") else None)
-               for k, v in record.metrics.items()}
+    metrics = {k: finite_or_none(v) for k, v in record.metrics.items()}
     body: dict[str, Any] = {"iteration": record.iteration, "env_steps": record.env_steps,
                             "metrics": metrics}
     snap = record.snapshot

@@ -14,7 +14,7 @@ from fastapi.responses import FileResponse
 from sqlalchemy import select
 
 from regrow.core.mcap_log import merge_segments
-from regrow.core.records import RegionSnapshot
+from regrow.core.records import RegionSnapshot, finite_or_none
 from regrow.server import queue, store
 from regrow.server.artifacts import merged_log_name
 from regrow.server.deps import RunId, State, Writer
@@ -105,7 +105,7 @@ def get_snapshot(run_id: RunId, iteration: Annotated[int, Path(ge=0, le=10**9)],
     return SnapshotOut(
         run_id=run_id, iteration=row.iteration, n=row.n, state_dim=row.state_dim,
         goal_dim=row.goal_dim, goals=_columns(snap.goals),
-        avg_reward=[None if np.isnan(x) else round(float(x), 6) for x in snap.avg_reward],
+        avg_reward=[finite_or_none(round(float(x), 6)) for x in snap.avg_reward],
         states=_columns(snap.states) if states else None)
 
 
