@@ -7,16 +7,15 @@ from typing import Any
 
 import httpx
 
+from regrow.http import ApiClient, error_detail
+
 
 class CliError(Exception):
     """An error to show the user as it is, without a traceback."""
 
 
 def explain(r: httpx.Response, url: str) -> str:
-    try:
-        detail: Any = r.json().get("detail")
-    except ValueError:
-        detail = r.text[:300]
+    detail = error_detail(r)
     if r.status_code == 401:
         return (f"the server at {url} needs a token for this: pass --token or set "
                 f"REGROW_TOKEN ({detail})")
@@ -27,13 +26,7 @@ def explain(r: httpx.Response, url: str) -> str:
     return f"the server answered {r.status_code}: {detail}"
 
 
-class UserClient:
-    def __init__(self, url: str, token: str | None = None, timeout: float = 30.0):
-        self.url = url.rstrip("/")
-        headers = {"Authorization": f"Bearer {token}"} if token else {}
-        self.http = httpx.Client(base_url=self.url + "/api/v1", headers=headers,
-                                 timeout=timeout)
-
+class UserClient(ApiClient):
     def request(self, method: str, path: str, **kwargs) -> Any:
         try:
             r = self.http.request(method, path, **kwargs)

@@ -23,9 +23,8 @@ import httpx
 
 from regrow.client import CliError, UserClient
 from regrow.core.spec import ExperimentSpec
+from regrow.core.wire import ACTIVE_STATES, RunState
 from regrow.progress import variant_lines
-
-ACTIVE = ("queued", "running")
 
 
 def _port_answers(url: str) -> bool:
@@ -116,7 +115,7 @@ def up(args: argparse.Namespace, spec: ExperimentSpec) -> int:
         client = UserClient(url)
         exp, new = _find_or_submit(client, spec)
         runs = client.runs(exp["id"])
-        left = [r for r in runs if r["state"] in ACTIVE]
+        left = [r for r in runs if r["state"] in ACTIVE_STATES]
         how = "submitted" if new else f"found in {directory / 'regrow.db'}, resuming"
         print(f"regrow: experiment {exp['id']} '{spec.name}' ({how}): "
               f"{len(runs)} runs, {len(left)} to do")
@@ -146,7 +145,7 @@ def up(args: argparse.Namespace, spec: ExperimentSpec) -> int:
             elif now - last_print > 5:
                 print("\n".join(lines), flush=True)
                 last_print = now
-            if not any(r["state"] in ACTIVE for r in runs):
+            if not any(r["state"] in ACTIVE_STATES for r in runs):
                 break
             if workers is not None and workers.poll() is not None:
                 raise CliError("the workers stopped unexpectedly; see regrow-worker.log")
@@ -164,7 +163,7 @@ def up(args: argparse.Namespace, spec: ExperimentSpec) -> int:
         if not tty:  # a terminal shows the last block already, redrawn in place
             print("\n".join(variant_lines(runs, [v.name for v in spec.variants])))
         print(f"regrow: done: {', '.join(f'{n} {s}' for s, n in sorted(counts.items()))}")
-        ok = counts.get("succeeded", 0) == len(runs)
+        ok = counts.get(RunState.SUCCEEDED, 0) == len(runs)
         if not args.exit_when_done:
             print(f"regrow: the page stays up at {url}/#/experiments/{exp['id']}; Ctrl-C to stop")
             while not interrupted:

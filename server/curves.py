@@ -11,8 +11,8 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from regrow.core.records import finite_or_none
+from regrow.core.wire import CurveOut
 from regrow.server.models import IterationRow, MetricRow, Run
-from regrow.server.schemas import CurveOut
 
 
 def downsample_index(length: int, max_points: int | None) -> np.ndarray:

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import enum
-
 from sqlalchemy import (
     BigInteger,
     Float,
@@ -17,25 +15,11 @@ from sqlalchemy import (
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
+from regrow.core.wire import RunState
+
 
 class Base(DeclarativeBase):
     pass
-
-
-class RunState(enum.StrEnum):
-    QUEUED = "queued"
-    """Waiting for a worker (new, released by a stopping worker, or retried)."""
-    RUNNING = "running"
-    """Leased by the worker holding (run, attempt); back to the queue if the lease expires."""
-    SUCCEEDED = "succeeded"
-    """Every iteration stored and the worker completed it."""
-    FAILED = "failed"
-    """Training raised (traceback kept), or the attempt limit was reached."""
-    CANCELLED = "cancelled"
-    """Stopped by the user; the worker learns it from its next heartbeat."""
-
-
-ACTIVE_STATES = (RunState.QUEUED, RunState.RUNNING)
 
 
 class Experiment(Base):

@@ -21,8 +21,9 @@ from __future__ import annotations
 from sqlalchemy import and_, delete, func, or_, select, update
 from sqlalchemy.orm import Session
 
+from regrow.core.wire import ACTIVE_STATES, RunState
 from regrow.server.errors import Conflict, NotFound
-from regrow.server.models import ACTIVE_STATES, Artifact, Run, RunState
+from regrow.server.models import Artifact, Run
 
 
 def fail_exhausted(session: Session, *, now: float, max_attempts: int) -> int:

@@ -14,6 +14,13 @@ from sqlalchemy.orm import Session
 
 from regrow.core.records import snapshot_nbytes
 from regrow.core.spec import ExperimentSpec
+from regrow.core.wire import (
+    ExperimentDetail,
+    ExperimentOut,
+    IterationIn,
+    RunCounts,
+    RunOut,
+)
 from regrow.server import queue
 from regrow.server.errors import BadRequest, NotFound
 from regrow.server.models import (
@@ -24,13 +31,6 @@ from regrow.server.models import (
     Run,
     RunState,
     SnapshotRow,
-)
-from regrow.server.schemas import (
-    ExperimentDetail,
-    ExperimentOut,
-    IterationIn,
-    RunCounts,
-    RunOut,
 )
 
 

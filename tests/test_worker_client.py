@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 
 from regrow.core.records import IterationRecord, RegionSnapshot
-from regrow.worker.client import GaveUp, LeaseLost, ServerClient, ServerError, record_json
+from regrow.worker.client import GaveUp, LeaseLost, ServerClient, ServerError, iteration_in
 
 
 def client_with(handler, **kw):
     c = ServerClient("http://test", sleep=lambda s: sleeps.append(s), rng=random.Random(0), **kw)
-    c.http = httpx.Client(transport=httpx.MockTransport(handler))
+    c.http = httpx.Client(base_url=c.http.base_url, transport=httpx.MockTransport(handler))
     return c
 
 
@@ -71,12 +71,33 @@ def test_checkpoint_download_is_verified():
         c.get_checkpoint(1, "0" * 64)
 
 
-def test_record_json_encodes_the_snapshot_and_drops_non_finite_values():
+def test_a_record_travels_with_its_snapshot_and_without_non_finite_values():
     snap = RegionSnapshot(states=np.ones((3, 4), np.float32), goals=np.zeros((3, 2), np.float32),
                           avg_reward=np.array([0.5, np.nan, 1.0], np.float32))
-    body = record_json(IterationRecord(iteration=2, env_steps=10,
-                                       metrics={"a/b": 1.0, "a/c": float("nan")}, snapshot=snap))
+    body = iteration_in(IterationRecord(iteration=2, env_steps=10,
+                                        metrics={"a/b": 1.0, "a/c": float("nan")},
+                                        snapshot=snap)).model_dump(mode="json")
     assert body["metrics"] == {"a/b": 1.0, "a/c": None}
     import base64
     raw = base64.b64decode(body["snapshot"]["data"])
     assert RegionSnapshot.from_bytes(raw, 3, 4, 2) == snap
+
+
+def test_a_metric_name_the_server_would_refuse_fails_in_the_worker():
+    from pydantic import ValidationError
+    with pytest.raises(ValidationError, match="Bad Name"):
+        iteration_in(IterationRecord(iteration=1, env_steps=1, metrics={"Bad Name": 1.0}))
+
+
+def test_calls_go_to_the_api_prefix_with_the_bearer_token():
+    seen = []
+
+    def handler(request):
+        seen.append((request.url.path, request.headers.get("authorization")))
+        return httpx.Response(204)
+
+    c = ServerClient("http://test/", token="s3cret")
+    c.http = httpx.Client(base_url=c.http.base_url, headers=c.http.headers,
+                          transport=httpx.MockTransport(handler))
+    assert c.claim("w") is None
+    assert seen == [("/api/v1/worker/claim", "Bearer s3cret")]

@@ -7,6 +7,7 @@ import uPlot from "./vendor/uplot/uPlot.esm.js";
 import { rewardColor, variantColor, withAlpha } from "./lib/colors.js";
 import { ago, boundsOf, compact, fitTransform, percent } from "./lib/format.js";
 import { uplotData } from "./lib/series.js";
+import { ACTIVE, RETRYABLE, RUN_STATES } from "./lib/states.js";
 
 const API = "/api/v1";
 const POLL_MS = 3000;
@@ -121,7 +122,7 @@ async function showList() {
   const rows = page.items.map((e) => el("tr", { class: "clickable", onclick: () => (location.hash = `#/experiments/${e.id}`) },
     el("td", {}, el("a", { href: `#/experiments/${e.id}` }, e.name)),
     el("td", {}, e.env), el("td", {}, e.goal_mode),
-    el("td", {}, ...["queued", "running", "succeeded", "failed", "cancelled"]
+    el("td", {}, ...RUN_STATES
       .filter((s) => e.counts[s]).map((s) => el("span", {}, stateBadge(s), ` ${e.counts[s]} `))),
     el("td", {}, progressBar(e.progress), el("span", { class: "muted" }, ` ${e.iterations_done} / ${e.iterations_total}`)),
     el("td", { class: "muted" }, new Date(e.created_at * 1000).toLocaleString())));
@@ -336,8 +337,8 @@ function renderRuns(runs) {
     el("td", {}, r.error ? el("details", {}, el("summary", {}, r.error.trim().split("\n").pop().slice(0, 80)), el("pre", { class: "error" }, r.error)) : ""),
     el("td", {}, r.log_parts > 0 ? el("a", { href: `${API}/runs/${r.id}/log.mcap`, download: `run-${r.id}.mcap`, class: "mcap" }, "MCAP") : ""),
     el("td", {},
-       ["queued", "running"].includes(r.state) ? el("button", { class: "small", onclick: () => write(`/runs/${r.id}/cancel`) }, "cancel") : "",
-       ["failed", "cancelled"].includes(r.state) ? el("button", { class: "small", onclick: () => write(`/runs/${r.id}/retry`) }, "retry") : "")));
+       ACTIVE.includes(r.state) ? el("button", { class: "small", onclick: () => write(`/runs/${r.id}/cancel`) }, "cancel") : "",
+       RETRYABLE.includes(r.state) ? el("button", { class: "small", onclick: () => write(`/runs/${r.id}/retry`) }, "retry") : "")));
   $("#runs tbody").replaceChildren(...rows);
 }
 

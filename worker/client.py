@@ -14,6 +14,19 @@ from typing import Any
 import httpx
 
 from regrow.core.records import IterationRecord, finite_or_none
+from regrow.core.wire import (
+    AttemptIn,
+    ClaimIn,
+    ClaimOut,
+    FailIn,
+    HeartbeatIn,
+    HeartbeatOut,
+    IngestOut,
+    IterationBatch,
+    IterationIn,
+    SnapshotIn,
+)
+from regrow.http import ApiClient, error_detail
 
 log = logging.getLogger("regrow.worker")
 
@@ -35,34 +48,28 @@ class GaveUp(Exception):
     """The server stayed unreachable for longer than the retry budget."""
 
 
-def record_json(record: IterationRecord) -> dict[str, Any]:
-    """An iteration record as the API takes it (the snapshot as base64 float32)."""
+def iteration_in(record: IterationRecord) -> IterationIn:
+    """An iteration record as the API takes it (the snapshot as base64 float32); a metric
+    name the server would refuse fails here, in the worker, with the name."""
     metrics = {k: finite_or_none(v) for k, v in record.metrics.items()}
-    body: dict[str, Any] = {"iteration": record.iteration, "env_steps": record.env_steps,
-                            "metrics": metrics}
     snap = record.snapshot
-    if snap is not None:
-        body["snapshot"] = {"n": int(snap.states.shape[0]), "state_dim": int(snap.states.shape[1]),
-                            "goal_dim": int(snap.goals.shape[1]),
-                            "data": base64.b64encode(snap.to_bytes()).decode()}
-    return body
+    snapshot = None if snap is None else SnapshotIn(
+        n=int(snap.states.shape[0]), state_dim=int(snap.states.shape[1]),
+        goal_dim=int(snap.goals.shape[1]), data=base64.b64encode(snap.to_bytes()).decode())
+    return IterationIn(iteration=record.iteration, env_steps=record.env_steps,
+                       metrics=metrics, snapshot=snapshot)
 
 
-class ServerClient:
+class ServerClient(ApiClient):
     def __init__(self, url: str, *, token: str | None = None, timeout: float = 30.0,
                  retry_for: float = 600.0, backoff_max: float = 5.0,
                  sleep: Callable[[float], None] = time.sleep,
                  rng: random.Random | None = None):
-        self.base = url.rstrip("/") + "/api/v1"
-        headers = {"Authorization": f"Bearer {token}"} if token else {}
-        self.http = httpx.Client(timeout=timeout, headers=headers)
+        super().__init__(url, token, timeout)
         self.retry_for = retry_for
         self.backoff_max = backoff_max
         self.sleep = sleep
         self.rng = rng or random.Random()
-
-    def close(self) -> None:
-        self.http.close()
 
     def _request(self, method: str, path: str, **kwargs) -> httpx.Response:
         """One call, retried with exponential backoff and full jitter until it gets an
@@ -71,7 +78,7 @@ class ServerClient:
         delay = 0.2
         while True:
             try:
-                r = self.http.request(method, self.base + path, **kwargs)
+                r = self.http.request(method, path, **kwargs)
                 if r.status_code < 500:
                     break
                 problem = f"{r.status_code} {r.text[:200]}"
@@ -83,25 +90,26 @@ class ServerClient:
             self.sleep(self.rng.uniform(0, delay))
             delay = min(2 * delay, self.backoff_max)
         if r.status_code == 409:
-            raise LeaseLost(_detail(r))
+            raise LeaseLost(error_detail(r))
         if r.status_code >= 400:
-            raise ServerError(r.status_code, _detail(r))
+            raise ServerError(r.status_code, error_detail(r))
         return r
 
-    def claim(self, worker: str) -> dict | None:
-        r = self._request("POST", "/worker/claim", json={"worker": worker})
-        return None if r.status_code == 204 else r.json()
+    def claim(self, worker: str) -> ClaimOut | None:
+        r = self._request("POST", "/worker/claim", json=ClaimIn(worker=worker).model_dump())
+        return None if r.status_code == 204 else ClaimOut.model_validate(r.json())
 
     def heartbeat(self, run_id: int, attempt: int) -> bool:
         """Extend the lease; True when the user cancelled the run."""
-        r = self._request("POST", f"/runs/{run_id}/heartbeat", json={"attempt": attempt})
-        return bool(r.json()["cancel"])
+        r = self._request("POST", f"/runs/{run_id}/heartbeat",
+                          json=HeartbeatIn(attempt=attempt).model_dump())
+        return HeartbeatOut.model_validate(r.json()).cancel
 
-    def post_iterations(self, run_id: int, attempt: int, records: list[dict]) -> bool:
+    def post_iterations(self, run_id: int, attempt: int, records: list[IterationIn]) -> bool:
         """Store records; True when the server answers that the run was cancelled."""
-        r = self._request("POST", f"/runs/{run_id}/iterations",
-                          json={"attempt": attempt, "records": records})
-        return bool(r.json().get("cancel", False))
+        body = IterationBatch(attempt=attempt, records=records)
+        r = self._request("POST", f"/runs/{run_id}/iterations", json=body.model_dump(mode="json"))
+        return IngestOut.model_validate(r.json()).cancel
 
     def put_checkpoint(self, run_id: int, attempt: int, iteration: int, blob: bytes) -> None:
         self._request("PUT", f"/runs/{run_id}/checkpoint", content=blob,
@@ -121,18 +129,13 @@ class ServerClient:
                       headers={"X-Content-SHA256": hashlib.sha256(data).hexdigest()})
 
     def complete(self, run_id: int, attempt: int) -> None:
-        self._request("POST", f"/runs/{run_id}/complete", json={"attempt": attempt})
+        self._request("POST", f"/runs/{run_id}/complete",
+                      json=AttemptIn(attempt=attempt).model_dump())
 
     def fail(self, run_id: int, attempt: int, error: str) -> None:
         self._request("POST", f"/runs/{run_id}/fail",
-                      json={"attempt": attempt, "error": error[-190_000:]})
+                      json=FailIn(attempt=attempt, error=error[-190_000:]).model_dump())
 
     def release(self, run_id: int, attempt: int) -> None:
-        self._request("POST", f"/runs/{run_id}/release", json={"attempt": attempt})
-
-
-def _detail(r: httpx.Response) -> Any:
-    try:
-        return r.json().get("detail", r.text)
-    except ValueError:
-        return r.text
+        self._request("POST", f"/runs/{run_id}/release",
+                      json=AttemptIn(attempt=attempt).model_dump())

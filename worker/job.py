@@ -33,8 +33,8 @@ from regrow.core import records as M
 from regrow.core.loop import Trainer
 from regrow.core.mcap_log import RunLogWriter
 from regrow.core.records import IterationRecord
-from regrow.core.spec import ExperimentSpec
-from regrow.worker.client import GaveUp, LeaseLost, ServerClient, record_json
+from regrow.core.wire import ClaimOut, IterationIn
+from regrow.worker.client import GaveUp, LeaseLost, ServerClient, iteration_in
 
 log = logging.getLogger("regrow.worker")
 
@@ -80,19 +80,19 @@ class Sender(threading.Thread):
         self.cancelled = cancelled
         """Set when a post is answered ``cancel``: the job stops at the next iteration."""
         self.cond = threading.Condition()
-        self.pending: list[dict] = []
+        self.pending: list[IterationIn] = []
         self.inflight = 0
         self.flushing = False
         self.closed = False
         self.error: BaseException | None = None
 
     def put(self, record: IterationRecord) -> None:
-        body = record_json(record)
+        body = iteration_in(record)
         with self.cond:
             self.pending.append(body)
             self.cond.notify_all()
 
-    def _next_batch(self) -> list[dict] | None:
+    def _next_batch(self) -> list[IterationIn] | None:
         with self.cond:
             while not self.pending and not self.closed:
                 self.cond.wait()
@@ -183,33 +183,33 @@ class LogPart:
 
 
 class Job:
-    def __init__(self, client: ServerClient, claim: dict, options: JobOptions,
+    def __init__(self, client: ServerClient, claim: ClaimOut, options: JobOptions,
                  stop: threading.Event):
         self.client = client
         self.claim = claim
         self.options = options
         self.stop = stop
-        self.run = claim["run"]
-        self.run_id: int = self.run["id"]
-        self.attempt: int = claim["attempt"]
-        self.spec = ExperimentSpec.model_validate(claim["spec"])
-        self.name = f"run {self.run_id} ({self.run['variant']}, seed {self.run['seed']})"
+        self.run = claim.run
+        self.run_id = self.run.id
+        self.attempt = claim.attempt
+        self.spec = claim.spec
+        self.name = f"run {self.run_id} ({self.run.variant}, seed {self.run.seed})"
 
     def _trainer(self) -> Trainer:
-        ckpt = self.claim.get("checkpoint")
-        if ckpt:
-            blob = self.client.get_checkpoint(self.run_id, ckpt["sha256"])
+        ckpt = self.claim.checkpoint
+        if ckpt is not None:
+            blob = self.client.get_checkpoint(self.run_id, ckpt.sha256)
             trainer = Trainer.from_checkpoint(blob)
             log.info("%s attempt %d resumes after iteration %d", self.name, self.attempt,
                      trainer.iteration)
             return trainer
-        config = self.spec.train_config(self.run["variant"])
-        return Trainer(config, seed=self.run["seed"])
+        config = self.spec.train_config(self.run.variant)
+        return Trainer(config, seed=self.run.seed)
 
     def execute(self) -> Outcome:
         lost = threading.Event()
         beat = Heartbeat(self.client, self.run_id, self.attempt,
-                         max(self.claim["lease_seconds"] / 3.0, 0.05))
+                         max(self.claim.lease_seconds / 3.0, 0.05))
         # a cancel reaches the job by the next post's answer or by the heartbeat
         sender = Sender(self.client, self.run_id, self.attempt, self.options.post_batch,
                         self.options.post_interval, lost, beat.cancelled)
@@ -308,8 +308,8 @@ class Job:
         return LogPart(self.options.log_dir, self.run_id, self.attempt, trainer.iteration + 1,
                        trainer, run_info={"run_id": self.run_id, "attempt": self.attempt,
                                           "experiment": self.spec.name,
-                                          "variant": self.run["variant"],
-                                          "seed": self.run["seed"]})
+                                          "variant": self.run.variant,
+                                          "seed": self.run.seed})
 
     def _checkpoint(self, trainer: Trainer, part: LogPart, sender: Sender) -> None:
         sender.drain()
@@ -349,8 +349,8 @@ def claim_and_run(client: ServerClient, worker_name: str, options: JobOptions,
     claim = client.claim(worker_name)
     if claim is None:
         return None
-    log.info("claimed run %s (attempt %s)", claim["run"]["id"], claim["attempt"])
+    log.info("claimed run %s (attempt %s)", claim.run.id, claim.attempt)
     started = time.monotonic()
     outcome = Job(client, claim, options, stop).execute()
-    log.info("run %s %s in %.1f s", claim["run"]["id"], outcome, time.monotonic() - started)
+    log.info("run %s %s in %.1f s", claim.run.id, outcome, time.monotonic() - started)
     return outcome

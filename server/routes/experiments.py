@@ -11,11 +11,11 @@ from fastapi.exceptions import RequestValidationError
 
 from regrow.core import records as M
 from regrow.core.spec import ExperimentSpec
+from regrow.core.wire import CurvesOut, ExperimentDetail, ExperimentPage, MetricName, RunOut
 from regrow.server import curves, queue, store
 from regrow.server.deps import ExperimentId, State, Writer
 from regrow.server.errors import BadRequest
 from regrow.server.models import Run
-from regrow.server.schemas import CurvesOut, ExperimentDetail, ExperimentPage, MetricName, RunOut
 
 router = APIRouter(prefix="/api/v1/experiments", tags=["experiments"])
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 from fastapi import APIRouter, Response
 from sqlalchemy import text
 
+from regrow.core.wire import Health
 from regrow.server.deps import State
-from regrow.server.schemas import Health
 
 router = APIRouter(prefix="/api/v1", tags=["health"])
 VERSION = "0.1.0"

@@ -15,12 +15,12 @@ from sqlalchemy import select
 
 from regrow.core.mcap_log import merge_segments
 from regrow.core.records import RegionSnapshot, finite_or_none
+from regrow.core.wire import MetricName, RunMetricsOut, RunOut, SnapshotList, SnapshotOut
 from regrow.server import queue, store
 from regrow.server.artifacts import merged_log_name
 from regrow.server.deps import RunId, State, Writer
 from regrow.server.errors import NotFound
 from regrow.server.models import Artifact, IterationRow, MetricRow, SnapshotRow
-from regrow.server.schemas import MetricName, RunMetricsOut, RunOut, SnapshotList, SnapshotOut
 
 router = APIRouter(prefix="/api/v1/runs", tags=["runs"])
 

@@ -16,12 +16,7 @@ from fastapi.responses import FileResponse
 from sqlalchemy import select
 
 from regrow.core.spec import MAX_ITERATIONS
-from regrow.server import queue, store
-from regrow.server.artifacts import checkpoint_name, log_part_name
-from regrow.server.deps import AppState, RunId, State, Writer
-from regrow.server.errors import NotFound
-from regrow.server.models import Artifact, RunState
-from regrow.server.schemas import (
+from regrow.core.wire import (
     AttemptIn,
     CheckpointInfo,
     ClaimIn,
@@ -31,8 +26,15 @@ from regrow.server.schemas import (
     HeartbeatOut,
     IngestOut,
     IterationBatch,
+    LogPartInfo,
     RunOut,
+    RunState,
 )
+from regrow.server import queue, store
+from regrow.server.artifacts import checkpoint_name, log_part_name
+from regrow.server.deps import AppState, RunId, State, Writer
+from regrow.server.errors import NotFound
+from regrow.server.models import Artifact
 
 router = APIRouter(prefix="/api/v1", tags=["worker"])
 AttemptQ = Annotated[int, Query(ge=1, le=1_000_000)]
@@ -148,18 +150,18 @@ def get_checkpoint(run_id: RunId, state: State) -> FileResponse:
                                  "X-Regrow-Iteration": str(ckpt.iteration)})
 
 
-@router.put("/runs/{run_id}/log-parts", status_code=201, response_model=CheckpointInfo,
+@router.put("/runs/{run_id}/log-parts", status_code=201, response_model=LogPartInfo,
             dependencies=[Writer],
             openapi_extra={"requestBody": {"content": {"application/octet-stream": {}}}})
 async def put_log_part(run_id: RunId, request: Request, state: State, attempt: AttemptQ,
-                       first_iteration: IterationQ, sha256: Sha256H = None) -> CheckpointInfo:
+                       first_iteration: IterationQ, sha256: Sha256H = None) -> LogPartInfo:
     """Store one finished MCAP part of an attempt's log, starting at ``first_iteration``
     (uploading the same part again replaces it)."""
     art = await _store_artifact(request, state, run_id=run_id, attempt=attempt, kind="mcap",
                                 iteration=first_iteration,
                                 relative=log_part_name(run_id, attempt, first_iteration),
                                 sha256=sha256)
-    return CheckpointInfo(iteration=art.iteration, sha256=art.sha256, size=art.size)
+    return LogPartInfo(first_iteration=art.iteration, sha256=art.sha256, size=art.size)
 
 
 @router.post("/runs/{run_id}/complete", response_model=RunOut, dependencies=[Writer])

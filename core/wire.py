@@ -1,7 +1,13 @@
-"""Request and response bodies of the HTTP API (the experiment spec itself is regrow.core.spec)."""
+"""The types that cross the wire: every request and response body of the HTTP API, and
+the run states. One module, used by the server's routes and by the worker's client, so
+neither retypes the other's messages (the experiment spec itself is ``regrow.core.spec``).
+
+Data definitions only: no HTTP, no database.
+"""
 
 from __future__ import annotations
 
+import enum
 from typing import Annotated, Any
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
@@ -11,6 +17,23 @@ from regrow.core.spec import MAX_ITERATIONS, ExperimentSpec
 MetricName = Annotated[str, Field(pattern=r"^[a-z][a-z0-9_]*/[a-z][a-z0-9_]*$", max_length=64)]
 Attempt = Annotated[int, Field(ge=1, le=1_000_000)]
 IterationNo = Annotated[int, Field(ge=1, le=MAX_ITERATIONS)]
+
+
+class RunState(enum.StrEnum):
+    QUEUED = "queued"
+    """Waiting for a worker (new, released by a stopping worker, or retried)."""
+    RUNNING = "running"
+    """Leased by the worker holding (run, attempt); back to the queue if the lease expires."""
+    SUCCEEDED = "succeeded"
+    """Every iteration stored and the worker completed it."""
+    FAILED = "failed"
+    """Training raised (traceback kept), or the attempt limit was reached."""
+    CANCELLED = "cancelled"
+    """Stopped by the user; the worker learns it from its next heartbeat."""
+
+
+ACTIVE_STATES = (RunState.QUEUED, RunState.RUNNING)
+"""States in which a run still has work to do."""
 
 
 class Strict(BaseModel):
@@ -57,7 +80,7 @@ class RunOut(BaseModel):
     experiment_id: int
     variant: str
     seed: int
-    state: str
+    state: RunState
     attempt: int
     iteration: int
     iterations: int
@@ -77,6 +100,12 @@ class ClaimIn(Strict):
 
 class CheckpointInfo(BaseModel):
     iteration: int
+    sha256: str
+    size: int
+
+
+class LogPartInfo(BaseModel):
+    first_iteration: int
     sha256: str
     size: int
 
