@@ -182,7 +182,7 @@ class Maze(MjLanes, BatchedEnv):
         self.settle_chunks = max(1, round(settle_cap / (dt * self.settle_chunk)))
         self.settle_speed, self.settle_spin = float(settle_speed), float(settle_spin)
         self.epsilon = float(epsilon)
-        self.engine = MjBatch(self.model, nthread=nthread)
+        self.engine = MjBatch.new(self.model, nthread)
         self.walls = np.array(maze_walls(self.params))
         self.half = self.params.h_cube / 2
         self.action_low, self.action_high = -np.ones(2), np.ones(2)

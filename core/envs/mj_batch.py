@@ -16,8 +16,8 @@ Two ways to use the lanes:
 
 Why not ``Rollout(nthread=2)``: called once per policy step at batch 64 with 2
 steps per call, its pool hands work to threads the caller then waits on, and the
-wake-ups (about 45 us each on this 2-vCPU machine) eat most of the second thread;
-see ``docs/environments.md``. Each instance is stepped by the same C code whichever
+wake-ups eat most of the second thread (measured at about 45 us each on a 2-core
+machine: ``docs/environments.md``). Each instance is stepped by the same C code whichever
 lane runs it, so results do not depend on how a batch is cut.
 
 Not thread-safe as a whole: one thread calls ``run``; other threads use their own
@@ -26,6 +26,7 @@ Not thread-safe as a whole: one thread calls ``run``; other threads use their ow
 
 from __future__ import annotations
 
+import copy
 from concurrent.futures import ThreadPoolExecutor
 
 import mujoco
@@ -39,7 +40,7 @@ CTRL = int(mujoco.mjtState.mjSTATE_CTRL)
 MAX_THREADS = 64
 
 
-class _Lane:
+class Lane:
     """One ``Rollout`` on one ``MjData``, with outputs kept per (n, nstep)."""
 
     def __init__(self, model: mujoco.MjModel):
@@ -64,18 +65,25 @@ class _Lane:
         self.rollout.close()
 
 
+def check_nthread(nthread: int | None) -> int:
+    """``nthread`` as a lane count (None: 1); ValueError unless an int in 1..MAX_THREADS."""
+    if nthread is None:
+        return 1
+    if isinstance(nthread, bool) or not isinstance(nthread, int) or not (
+            1 <= nthread <= MAX_THREADS):
+        raise ValueError(f"nthread must be an integer from 1 to {MAX_THREADS}, not {nthread!r}")
+    return nthread
+
+
 class MjBatch:
-    def __init__(self, model: mujoco.MjModel, *, nthread: int | None = None,
-                 _lanes: list[_Lane] | None = None):
-        if nthread is not None and (isinstance(nthread, bool) or not isinstance(nthread, int)
-                                    or not 1 <= nthread <= MAX_THREADS):
-            raise ValueError(f"nthread must be an integer from 1 to {MAX_THREADS}, "
-                             f"not {nthread!r}")
+    """An engine over ``lanes`` (all of one model). ``MjBatch.new(model, nthread)`` makes
+    the lanes and owns them; ``lane(k)`` is an engine over lane k alone, owning nothing."""
+
+    def __init__(self, model: mujoco.MjModel, lanes: list[Lane], *, owns_lanes: bool):
         self.model = model
-        self._owns_lanes = _lanes is None
-        self._lanes = _lanes if _lanes is not None else [
-            _Lane(model) for _ in range(nthread or 1)]
-        self.nthread = len(self._lanes)
+        self._lanes = lanes
+        self._owns_lanes = owns_lanes
+        self.nthread = len(lanes)
         self.nstate = mujoco.mj_stateSize(model, FULL)
         self.qpos = slice(1, 1 + model.nq)               # after time
         self.qvel = slice(1 + model.nq, 1 + model.nq + model.nv)
@@ -83,9 +91,15 @@ class MjBatch:
                       if self.nthread > 1 else None)
         self._out: dict[tuple[int, int], np.ndarray] = {}
 
+    @classmethod
+    def new(cls, model: mujoco.MjModel, nthread: int | None = None) -> MjBatch:
+        """An engine with ``nthread`` fresh lanes (default 1), which ``close`` frees."""
+        return cls(model, [Lane(model) for _ in range(check_nthread(nthread))],
+                   owns_lanes=True)
+
     def lane(self, k: int) -> MjBatch:
         """An engine stepping on lane k only, on its caller's thread."""
-        return MjBatch(self.model, _lanes=[self._lanes[k]])
+        return MjBatch(self.model, [self._lanes[k]], owns_lanes=False)
 
     @property
     def steps(self) -> int:
@@ -139,9 +153,9 @@ class MjBatch:
 class MjLanes:
     """Thread lanes for a batched environment that steps through ``self.engine``.
 
-    ``lane(k)`` is a shallow copy of the environment whose engine is lane k of
-    ``self.engine``: the same model and parameters, safe to step on its own thread
-    beside the other lanes (see ``BatchedEnv.lane``).
+    ``lane(k)`` is a shallow copy of the environment (``copy.copy``) whose engine is
+    lane k of ``self.engine``: the same model and parameters, safe to step on its own
+    thread beside the other lanes (see ``BatchedEnv.lane``).
     """
 
     engine: MjBatch
@@ -159,9 +173,8 @@ class MjLanes:
             raise IndexError(f"lane {k} of {self.threads}")
         cache = self.__dict__.setdefault("_lane_envs", {})
         if k not in cache:
-            env = object.__new__(type(self))
-            env.__dict__.update(self.__dict__)
-            env.__dict__["_lane_envs"] = {}
+            env = copy.copy(self)
+            env._lane_envs = {}
             env.engine = self.engine.lane(k)
             cache[k] = env
         return cache[k]

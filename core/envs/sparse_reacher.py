@@ -65,7 +65,7 @@ class SparseReacher(MjLanes, BatchedEnv):
         self.frame_skip = int(frame_skip)
         self.epsilon = float(epsilon)
         self.success_speed = float(success_speed)
-        self.engine = MjBatch(self.model, nthread=nthread)
+        self.engine = MjBatch.new(self.model, nthread)
         self.action_low = self.model.actuator_ctrlrange[:, 0].copy()
         self.action_high = self.model.actuator_ctrlrange[:, 1].copy()
         self._target_qpos = self.model.qpos0[2:4].copy()
