@@ -18,7 +18,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from threading import Lock
 
-from sqlalchemy import Engine, create_engine, event
+from sqlalchemy import Engine, create_engine, event, text
 from sqlalchemy.orm import Session, sessionmaker
 
 SQLITE_BUSY_TIMEOUT_MS = 30_000
@@ -82,6 +82,11 @@ class Database:
     def read(self) -> Iterator[Session]:
         with self._read() as session, session.begin():
             yield session
+
+    def ping(self) -> None:
+        """Raise unless the database answers a trivial query."""
+        with self.read() as s:
+            s.execute(text("SELECT 1"))
 
     def dispose(self) -> None:
         self.write_engine.dispose()

@@ -19,6 +19,7 @@ from regrow.core.wire import (
     ExperimentOut,
     IterationIn,
     RunCounts,
+    RunMetricsOut,
     RunOut,
 )
 from regrow.server import queue
@@ -198,3 +199,68 @@ def store_iterations(session: Session, *, run: Run, attempt: int, iterations_lim
 def stored_iterations(session: Session, run_id: int) -> int:
     return session.scalar(select(func.count()).select_from(IterationRow)
                           .where(IterationRow.run_id == run_id)) or 0
+
+
+def run_metrics(session: Session, run_id: int, names: list[str] | None = None
+                ) -> RunMetricsOut:
+    """One run's stored records by iteration: every metric, or the ones in ``names``,
+    aligned with the iterations (None where an iteration lacks a metric)."""
+    its = session.execute(select(IterationRow.iteration, IterationRow.env_steps,
+                                 IterationRow.attempt)
+                          .where(IterationRow.run_id == run_id)
+                          .order_by(IterationRow.iteration)).all()
+    stmt = select(MetricRow.name, MetricRow.iteration, MetricRow.value).where(
+        MetricRow.run_id == run_id)
+    if names:
+        stmt = stmt.where(MetricRow.name.in_(names))
+    index = {it: k for k, (it, _, _) in enumerate(its)}
+    metrics: dict[str, list[float | None]] = {}
+    for name, it, value in session.execute(stmt).all():
+        column = metrics.setdefault(name, [None] * len(its))
+        if it in index:
+            column[index[it]] = value
+    return RunMetricsOut(run_id=run_id, iteration=[r[0] for r in its],
+                         env_steps=[r[1] for r in its], attempt=[r[2] for r in its],
+                         metrics=dict(sorted(metrics.items())))
+
+
+def snapshot_iterations(session: Session, run_id: int) -> list[int]:
+    return list(session.execute(select(SnapshotRow.iteration)
+                                .where(SnapshotRow.run_id == run_id)
+                                .order_by(SnapshotRow.iteration)).scalars().all())
+
+
+def snapshot_at(session: Session, run_id: int, iteration: int) -> SnapshotRow | None:
+    """The latest snapshot at or before ``iteration`` (0: the latest of all)."""
+    stmt = select(SnapshotRow).where(SnapshotRow.run_id == run_id)
+    if iteration > 0:
+        stmt = stmt.where(SnapshotRow.iteration <= iteration)
+    return session.execute(stmt.order_by(SnapshotRow.iteration.desc()).limit(1)
+                           ).scalar_one_or_none()
+
+
+def log_parts(session: Session, run_id: int) -> list[Artifact]:
+    """A run's uploaded MCAP parts, by attempt then first iteration."""
+    return list(session.execute(select(Artifact).where(Artifact.run_id == run_id,
+                                                       Artifact.kind == "mcap")
+                                .order_by(Artifact.attempt, Artifact.iteration)
+                                ).scalars().all())
+
+
+def put_artifact(session: Session, *, run_id: int, kind: str, attempt: int, iteration: int,
+                 path: str, size: int, sha256: str, now: float) -> Artifact:
+    """Record an uploaded file; uploading the same (kind, attempt, iteration) again
+    replaces the record."""
+    art = session.execute(select(Artifact).where(
+        Artifact.run_id == run_id, Artifact.kind == kind, Artifact.attempt == attempt,
+        Artifact.iteration == iteration)).scalar_one_or_none()
+    if art is None:
+        art = Artifact(run_id=run_id, kind=kind, attempt=attempt, iteration=iteration)
+        session.add(art)
+    art.path, art.size, art.sha256, art.created_at = path, size, sha256, now
+    session.flush()
+    return art
+
+
+def experiment_runs(session: Session, experiment_id: int) -> list[Run]:
+    return list(session.query(Run).filter(Run.experiment_id == experiment_id).all())

@@ -15,7 +15,6 @@ from regrow.core.wire import CurvesOut, ExperimentDetail, ExperimentPage, Metric
 from regrow.server import curves, queue, store
 from regrow.server.deps import ExperimentId, State, Writer
 from regrow.server.errors import BadRequest
-from regrow.server.models import Run
 
 router = APIRouter(prefix="/api/v1/experiments", tags=["experiments"])
 
@@ -55,7 +54,7 @@ def cancel_experiment(experiment_id: ExperimentId, state: State) -> ExperimentDe
     now = time.time()
     with state.db.write() as s:
         exp = store.get_experiment(s, experiment_id)
-        for run in s.query(Run).filter(Run.experiment_id == exp.id).all():
+        for run in store.experiment_runs(s, exp.id):
             queue.cancel(s, run, now=now)
         s.flush()
         return store.experiment_detail(s, exp, state.experiment(s, exp.id)[1])

@@ -11,7 +11,6 @@ from typing import Annotated
 import numpy as np
 from fastapi import APIRouter, Path, Query
 from fastapi.responses import FileResponse
-from sqlalchemy import select
 
 from regrow.core.mcap_log import merge_segments
 from regrow.core.records import RegionSnapshot, finite_or_none
@@ -20,7 +19,6 @@ from regrow.server import queue, store
 from regrow.server.artifacts import merged_log_name
 from regrow.server.deps import RunId, State, Writer
 from regrow.server.errors import NotFound
-from regrow.server.models import Artifact, IterationRow, MetricRow, SnapshotRow
 
 router = APIRouter(prefix="/api/v1/runs", tags=["runs"])
 
@@ -53,33 +51,14 @@ def run_metrics(run_id: RunId, state: State,
     """One run's stored records by iteration: every metric, or the ones named."""
     with state.db.read() as s:
         queue.get_run(s, run_id)
-        its = s.execute(select(IterationRow.iteration, IterationRow.env_steps,
-                               IterationRow.attempt)
-                        .where(IterationRow.run_id == run_id)
-                        .order_by(IterationRow.iteration)).all()
-        stmt = select(MetricRow.name, MetricRow.iteration, MetricRow.value).where(
-            MetricRow.run_id == run_id)
-        if metric:
-            stmt = stmt.where(MetricRow.name.in_(metric))
-        rows = s.execute(stmt).all()
-    index = {it: k for k, (it, _, _) in enumerate(its)}
-    metrics: dict[str, list[float | None]] = {}
-    for name, it, value in rows:
-        column = metrics.setdefault(name, [None] * len(its))
-        if it in index:
-            column[index[it]] = value
-    return RunMetricsOut(run_id=run_id, iteration=[r[0] for r in its],
-                         env_steps=[r[1] for r in its], attempt=[r[2] for r in its],
-                         metrics=dict(sorted(metrics.items())))
+        return store.run_metrics(s, run_id, metric)
 
 
 @router.get("/{run_id}/snapshots", response_model=SnapshotList)
 def list_snapshots(run_id: RunId, state: State) -> SnapshotList:
     with state.db.read() as s:
         queue.get_run(s, run_id)
-        its = s.execute(select(SnapshotRow.iteration).where(SnapshotRow.run_id == run_id)
-                        .order_by(SnapshotRow.iteration)).scalars().all()
-    return SnapshotList(run_id=run_id, iterations=list(its))
+        return SnapshotList(run_id=run_id, iterations=store.snapshot_iterations(s, run_id))
 
 
 def _columns(a: np.ndarray) -> list[list[float]]:
@@ -95,10 +74,7 @@ def get_snapshot(run_id: RunId, iteration: Annotated[int, Path(ge=0, le=10**9)],
     snapshot at or before it."""
     with state.db.read() as s:
         queue.get_run(s, run_id)
-        stmt = select(SnapshotRow).where(SnapshotRow.run_id == run_id)
-        if iteration > 0:
-            stmt = stmt.where(SnapshotRow.iteration <= iteration)
-        row = s.execute(stmt.order_by(SnapshotRow.iteration.desc()).limit(1)).scalar_one_or_none()
+        row = store.snapshot_at(s, run_id, iteration)
         if row is None:
             raise NotFound(f"run {run_id} has no region snapshot at or before {iteration}")
     snap = RegionSnapshot.from_bytes(row.data, row.n, row.state_dim, row.goal_dim)
@@ -116,9 +92,7 @@ def download_log(run_id: RunId, state: State) -> FileResponse:
     (the newest attempt wins past its checkpoint). Supports HTTP Range."""
     with state.db.read() as s:
         run = queue.get_run(s, run_id)
-        parts = s.execute(select(Artifact).where(Artifact.run_id == run_id,
-                                                 Artifact.kind == "mcap")
-                          .order_by(Artifact.attempt, Artifact.iteration)).scalars().all()
+        parts = store.log_parts(s, run_id)
     if not parts:
         raise NotFound(f"run {run_id} has no log yet (a worker uploads it with each checkpoint "
                        "and at the end)")

@@ -13,7 +13,6 @@ from typing import Annotated
 from fastapi import APIRouter, Header, Query, Request, Response, status
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse
-from sqlalchemy import select
 
 from regrow.core.spec import MAX_ITERATIONS
 from regrow.core.wire import (
@@ -101,14 +100,9 @@ async def _store_artifact(request: Request, state: AppState, *, run_id: int, att
     def record() -> tuple[Artifact, list[str]]:
         with state.db.write() as s:
             queue.fence(s, run_id, attempt, allow_cancelled=True)
-            art = s.execute(select(Artifact).where(
-                Artifact.run_id == run_id, Artifact.kind == kind, Artifact.attempt == attempt,
-                Artifact.iteration == iteration)).scalar_one_or_none()
-            if art is None:
-                art = Artifact(run_id=run_id, kind=kind, attempt=attempt, iteration=iteration)
-                s.add(art)
-            art.path, art.size, art.sha256, art.created_at = relative, size, digest, time.time()
-            s.flush()
+            art = store.put_artifact(s, run_id=run_id, kind=kind, attempt=attempt,
+                                     iteration=iteration, path=relative, size=size,
+                                     sha256=digest, now=time.time())
             state.store.place(tmp, relative)
             stale = queue.drop_older_checkpoints(s, run_id, art) if kind == "checkpoint" else []
             return art, stale
