@@ -15,7 +15,10 @@ The training loop is the core iterator; around it the job:
 - on a stop request finishes the iteration, checkpoints and releases the run; on an
   exception fails the run with the traceback, except for an ``OSError`` (the worker's
   own disk or installation): then it releases the run, which keeps its attempts, and
-  the worker stops claiming.
+  the worker stops claiming. ``Job.ON_ERROR`` is that mapping, in one table.
+
+The threads that talk to the server are in ``regrow.worker.reporting``; the local log
+part in ``regrow.worker.log_part``.
 """
 
 from __future__ import annotations
@@ -26,15 +29,17 @@ import logging
 import threading
 import time
 import traceback
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 from regrow.core import records as M
 from regrow.core.loop import Trainer
-from regrow.core.mcap_log import RunLogWriter
 from regrow.core.records import IterationRecord
-from regrow.core.wire import ClaimOut, IterationIn
-from regrow.worker.client import GaveUp, LeaseLost, ServerClient, iteration_in
+from regrow.core.wire import ClaimOut
+from regrow.worker.client import GaveUp, LeaseLost, ServerClient
+from regrow.worker.log_part import LogPart
+from regrow.worker.reporting import Heartbeat, PostsLost, Sender
 
 log = logging.getLogger("regrow.worker")
 
@@ -62,126 +67,6 @@ class JobOptions:
     """Seconds a record may wait to be posted with later ones (checkpoints flush at once)."""
 
 
-class _Stopped(Exception):
-    def __init__(self, outcome: Outcome):
-        self.outcome = outcome
-
-
-class Sender(threading.Thread):
-    """Posts queued records in batches of up to ``batch``, at most one post per
-    ``interval`` seconds unless a drain asks for everything now; ``drain`` returns once
-    every record queued so far is stored."""
-
-    def __init__(self, client: ServerClient, run_id: int, attempt: int, batch: int,
-                 interval: float, lost: threading.Event, cancelled: threading.Event):
-        super().__init__(daemon=True, name=f"sender-{run_id}")
-        self.client, self.run_id, self.attempt = client, run_id, attempt
-        self.batch, self.interval, self.lost = batch, interval, lost
-        self.cancelled = cancelled
-        """Set when a post is answered ``cancel``: the job stops at the next iteration."""
-        self.cond = threading.Condition()
-        self.pending: list[IterationIn] = []
-        self.inflight = 0
-        self.flushing = False
-        self.closed = False
-        self.error: BaseException | None = None
-
-    def put(self, record: IterationRecord) -> None:
-        body = iteration_in(record)
-        with self.cond:
-            self.pending.append(body)
-            self.cond.notify_all()
-
-    def _next_batch(self) -> list[IterationIn] | None:
-        with self.cond:
-            while not self.pending and not self.closed:
-                self.cond.wait()
-            if not self.pending:
-                return None
-            deadline = time.monotonic() + self.interval
-            while len(self.pending) < self.batch and not (self.flushing or self.closed):
-                remaining = deadline - time.monotonic()
-                if remaining <= 0:
-                    break
-                self.cond.wait(remaining)
-            batch = self.pending[: self.batch]
-            del self.pending[: len(batch)]
-            self.inflight = len(batch)
-            return batch
-
-    def run(self) -> None:
-        while (batch := self._next_batch()) is not None:
-            try:
-                if not self.lost.is_set() and self.client.post_iterations(
-                        self.run_id, self.attempt, batch):
-                    self.cancelled.set()
-            except BaseException as e:  # noqa: BLE001 - LeaseLost, GaveUp or a bug: stop posting
-                self.error = e
-                self.lost.set()
-            with self.cond:
-                self.inflight = 0
-                if not self.pending:
-                    self.flushing = False
-                self.cond.notify_all()
-
-    def drain(self) -> None:
-        with self.cond:
-            self.flushing = True
-            self.cond.notify_all()
-            while (self.pending or self.inflight) and self.is_alive():
-                self.cond.wait(0.5)
-        if self.lost.is_set():
-            raise _Stopped(Outcome.LOST)
-
-    def close(self) -> None:
-        with self.cond:
-            self.closed = True
-            self.cond.notify_all()
-        self.join(timeout=60)
-
-
-class Heartbeat(threading.Thread):
-    def __init__(self, client: ServerClient, run_id: int, attempt: int, interval: float):
-        super().__init__(daemon=True, name=f"heartbeat-{run_id}")
-        self.client, self.run_id, self.attempt, self.interval = client, run_id, attempt, interval
-        self.cancelled = threading.Event()
-        self.lost = threading.Event()
-        self.done = threading.Event()
-
-    def run(self) -> None:
-        while not self.done.wait(self.interval):
-            try:
-                if self.client.heartbeat(self.run_id, self.attempt):
-                    self.cancelled.set()
-                    return
-            except (LeaseLost, GaveUp):
-                self.lost.set()
-                return
-            except Exception:  # a bug on either side: keep trying, the lease decides
-                log.exception("heartbeat of run %s failed", self.run_id)
-
-
-class LogPart:
-    """One part of an attempt's MCAP log: iterations first..last, finished on close."""
-
-    def __init__(self, directory: Path, run_id: int, attempt: int, first: int,
-                 trainer: Trainer, run_info: dict):
-        directory.mkdir(parents=True, exist_ok=True)
-        self.first = first
-        self.path = directory / f"run{run_id}-a{attempt}-i{first}.mcap"
-        self.writer = RunLogWriter(self.path)
-        self.writer.write_config(trainer.config.to_dict(), seed=trainer.seed, run=run_info)
-        self.count = 0
-
-    def write(self, record: IterationRecord) -> None:
-        self.writer.write_iteration(record)
-        self.count += 1
-
-    def finish(self) -> bytes:
-        self.writer.close()
-        return self.path.read_bytes()
-
-
 class Job:
     def __init__(self, client: ServerClient, claim: ClaimOut, options: JobOptions,
                  stop: threading.Event):
@@ -194,6 +79,8 @@ class Job:
         self.attempt = claim.attempt
         self.spec = claim.spec
         self.name = f"run {self.run_id} ({self.run.variant}, seed {self.run.seed})"
+        self.part: LogPart | None = None
+        """The log part being written; None once uploaded or discarded."""
 
     def _trainer(self) -> Trainer:
         ckpt = self.claim.checkpoint
@@ -215,81 +102,105 @@ class Job:
                         self.options.post_interval, lost, beat.cancelled)
         sender.start()
         beat.start()
-        part: LogPart | None = None
-        trainer: Trainer | None = None
         try:
-            trainer = self._trainer()
-            part = self._new_part(trainer)
-            while not trainer.done:
-                self._check(beat, lost)
-                if self.stop.is_set():
-                    self._checkpoint(trainer, part, sender)
-                    part = None
-                    self.client.release(self.run_id, self.attempt)
-                    log.info("%s released after iteration %d", self.name, trainer.iteration)
-                    return Outcome.RELEASED
-                record = trainer.step()
-                part.write(record)
-                sender.put(record)
-                self._log(record, trainer)
-                if record.iteration % self.options.checkpoint_every == 0 and not trainer.done:
-                    self._checkpoint(trainer, part, sender)
-                    part = self._new_part(trainer)
-            sender.drain()
-            data = part.finish()
-            self.client.put_log_part(self.run_id, self.attempt, part.first, data)
-            part.path.unlink(missing_ok=True)
-            part = None
-            self.client.complete(self.run_id, self.attempt)
-            log.info("%s completed", self.name)
-            return Outcome.COMPLETED
-        except _Stopped as s:
-            if s.outcome is Outcome.CANCELLED and trainer is not None and part is not None:
-                self._keep(trainer, part, sender)
-                part = None
-                return Outcome.CANCELLED
-            return self._refused() if s.outcome is Outcome.LOST else s.outcome
-        except LeaseLost:
-            return self._refused()
-        except GaveUp as e:
-            log.error("%s: the server stayed unreachable (%s); stopping", self.name, e)
-            return Outcome.LOST
-        except OSError as e:  # the worker's own disk or install, not the run: give it back
-            log.error("%s: this worker cannot go on (%s: %s); giving the run back and "
-                      "stopping", self.name, type(e).__name__, e)
-            with contextlib.suppress(Exception):
-                self.client.release(self.run_id, self.attempt)
-            return Outcome.BROKEN
-        except Exception:
-            error = traceback.format_exc()
-            log.error("%s failed:\n%s", self.name, error)
-            return self._fail(error, sender, part, lost)
+            return self._train(beat, lost, sender)
+        except Exception as e:
+            handle = next(h for kind, h in self.ON_ERROR if isinstance(e, kind))
+            return handle(self, e, sender)
         finally:
             beat.done.set()
             sender.close()
-            if part is not None:
-                part.writer.close()
+            if self.part is not None:
+                self.part.writer.close()
 
-    def _check(self, beat: Heartbeat, lost: threading.Event) -> None:
-        if beat.cancelled.is_set():
-            log.info("%s was cancelled", self.name)
-            raise _Stopped(Outcome.CANCELLED)
-        if beat.lost.is_set() or lost.is_set():
-            raise _Stopped(Outcome.LOST)
+    def _train(self, beat: Heartbeat, lost: threading.Event, sender: Sender) -> Outcome:
+        """The loop: one iteration at a time, checking at each boundary for a cancel, a
+        lost lease and a stop request."""
+        trainer = self._trainer()
+        self.part = self._new_part(trainer)
+        while not trainer.done:
+            if beat.cancelled.is_set():
+                log.info("%s was cancelled", self.name)
+                self._keep(trainer, sender)
+                return Outcome.CANCELLED
+            if beat.lost.is_set() or lost.is_set():
+                return self._refused()
+            if self.stop.is_set():
+                self._checkpoint(trainer, sender)
+                self.client.release(self.run_id, self.attempt)
+                log.info("%s released after iteration %d", self.name, trainer.iteration)
+                return Outcome.RELEASED
+            record = trainer.step()
+            self.part.write(record)
+            sender.put(record)
+            self._log(record, trainer)
+            if record.iteration % self.options.checkpoint_every == 0 and not trainer.done:
+                self._checkpoint(trainer, sender)
+                self.part = self._new_part(trainer)
+        sender.drain()
+        self._upload_part()
+        self.client.complete(self.run_id, self.attempt)
+        log.info("%s completed", self.name)
+        return Outcome.COMPLETED
 
-    def _keep(self, trainer: Trainer, part: LogPart, sender: Sender) -> None:
+    # ---- what an exception out of the loop means for the run ---------------------------
+
+    def _on_refused(self, _: Exception, __: Sender) -> Outcome:
+        return self._refused()
+
+    def _on_unreachable(self, e: Exception, _: Sender) -> Outcome:
+        log.error("%s: the server stayed unreachable (%s); stopping", self.name, e)
+        return Outcome.LOST
+
+    def _on_broken(self, e: Exception, _: Sender) -> Outcome:
+        """The worker's own disk or install, not the run: give it back, keep its attempts."""
+        log.error("%s: this worker cannot go on (%s: %s); giving the run back and stopping",
+                  self.name, type(e).__name__, e)
+        with contextlib.suppress(Exception):
+            self.client.release(self.run_id, self.attempt)
+        return Outcome.BROKEN
+
+    def _on_failed(self, _: Exception, sender: Sender) -> Outcome:
+        """Training raised: store what was done, then fail the run with the traceback."""
+        error = traceback.format_exc()
+        log.error("%s failed:\n%s", self.name, error)
+        try:
+            sender.drain()
+            if self.part is not None and self.part.count:
+                self._upload_part()
+            self.client.fail(self.run_id, self.attempt, error)
+        except (PostsLost, LeaseLost, GaveUp):
+            return Outcome.LOST
+        return Outcome.FAILED
+
+    ON_ERROR: tuple[tuple[type[Exception], Callable[[Job, Exception, Sender], Outcome]], ...] = (
+        (PostsLost, _on_refused),     # the sender's posts were refused or never landed
+        (LeaseLost, _on_refused),     # a write of this job was refused (409)
+        (GaveUp, _on_unreachable),    # the server stayed unreachable past the retry budget
+        (OSError, _on_broken),        # the worker's disk or installation
+        (Exception, _on_failed),      # anything else: a bug, a diverged run
+    )
+    """Matched in order; the first type the exception is an instance of decides."""
+
+    # ---- steps -------------------------------------------------------------------------
+
+    def _keep(self, trainer: Trainer, sender: Sender) -> None:
         """The user cancelled: store what this attempt did (its records, its log part, a
         checkpoint of the last finished iteration), which the server still takes from the
         attempt that held the run, so the run's log keeps it and a retry resumes there."""
+        part = self.part
+        assert part is not None
         if not part.count:
-            part.writer.close()
-            part.path.unlink(missing_ok=True)
+            part.discard()
+            self.part = None
             return
         try:
-            self._checkpoint(trainer, part, sender)
+            self._checkpoint(trainer, sender)
             log.info("%s: iterations up to %d stored after the cancel", self.name,
                      trainer.iteration)
-        except (_Stopped, LeaseLost, GaveUp) as e:
+        except (PostsLost, LeaseLost, GaveUp) as e:
+            part.writer.close()  # finished, so the part left behind is a readable log
+            self.part = None
             kept = f"; its log part stays at {part.path}" if part.path.exists() else ""
             log.warning("%s: could not store its last iterations after the cancel (%s)%s",
                         self.name, type(e).__name__, kept)
@@ -311,25 +222,22 @@ class Job:
                                           "variant": self.run.variant,
                                           "seed": self.run.seed})
 
-    def _checkpoint(self, trainer: Trainer, part: LogPart, sender: Sender) -> None:
-        sender.drain()
+    def _upload_part(self) -> None:
+        """Finish the current part, upload it if it holds an iteration, and drop it."""
+        assert self.part is not None
+        part, self.part = self.part, None
         data = part.finish()
         if part.count:
             self.client.put_log_part(self.run_id, self.attempt, part.first, data)
         part.path.unlink(missing_ok=True)
+
+    def _checkpoint(self, trainer: Trainer, sender: Sender) -> None:
+        """Records first, then the log part, then the checkpoint: a checkpoint never runs
+        ahead of the records and log it resumes after."""
+        sender.drain()
+        self._upload_part()
         self.client.put_checkpoint(self.run_id, self.attempt, trainer.iteration,
                                    trainer.checkpoint())
-
-    def _fail(self, error: str, sender: Sender, part: LogPart | None,
-              lost: threading.Event) -> Outcome:
-        try:
-            sender.drain()
-            if part is not None and part.count:
-                self.client.put_log_part(self.run_id, self.attempt, part.first, part.finish())
-            self.client.fail(self.run_id, self.attempt, error)
-        except (_Stopped, LeaseLost, GaveUp):
-            return Outcome.LOST
-        return Outcome.FAILED
 
     def _log(self, record: IterationRecord, trainer: Trainer) -> None:
         m = record.metrics

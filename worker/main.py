@@ -17,7 +17,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import torch
@@ -50,11 +50,16 @@ def graceful_signals(stop: threading.Event) -> Iterator[None]:
 
 class Worker:
     """Claims and runs jobs until told to stop, ``max_jobs`` are done, or (``burst``) the
-    queue is empty; waits with backoff while the queue is empty."""
+    queue is empty; waits with backoff while the queue is empty.
+
+    ``wait(seconds)`` is the idle wait (default: ``stop.wait``, which a stop cuts short)
+    and ``rng`` its jitter: tests pass their own, so the loop runs without real time."""
 
     def __init__(self, client: ServerClient, *, name: str, options: JobOptions,
                  max_jobs: int | None = None, burst: bool = False, idle_max: float = 10.0,
-                 stop: threading.Event | None = None):
+                 stop: threading.Event | None = None,
+                 wait: Callable[[float], object] | None = None,
+                 rng: random.Random | None = None):
         self.client = client
         self.name = name
         self.options = options
@@ -62,6 +67,8 @@ class Worker:
         self.burst = burst
         self.idle_max = idle_max
         self.stop = stop or threading.Event()
+        self.wait = wait or self.stop.wait
+        self.rng = rng or random.Random()
         self.outcomes: list[Outcome] = []
 
     def run_once(self) -> Outcome | None:
@@ -83,7 +90,7 @@ class Worker:
                 if self.burst:
                     log.info("queue empty: stopping (--burst)")
                     break
-                self.stop.wait(random.uniform(0.5, 1.0) * idle)
+                self.wait(self.rng.uniform(0.5, 1.0) * idle)
                 idle = min(2 * idle, self.idle_max)
                 continue
             idle = 0.5
