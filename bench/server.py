@@ -57,27 +57,34 @@ def percentile(xs: list[float], q: float) -> float:
     return float(np.percentile(np.array(xs), q))
 
 
-def bench(server: LiveServer, clients: int, iterations: int) -> dict:
-    base = f"{server.url}/api/v1"
-    errors: list[str] = []
-    variants = [{"name": "uniform", "sampler": "uniform"}] + [
-        {"name": f"sigma {s}", "sampler": "region", "sigma": s}
-        for s in (0.1, 0.25, 0.5, 0.75, 1.0)] + [
-        {"name": "adaptive", "sampler": "region", "sigma": "adaptive"},
-        {"name": "adaptive 0.5", "sampler": "region", "sigma": "adaptive", "sigma_init": 0.5}]
-    spec = {"name": "bench ingest", "env": "PointRoom", "iterations": iterations,
-            "variants": variants}
-    exp = httpx.post(f"{base}/experiments", json=spec, timeout=30).json()
+VARIANTS = [{"name": "uniform", "sampler": "uniform"}] + [
+    {"name": f"sigma {s}", "sampler": "region", "sigma": s}
+    for s in (0.1, 0.25, 0.5, 0.75, 1.0)] + [
+    {"name": "adaptive", "sampler": "region", "sigma": "adaptive"},
+    {"name": "adaptive 0.5", "sampler": "region", "sigma": "adaptive", "sigma_init": 0.5}]
+
+
+def in_parallel(clients: int, work) -> float:
+    """``work(k)`` on ``clients`` threads at once; the wall seconds until all are done."""
+    t0 = time.perf_counter()
+    threads = [threading.Thread(target=work, args=(k,)) for k in range(clients)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    return time.perf_counter() - t0
+
+
+def ingest(base: str, clients: int, iterations: int, errors: list[str]) -> tuple[int, float]:
+    """Claim every run and post its records in batches of 10: (records stored, seconds)."""
     body = records(np.random.default_rng(0), iterations)
     posted = [0]
     lock = threading.Lock()
 
-    def ingest(k: int) -> None:
+    def client(k: int) -> None:
         with httpx.Client(timeout=60) as c:
-            while True:
-                r = c.post(f"{base}/worker/claim", json={"worker": f"bench{k}"})
-                if r.status_code == 204:
-                    return
+            while (r := c.post(f"{base}/worker/claim",
+                               json={"worker": f"bench{k}"})).status_code != 204:
                 job = r.json()
                 rid, attempt = job["run"]["id"], job["attempt"]
                 for start in range(0, iterations, 10):
@@ -89,32 +96,25 @@ def bench(server: LiveServer, clients: int, iterations: int) -> dict:
                     with lock:
                         posted[0] += len(body[start:start + 10])
 
-    t0 = time.perf_counter()
-    threads = [threading.Thread(target=ingest, args=(k,)) for k in range(clients)]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
-    ingest_s = time.perf_counter() - t0
+    seconds = in_parallel(clients, client)
+    return posted[0], seconds
 
-    curves_ms = []
-    with httpx.Client(timeout=60) as c:
-        for _ in range(10):
-            t = time.perf_counter()
-            r = c.get(f"{base}/experiments/{exp['id']}/curves")
-            curves_ms.append(1000 * (time.perf_counter() - t))
-            if r.status_code != 200:
-                errors.append(f"curves {r.status_code}")
-        health_ms = []
-        for _ in range(50):
-            t = time.perf_counter()
-            c.get(f"{base}/health")
-            health_ms.append(1000 * (time.perf_counter() - t))
 
+def timed_ms(c: httpx.Client, url: str, errors: list[str]) -> float:
+    t = time.perf_counter()
+    r = c.get(url)
+    if r.status_code != 200:
+        errors.append(f"GET {url}: {r.status_code}")
+    return 1000 * (time.perf_counter() - t)
+
+
+def claims(base: str, clients: int, errors: list[str]) -> list[float]:
+    """Latencies (ms) of claiming 400 one-iteration runs from ``clients`` threads."""
     claim_spec = {"name": "bench claims", "env": "PointRoom", "iterations": 1,
-                  "seeds": list(range(50)), "variants": variants}
+                  "seeds": list(range(50)), "variants": VARIANTS}
     httpx.post(f"{base}/experiments", json=claim_spec, timeout=30).raise_for_status()
     latencies: list[float] = []
+    lock = threading.Lock()
 
     def claimer(k: int) -> None:
         with httpx.Client(timeout=60) as c:
@@ -122,23 +122,32 @@ def bench(server: LiveServer, clients: int, iterations: int) -> dict:
                 t = time.perf_counter()
                 r = c.post(f"{base}/worker/claim", json={"worker": f"c{k}"})
                 dt = 1000 * (time.perf_counter() - t)
-                if r.status_code == 204:
-                    return
                 if r.status_code != 200:
-                    errors.append(f"claim {r.status_code} {r.text[:200]}")
+                    if r.status_code != 204:
+                        errors.append(f"claim {r.status_code} {r.text[:200]}")
                     return
                 with lock:
                     latencies.append(dt)
 
-    threads = [threading.Thread(target=claimer, args=(k,)) for k in range(clients)]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
-    log = server.log.read_text()
-    locked = log.count("database is locked")
+    in_parallel(clients, claimer)
+    return latencies
+
+
+def bench(server: LiveServer, clients: int, iterations: int) -> dict:
+    base = f"{server.url}/api/v1"
+    errors: list[str] = []
+    spec = {"name": "bench ingest", "env": "PointRoom", "iterations": iterations,
+            "variants": VARIANTS}
+    exp = httpx.post(f"{base}/experiments", json=spec, timeout=30).json()
+    posted, ingest_s = ingest(base, clients, iterations, errors)
+    with httpx.Client(timeout=60) as c:
+        curves_ms = [timed_ms(c, f"{base}/experiments/{exp['id']}/curves", errors)
+                     for _ in range(10)]
+        health_ms = [timed_ms(c, f"{base}/health", errors) for _ in range(50)]
+    latencies = claims(base, clients, errors)
+    locked = server.log.read_text().count("database is locked")
     return {
-        "records": posted[0], "ingest_s": ingest_s, "records_per_s": posted[0] / ingest_s,
+        "records": posted, "ingest_s": ingest_s, "records_per_s": posted / ingest_s,
         "claims": len(latencies), "claim_p50": percentile(latencies, 50),
         "claim_p99": percentile(latencies, 99), "curves_ms": statistics.median(curves_ms),
         "health_ms": statistics.median(health_ms), "errors": errors, "locked": locked}

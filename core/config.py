@@ -332,7 +332,7 @@ def _from_plain(cls: type, data: Any, path: str) -> Any:
 
 def _coerce(hint: Any, raw: Any, path: str) -> Any:
     origin = typing.get_origin(hint)
-    if dataclasses.is_dataclass(hint):
+    if isinstance(hint, type) and dataclasses.is_dataclass(hint):
         return _from_plain(hint, raw, path)
     if origin is Literal:
         _check(raw in typing.get_args(hint), path,

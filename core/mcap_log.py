@@ -105,7 +105,7 @@ def _opened(target: IO[bytes] | str | Path, mode: str) -> Iterator[IO[bytes]]:
     """A path opened (and closed after), or a stream passed through untouched."""
     if isinstance(target, str | Path):
         with open(target, mode) as f:
-            yield f  # type: ignore[misc]
+            yield f
     else:
         yield target
 
@@ -121,7 +121,8 @@ class RunLogWriter:
         self._own = isinstance(output, str | Path)
         # Kept open across calls and closed by close(): a context manager cannot span them.
         self._file: IO[bytes] = (
-            open(output, "wb") if self._own else output)  # type: ignore[arg-type]  # noqa: SIM115
+            open(output, "wb") if isinstance(output, str | Path)  # noqa: SIM115
+            else output)
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._writer.start(profile=PROFILE, library="regrow")
         self._channels: dict[str, int] = {}

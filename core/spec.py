@@ -135,7 +135,7 @@ class ExperimentSpec(BaseModel):
     def _drop_retired(cls, value: Any, info: ValidationInfo) -> Any:
         """Specs stored by earlier versions name ``eval.deterministic`` or
         ``trpo.vf_optimizer``: drop them."""
-        config = {"eval": EvalConfig, "trpo": TRPOConfig}[info.field_name]
+        config = {"eval": EvalConfig, "trpo": TRPOConfig}[str(info.field_name)]
         return drop_retired(config, value) if isinstance(value, dict) else value
 
     @field_validator("curriculum", "trpo", "rollout", "eval")

@@ -16,7 +16,7 @@ One update, for a batch of (x, a, log pi_old(a|x), A):
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -87,7 +87,7 @@ def conjugate_gradient(
     return x
 
 
-def flat_grad(y: torch.Tensor, params: list[torch.Tensor], **kwargs) -> torch.Tensor:
+def flat_grad(y: torch.Tensor, params: Sequence[torch.Tensor], **kwargs) -> torch.Tensor:
     grads = torch.autograd.grad(y, params, **kwargs)
     return torch.cat([g.reshape(-1) for g in grads])
 

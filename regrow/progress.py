@@ -57,7 +57,7 @@ def variant_lines(runs: list[dict], variants: list[str], width: int = 30) -> lis
         mine = [r for r in runs if r["variant"] == v]
         done = sum(r["iteration"] for r in mine)
         total = sum(r["iterations"] for r in mine) or 1
-        states = {}
+        states: dict[str, int] = {}
         for r in mine:
             states[r["state"]] = states.get(r["state"], 0) + 1
         summary = ", ".join(f"{n} {s}" for s, n in sorted(states.items()))

@@ -18,6 +18,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import httpx
 
@@ -93,84 +94,124 @@ def _stop(proc: subprocess.Popen | None, sig=signal.SIGTERM, timeout: float = 60
     proc.wait()
 
 
+def _start_workers(directory: Path, url: str, procs: int) -> subprocess.Popen:
+    wlog = open(directory / "regrow-worker.log", "ab")  # noqa: SIM115 - the child keeps it
+    workers = subprocess.Popen(
+        [sys.executable, "-m", "regrow.worker", "--server", url,
+         "--procs", str(procs), "--log-dir", str(directory / "regrow-worker")],
+        stdout=wlog, stderr=subprocess.STDOUT, cwd=directory,
+        start_new_session=True)  # Ctrl-C reaches them through us, as SIGTERM
+    print(f"regrow: {procs} local worker process(es); logs in "
+          f"{directory / 'regrow-worker.log'}; Ctrl-C stops and keeps the progress")
+    return workers
+
+
+class _Interrupts:
+    """SIGINT and SIGTERM while ``up`` runs: the first sets ``seen`` (stop gracefully), a
+    second kills the children's groups and exits 130 at once."""
+
+    def __init__(self) -> None:
+        self.seen = False
+        self.children: list[subprocess.Popen] = []
+        self._previous: dict[int, Any] = {}
+
+    def _handle(self, signum, frame) -> None:
+        if self.seen:
+            for p in self.children:
+                _signal_group(p, signal.SIGKILL)
+            raise SystemExit(130)
+        self.seen = True
+
+    def __enter__(self) -> _Interrupts:
+        self._previous = {s: signal.signal(s, self._handle)
+                          for s in (signal.SIGINT, signal.SIGTERM)}
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for s, h in self._previous.items():
+            signal.signal(s, h)
+
+
+class _ProgressView:
+    """The per-variant progress block: redrawn in place on a terminal, printed every 5 s
+    into a log."""
+
+    def __init__(self, variants: list[str]) -> None:
+        self.variants = variants
+        self.tty = sys.stdout.isatty()
+        self.shown = 0
+        self.last_print = 0.0
+
+    def draw(self, runs: list[dict]) -> None:
+        lines = variant_lines(runs, self.variants)
+        if self.tty:
+            if self.shown:
+                sys.stdout.write(f"\x1b[{self.shown}F")
+            sys.stdout.write("\n".join(line + "\x1b[K" for line in lines) + "\n")
+            sys.stdout.flush()
+            self.shown = len(lines)
+        elif time.monotonic() - self.last_print > 5:
+            print("\n".join(lines), flush=True)
+            self.last_print = time.monotonic()
+
+    def final(self, runs: list[dict]) -> None:
+        if not self.tty:  # a terminal shows the last block already, redrawn in place
+            print("\n".join(variant_lines(runs, self.variants)))
+
+
+def _watch(client: UserClient, experiment_id: int, view: _ProgressView,
+           workers: subprocess.Popen | None, interrupts: _Interrupts) -> list[dict]:
+    """Poll the runs until none is active or the user interrupts; the last runs seen."""
+    while True:
+        runs = client.runs(experiment_id)
+        view.draw(runs)
+        if interrupts.seen or not any(r["state"] in ACTIVE_STATES for r in runs):
+            return runs
+        if workers is not None and workers.poll() is not None:
+            raise CliError("the workers stopped unexpectedly; see regrow-worker.log")
+        time.sleep(1.0)
+
+
 def up(args: argparse.Namespace, spec: ExperimentSpec) -> int:
     directory = Path(args.dir).resolve()
     directory.mkdir(parents=True, exist_ok=True)
     server = workers = None
-    interrupted = False
-
-    def on_sigint(signum, frame):
-        nonlocal interrupted
-        if interrupted:  # a second Ctrl-C: no more waiting
-            for p in (workers, server):
-                if p is not None:
-                    _signal_group(p, signal.SIGKILL)
-            raise SystemExit(130)
-        interrupted = True
-
-    previous = signal.signal(signal.SIGINT, on_sigint)
-    previous_term = signal.signal(signal.SIGTERM, on_sigint)
-    try:
-        server, url = _start_server(directory, args.port)
-        client = UserClient(url)
-        exp, new = _find_or_submit(client, spec)
-        runs = client.runs(exp["id"])
-        left = [r for r in runs if r["state"] in ACTIVE_STATES]
-        how = "submitted" if new else f"found in {directory / 'regrow.db'}, resuming"
-        print(f"regrow: experiment {exp['id']} '{spec.name}' ({how}): "
-              f"{len(runs)} runs, {len(left)} to do")
-        print(f"regrow: the page is at {url}/#/experiments/{exp['id']}")
-        if left:
-            wlog = open(directory / "regrow-worker.log", "ab")  # noqa: SIM115
-            workers = subprocess.Popen(
-                [sys.executable, "-m", "regrow.worker", "--server", url,
-                 "--procs", str(args.workers), "--log-dir", str(directory / "regrow-worker")],
-                stdout=wlog, stderr=subprocess.STDOUT, cwd=directory,
-                start_new_session=True)  # Ctrl-C reaches them through us, as SIGTERM
-            print(f"regrow: {args.workers} local worker process(es); logs in "
-                  f"{directory / 'regrow-worker.log'}; Ctrl-C stops and keeps the progress")
-        shown = 0
-        tty = sys.stdout.isatty()
-        last_print = 0.0
-        while not interrupted:
+    with _Interrupts() as interrupts:
+        try:
+            server, url = _start_server(directory, args.port)
+            interrupts.children.append(server)
+            client = UserClient(url)
+            exp, new = _find_or_submit(client, spec)
             runs = client.runs(exp["id"])
-            lines = variant_lines(runs, [v.name for v in spec.variants])
-            now = time.monotonic()
-            if tty:
-                if shown:
-                    sys.stdout.write(f"\x1b[{shown}F")
-                sys.stdout.write("\n".join(line + "\x1b[K" for line in lines) + "\n")
-                sys.stdout.flush()
-                shown = len(lines)
-            elif now - last_print > 5:
-                print("\n".join(lines), flush=True)
-                last_print = now
-            if not any(r["state"] in ACTIVE_STATES for r in runs):
-                break
-            if workers is not None and workers.poll() is not None:
-                raise CliError("the workers stopped unexpectedly; see regrow-worker.log")
-            time.sleep(1.0)
-        if interrupted:
-            print("\nregrow: stopping: workers finish their iteration and give their runs back")
+            left = [r for r in runs if r["state"] in ACTIVE_STATES]
+            how = "submitted" if new else f"found in {directory / 'regrow.db'}, resuming"
+            print(f"regrow: experiment {exp['id']} '{spec.name}' ({how}): "
+                  f"{len(runs)} runs, {len(left)} to do")
+            page = f"{url}/#/experiments/{exp['id']}"
+            print(f"regrow: the page is at {page}")
+            if left:
+                workers = _start_workers(directory, url, args.workers)
+                interrupts.children.insert(0, workers)
+            view = _ProgressView([v.name for v in spec.variants])
+            runs = _watch(client, exp["id"], view, workers, interrupts)
+            if interrupts.seen:
+                print("\nregrow: stopping: workers finish their iteration and give their runs "
+                      "back")
+                _stop(workers)
+                _stop(server)
+                print("regrow: stopped; run `regrow up` again in this directory to resume")
+                return 130
+            _stop(workers)
+            counts: dict[str, int] = {}
+            for r in runs:
+                counts[r["state"]] = counts.get(r["state"], 0) + 1
+            view.final(runs)
+            print(f"regrow: done: {', '.join(f'{n} {s}' for s, n in sorted(counts.items()))}")
+            if not args.exit_when_done:
+                print(f"regrow: the page stays up at {page}; Ctrl-C to stop")
+                while not interrupts.seen:
+                    time.sleep(0.5)
+            return 0 if counts.get(RunState.SUCCEEDED, 0) == len(runs) else 1
+        finally:
             _stop(workers)
             _stop(server)
-            print("regrow: stopped; run `regrow up` again in this directory to resume")
-            return 130
-        _stop(workers)
-        counts = {}
-        for r in runs:
-            counts[r["state"]] = counts.get(r["state"], 0) + 1
-        if not tty:  # a terminal shows the last block already, redrawn in place
-            print("\n".join(variant_lines(runs, [v.name for v in spec.variants])))
-        print(f"regrow: done: {', '.join(f'{n} {s}' for s, n in sorted(counts.items()))}")
-        ok = counts.get(RunState.SUCCEEDED, 0) == len(runs)
-        if not args.exit_when_done:
-            print(f"regrow: the page stays up at {url}/#/experiments/{exp['id']}; Ctrl-C to stop")
-            while not interrupted:
-                time.sleep(0.5)
-        return 0 if ok else 1
-    finally:
-        _stop(workers)
-        _stop(server)
-        signal.signal(signal.SIGINT, previous)
-        signal.signal(signal.SIGTERM, previous_term)

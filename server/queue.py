@@ -18,7 +18,7 @@ attempt still holds the run.
 
 from __future__ import annotations
 
-from sqlalchemy import and_, delete, func, or_, select, update
+from sqlalchemy import CursorResult, and_, delete, func, or_, select, update
 from sqlalchemy.orm import Session
 
 from regrow.core.wire import ACTIVE_STATES, RunState
@@ -28,7 +28,7 @@ from regrow.server.models import Artifact, Run
 
 def fail_exhausted(session: Session, *, now: float, max_attempts: int) -> int:
     """Runs whose lease expired on their last allowed attempt fail, with the reason kept."""
-    result = session.execute(
+    result: CursorResult = session.execute(  # type: ignore[assignment]  # an UPDATE's result
         update(Run)
         .where(Run.state == RunState.RUNNING, Run.lease_until < now,
                Run.attempt - Run.released >= max_attempts)

@@ -102,7 +102,8 @@ def _run_view(run: Run, *, iterations: int, checkpoint_iteration: int | None,
               log_parts: int) -> RunOut:
     return RunOut(
         id=run.id, experiment_id=run.experiment_id, variant=run.variant, seed=run.seed,
-        state=run.state, attempt=run.attempt, iteration=run.iteration, iterations=iterations,
+        state=RunState(run.state), attempt=run.attempt, iteration=run.iteration,
+        iterations=iterations,
         worker=run.worker, claimed_at=run.claimed_at, heartbeat_at=run.heartbeat_at,
         lease_until=run.lease_until, finished_at=run.finished_at, error=run.error,
         checkpoint_iteration=checkpoint_iteration, log_parts=log_parts)
@@ -162,7 +163,9 @@ def store_iterations(session: Session, *, run: Run, attempt: int, iterations_lim
                      records: list[IterationIn], now: float) -> int:
     """Upsert iteration records keyed by (run, iteration): a repeated post is harmless,
     and a resumed attempt's records replace those it recomputes."""
-    its, metrics, snaps = [], [], []
+    its: list[dict] = []
+    metrics: list[dict] = []
+    snaps: list[dict] = []
     seen: set[int] = set()
     for rec in records:
         if rec.iteration > iterations_limit:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import base64
 import hashlib
 import io
 
@@ -11,8 +10,53 @@ import numpy as np
 
 from regrow.core.mcap_log import RunLogWriter
 from regrow.core.records import IterationRecord, RegionSnapshot
+from regrow.worker.client import iteration_in
 
 ITERATIONS = 30
+
+
+def fabricated_records(rng: np.random.Generator, k: int, region: bool, n_its: int
+                       ) -> list[IterationRecord]:
+    """Job k's records: success rising with noise, sigma for region variants, an
+    evaluation every 5 iterations, and a region growing outward."""
+    records = []
+    for i in range(1, n_its + 1):
+        success = float(np.clip(i / ITERATIONS + rng.normal(0, 0.1), 0, 1))
+        metrics = {"train/success_rate": success, "train/episode_return": float(i / ITERATIONS)}
+        if region:
+            metrics["sampler/sigma"] = float(0.1 + 0.9 * rng.uniform())
+        if i % 5 == 0:
+            metrics["eval/success_rate"] = float(min(1.0, i / ITERATIONS + rng.uniform(0, .1)))
+            if region:  # the uniform runs stand for runs logged before this metric
+                metrics["eval/success_rate_mean_action"] = float(i / ITERATIONS / 2)
+        snap = None
+        if region:
+            n = 40
+            xy = rng.uniform(-0.9, 0.9, size=(n, 2)) * (0.2 + 0.8 * i / ITERATIONS)
+            states = np.concatenate([xy, np.zeros((n, 2))], axis=1).astype(np.float32)
+            avg = rng.uniform(size=n).astype(np.float32)
+            snap = RegionSnapshot(states=states, goals=states[:, :2].copy(), avg_reward=avg)
+        records.append(IterationRecord(iteration=i, env_steps=1000 * i + 10 * k,
+                                       metrics=metrics, snapshot=snap))
+    return records
+
+
+def upload(http: httpx.Client, run_id: int, attempt: int, records: list[IterationRecord],
+           seed: int) -> None:
+    """Post the records and their one-part MCAP log, as a worker does."""
+    bodies = [iteration_in(r).model_dump(mode="json") for r in records]
+    http.post(f"/runs/{run_id}/iterations",
+              json={"attempt": attempt, "records": bodies}).raise_for_status()
+    buf = io.BytesIO()
+    with RunLogWriter(buf) as w:
+        w.write_config({"fabricated": True}, seed=seed)
+        for rec in records:
+            w.write_iteration(rec)
+    data = buf.getvalue()
+    http.put(f"/runs/{run_id}/log-parts", content=data,
+             params={"attempt": attempt, "first_iteration": 1},
+             headers={"X-Content-SHA256": hashlib.sha256(data).hexdigest()}
+             ).raise_for_status()
 
 
 def fabricate(url: str) -> dict:
@@ -31,44 +75,9 @@ def fabricate(url: str) -> dict:
         jobs.append(r.json())
     for k, job in enumerate(jobs):
         run, attempt = job["run"], job["attempt"]
-        region = run["variant"] != "uniform"
         n_its = ITERATIONS if k < 2 else 10 + 2 * k
-        records, log_records = [], []
-        for i in range(1, n_its + 1):
-            success = float(np.clip(i / ITERATIONS + rng.normal(0, 0.1), 0, 1))
-            metrics = {"train/success_rate": success,
-                       "train/episode_return": float(i / ITERATIONS)}
-            if region:
-                metrics["sampler/sigma"] = float(0.1 + 0.9 * rng.uniform())
-            if i % 5 == 0:
-                metrics["eval/success_rate"] = float(min(1.0, i / ITERATIONS + rng.uniform(0, .1)))
-                if region:  # the uniform runs stand for runs logged before this metric
-                    metrics["eval/success_rate_mean_action"] = float(i / ITERATIONS / 2)
-            body = {"iteration": i, "env_steps": 1000 * i + 10 * k, "metrics": metrics}
-            snap = None
-            if region:
-                n = 40
-                xy = rng.uniform(-0.9, 0.9, size=(n, 2)) * (0.2 + 0.8 * i / ITERATIONS)
-                states = np.concatenate([xy, np.zeros((n, 2))], axis=1).astype(np.float32)
-                avg = rng.uniform(size=n).astype(np.float32)
-                snap = RegionSnapshot(states=states, goals=states[:, :2].copy(), avg_reward=avg)
-                body["snapshot"] = {"n": n, "state_dim": 4, "goal_dim": 2,
-                                    "data": base64.b64encode(snap.to_bytes()).decode()}
-            records.append(body)
-            log_records.append(IterationRecord(iteration=i, env_steps=body["env_steps"],
-                                               metrics=metrics, snapshot=snap))
-        http.post(f"/runs/{run['id']}/iterations",
-                  json={"attempt": attempt, "records": records}).raise_for_status()
-        buf = io.BytesIO()
-        with RunLogWriter(buf) as w:
-            w.write_config({"fabricated": True}, seed=run["seed"])
-            for rec in log_records:
-                w.write_iteration(rec)
-        data = buf.getvalue()
-        http.put(f"/runs/{run['id']}/log-parts", content=data,
-                 params={"attempt": attempt, "first_iteration": 1},
-                 headers={"X-Content-SHA256": hashlib.sha256(data).hexdigest()}
-                 ).raise_for_status()
+        records = fabricated_records(rng, k, run["variant"] != "uniform", n_its)
+        upload(http, run["id"], attempt, records, run["seed"])
         if n_its == ITERATIONS:
             http.post(f"/runs/{run['id']}/complete", json={"attempt": attempt}).raise_for_status()
         elif k == len(jobs) - 1:

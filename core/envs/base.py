@@ -47,10 +47,15 @@ class BatchedEnv(ABC):
     """Length of ``observe(states)``, the policy's view of a state (without the goal)."""
     action_low: np.ndarray
     action_high: np.ndarray
-    threads: int = 1
-    """Lanes that can step at the same time, each on its own thread (see ``lane``)."""
+    epsilon: float
+    """Success radius in goal space: a goal is reached within this distance of it."""
     velocity_dims: slice = slice(0, 0)
     """The state's velocity components, which ``at_rest`` zeroes (none by default)."""
+
+    @property
+    def threads(self) -> int:
+        """Lanes that can step at the same time, each on its own thread (see ``lane``)."""
+        return 1
 
     @property
     @abstractmethod

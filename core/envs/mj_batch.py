@@ -133,6 +133,7 @@ class MjBatch:
             self._lanes[0].run(states, controls, out)
         else:
             cut = np.cumsum([0, *sizes]).tolist()
+            assert self._pool is not None  # more than one lane: the helpers exist
             futures = [self._pool.submit(self._lanes[k].run, states[cut[k]:cut[k + 1]],
                                          controls[cut[k]:cut[k + 1]], out[cut[k]:cut[k + 1]])
                        for k in range(1, len(sizes))]
@@ -159,6 +160,7 @@ class MjLanes:
     """
 
     engine: MjBatch
+    _lane_envs: dict[int, MjLanes]
 
     @property
     def threads(self) -> int:

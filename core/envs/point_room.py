@@ -93,7 +93,7 @@ class PointRoom(BatchedEnv):
             (x[:, None] >= w[:, 0]) & (x[:, None] <= w[:, 2])
             & (y[:, None] >= w[:, 1]) & (y[:, None] <= w[:, 3])
         )
-        return inside.any(axis=1)
+        return np.asarray(inside.any(axis=1))
 
     def step(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
         a = self.clip_actions(actions)

@@ -34,8 +34,8 @@ L1, L2 = 0.1, 0.11
 Q1_LIMIT = 3.0
 
 
-def wrap(angle: np.ndarray) -> np.ndarray:
-    return (angle + np.pi) % (2 * np.pi) - np.pi
+def wrap(angle: np.ndarray | float) -> np.ndarray:
+    return np.asarray((angle + np.pi) % (2 * np.pi) - np.pi)
 
 
 class SparseReacher(MjLanes, BatchedEnv):

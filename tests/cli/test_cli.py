@@ -223,83 +223,99 @@ def test_compose_services_run_with_the_compose_commands_on_postgresql(tmp_path):
         run_compose_services(tmp_path, pg_url)
 
 
+def compose_env(environment: dict, *, pg_url: str, port: int, tmp_path: Path) -> dict[str, str]:
+    """A compose service's environment, with the compose network's names and addresses
+    mapped onto this machine; nothing else of it changes."""
+    env = {k: _interpolate(str(v), {"REGROW_TOKEN": "compose-token"})
+           for k, v in environment.items()}
+    if "REGROW_DATABASE_URL" in env:
+        assert "@postgres:5432/regrow" in env["REGROW_DATABASE_URL"]
+        env["REGROW_DATABASE_URL"] = pg_url
+    if env.get("REGROW_HOST") == "0.0.0.0":
+        env["REGROW_HOST"] = "127.0.0.1"       # tests bind loopback only
+    local = {"REGROW_PORT": str(port), "REGROW_DATA_DIR": str(tmp_path / "data"),
+             "REGROW_WORKER_DIR": str(tmp_path / "worker")}
+    env.update({k: v for k, v in local.items() if k in env})
+    return env
+
+
+class Processes:
+    """Processes started with their logs in ``directory``; SIGTERM to all on exit."""
+
+    def __init__(self, directory: Path):
+        self.directory, self.procs, self.logs = directory, [], []
+
+    def start(self, cmd: list[str], env: dict[str, str], log: str) -> None:
+        out = open(self.directory / log, "wb")  # noqa: SIM115 - closed in __exit__
+        self.logs.append(out)
+        self.procs.append(subprocess.Popen(cmd, env={**os.environ, **env}, cwd=self.directory,
+                                           stdout=out, stderr=subprocess.STDOUT))
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        for p in reversed(self.procs):
+            p.send_signal(signal.SIGTERM)
+        for p in self.procs:
+            try:
+                p.wait(timeout=60)
+            except subprocess.TimeoutExpired:
+                p.kill()
+        for f in self.logs:
+            f.close()
+
+
+def wait_for_server_on_postgresql(url: str, log: Path) -> None:
+    for _ in range(100):
+        try:
+            if httpx.get(f"{url}/api/v1/health", timeout=1).json()["database"] == "postgresql":
+                return
+        except (httpx.HTTPError, ValueError):
+            time.sleep(0.2)
+    raise AssertionError(log.read_text()[-2000:])
+
+
+def wait_until_all_succeeded(url: str, experiment_id: int, timeout: float = 300) -> list[dict]:
+    deadline = time.monotonic() + timeout
+    while True:
+        runs = httpx.get(f"{url}/api/v1/experiments/{experiment_id}/runs").json()
+        if all(r["state"] == "succeeded" for r in runs) or time.monotonic() > deadline:
+            return runs
+        assert not any(r["state"] == "failed" for r in runs), runs
+        time.sleep(0.5)
+
+
 def run_compose_services(tmp_path: Path, pg_url: str) -> None:
     compose = yaml.safe_load((REPO / "docker-compose.yml").read_text())
     services = compose["services"]
     assert {"postgres", "server", "worker"} <= set(services)
     assert services["worker"]["deploy"]["replicas"] >= 2
     assert "healthcheck" in services["server"] and "healthcheck" in services["postgres"]
-    vars_ = {"REGROW_TOKEN": "compose-token"}
     port = free_port()
-    # The compose network's names and addresses, mapped onto this machine; nothing else
-    # of the commands and environment changes.
-    addresses = {"http://server:8000": f"http://127.0.0.1:{port}"}
-
-    def env_of(service: str) -> dict[str, str]:
-        env = {k: _interpolate(str(v), vars_) for k, v in services[service]["environment"].items()}
-        if "REGROW_DATABASE_URL" in env:
-            assert "@postgres:5432/regrow" in env["REGROW_DATABASE_URL"]
-            env["REGROW_DATABASE_URL"] = pg_url
-        if env.get("REGROW_HOST") == "0.0.0.0":
-            env["REGROW_HOST"] = "127.0.0.1"       # tests bind loopback only
-        if "REGROW_PORT" in env:
-            env["REGROW_PORT"] = str(port)
-        if "REGROW_DATA_DIR" in env:
-            env["REGROW_DATA_DIR"] = str(tmp_path / "data")
-        if "REGROW_WORKER_DIR" in env:
-            env["REGROW_WORKER_DIR"] = str(tmp_path / "worker")
-        return env
+    url = f"http://127.0.0.1:{port}"
 
     def command_of(service: str) -> list[str]:
-        cmd = [addresses.get(a, a) for a in services[service]["command"]]
+        cmd = [url if a == "http://server:8000" else a for a in services[service]["command"]]
         assert cmd[0] == "regrow"
         return [*REGROW, *cmd[1:]]
 
-    procs, logs = [], []
+    def env_of(service: str) -> dict[str, str]:
+        return compose_env(services[service]["environment"], pg_url=pg_url, port=port,
+                           tmp_path=tmp_path)
 
-    def start(service: str, log: str) -> subprocess.Popen:
-        out = open(tmp_path / log, "wb")  # noqa: SIM115 - closed in the finally below
-        logs.append(out)
-        proc = subprocess.Popen(command_of(service), env={**os.environ, **env_of(service)},
-                                cwd=tmp_path, stdout=out, stderr=subprocess.STDOUT)
-        procs.append(proc)
-        return proc
-
-    try:
-        start("server", "server.log")
-        url = f"http://127.0.0.1:{port}"
-        for _ in range(100):
-            try:
-                if httpx.get(f"{url}/api/v1/health", timeout=1).json()["database"] == "postgresql":
-                    break
-            except (httpx.HTTPError, ValueError):
-                time.sleep(0.2)
-        else:
-            raise AssertionError((tmp_path / "server.log").read_text()[-2000:])
+    with Processes(tmp_path) as procs:
+        procs.start(command_of("server"), env_of("server"), "server.log")
+        wait_for_server_on_postgresql(url, tmp_path / "server.log")
         for k in range(services["worker"]["deploy"]["replicas"]):
-            start("worker", f"worker{k}.log")
+            procs.start(command_of("worker"), env_of("worker"), f"worker{k}.log")
         spec = json.loads((REPO / "core/presets/demo.json").read_text())
         spec.update(name="compose", iterations=4, seeds=[0, 1])
         headers = {"Authorization": "Bearer compose-token"}
         assert httpx.post(f"{url}/api/v1/experiments", json=spec).status_code == 401
         exp = httpx.post(f"{url}/api/v1/experiments", json=spec, headers=headers).json()
-        deadline = time.monotonic() + 300
-        while time.monotonic() < deadline:
-            runs = httpx.get(f"{url}/api/v1/experiments/{exp['id']}/runs").json()
-            if all(r["state"] == "succeeded" for r in runs):
-                break
-            assert not any(r["state"] == "failed" for r in runs), runs
-            time.sleep(0.5)
+        runs = wait_until_all_succeeded(url, exp["id"])
         assert all(r["state"] == "succeeded" and r["iteration"] == 4 for r in runs)
         workers_used = {r["worker"] for r in runs}
         assert len(runs) == 6 and workers_used
-    finally:
-        for p in reversed(procs):
-            p.send_signal(signal.SIGTERM)
-        for p in procs:
-            try:
-                p.wait(timeout=60)
-            except subprocess.TimeoutExpired:
-                p.kill()
-        for f in logs:
-            f.close()
+
