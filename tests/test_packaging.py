@@ -64,8 +64,8 @@ sys.exit(1 if loaded else 0)
 # ---- the built distributions, installed in fresh venvs ----------------------------------
 
 IGNORE = shutil.ignore_patterns(".venv*", ".git", "__pycache__", "*.egg-info", "build",
-                                "dist", "node_modules", ".pytest_cache", ".ruff_cache", ".mypy_cache",
-                                "regrow-*", "report-*", "*.db")
+                                "dist", "node_modules", ".pytest_cache", ".ruff_cache",
+                                ".mypy_cache", "regrow-*", "report-*", "*.db")
 
 
 @pytest.fixture(scope="module")

@@ -1,0 +1,160 @@
+"""The verdicts of docs/REPRODUCTION.md, computed from the runs exactly as its criteria say.
+
+    python docs/reproduction/judge.py multi  EXPERIMENT --server URL   # C1, C2, C3, C7
+    python docs/reproduction/judge.py single EXPERIMENT --server URL   # C8
+    (--logs DIR instead of EXPERIMENT --server: from pulled MCAP logs)
+
+Prints a Markdown table per metric judged: training reward (``train/success_rate``, the
+verdict) and evaluation success (``eval/success_rate``, beside it). Written with the criteria,
+before any of the runs it judges had finished; the numbers (F, SE, S(T), sigma_early,
+sigma_late) are the ones the criteria define, the variant names those of the presets.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import statistics
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from regrow.client import UserClient
+from regrow.core import records as M
+from regrow.report import RunSeries, from_api, from_logs, seed_stats
+
+UNIFORM, LOW, HIGH, ADAPTIVE = "uniform", "sigma 0.1", "sigma 0.5", "adaptive"
+METRICS = (M.SUCCESS_RATE, M.EVAL_SUCCESS)
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """A mean over seeds and its standard error (sample std / sqrt(n))."""
+
+    mean: float
+    se: float
+    n: int
+
+    @classmethod
+    def of(cls, values: list[float]) -> Estimate:
+        sd = statistics.stdev(values) if len(values) > 1 else math.nan
+        return cls(statistics.fmean(values), sd / math.sqrt(len(values)), len(values))
+
+    def __str__(self) -> str:
+        return f"{self.mean:.3f} (SE {self.se:.3f})"
+
+
+def se_ab(a: Estimate, b: Estimate) -> float:
+    return math.hypot(a.se, b.se)
+
+
+def final(runs: list[RunSeries], metric: str) -> dict[str, Estimate]:
+    """F per variant: per seed the mean over the last 10% of the budget, then over seeds."""
+    return {v: Estimate.of(s.final) for v, s in seed_stats(runs, metric, 0.0).items()}
+
+
+def steps_to(runs: list[RunSeries], variant: str, metric: str, level: float) -> Estimate:
+    """S(T): per seed the env steps at which the metric first reaches ``level``, or the
+    seed's whole budget (its last env step count) if it never does; then over seeds."""
+    per_seed = []
+    for r in (r for r in runs if r.variant == variant):
+        _, steps, values = r.metric(metric)
+        reached = np.flatnonzero(values >= level)
+        per_seed.append(float(steps[reached[0]]) if len(reached) else float(r.env_steps[-1]))
+    return Estimate.of(per_seed)
+
+
+def sigma_phases(runs: list[RunSeries], variant: str = ADAPTIVE) -> tuple[Estimate, Estimate]:
+    """sigma_early (first 10% of the iterations) and sigma_late (last 25%), per seed then
+    over seeds."""
+    early, late = [], []
+    for r in (r for r in runs if r.variant == variant):
+        its, _, sigma = r.metric(M.SIGMA)
+        budget = int(r.iterations[-1])
+        early.append(float(sigma[its <= 0.1 * budget].mean()))
+        late.append(float(sigma[its > 0.75 * budget].mean()))
+    return Estimate.of(early), Estimate.of(late)
+
+
+def verdict(holds: bool, partly: bool) -> str:
+    return "holds" if holds else "partly" if partly else "does not hold"
+
+
+def judge_multi(runs: list[RunSeries], metric: str) -> list[tuple[str, str, str]]:
+    """(claim, numbers, verdict) for C1, C2, C3 on ``metric``."""
+    F = final(runs, metric)
+    lo, hi, uni, ada = F[LOW], F[HIGH], F[UNIFORM], F[ADAPTIVE]
+    rows = []
+    d, s = lo.mean - hi.mean, se_ab(lo, hi)
+    ratio = lo.mean / hi.mean if hi.mean > 0 else math.inf
+    rows.append(("C1", f"F(0.1) = {lo}, F(0.5) = {hi}; difference {d:+.3f}, 2 SE_ab = "
+                 f"{2 * s:.3f}; ratio {ratio:.2f}",
+                 verdict(d > 2 * s and lo.mean >= 1.5 * hi.mean, d > 2 * s)))
+    best_name = LOW if lo.mean >= hi.mean else HIGH
+    best = F[best_name]
+    d, s = ada.mean - best.mean, se_ab(ada, best)
+    rows.append(("C2", f"F(adaptive) = {ada}, best constant ({best_name}) {best}; "
+                 f"difference {d:+.3f}, 2 SE_ab = {2 * s:.3f}",
+                 "holds" if d > 2 * s else "partly" if abs(d) <= 2 * s else "does not hold"))
+    d1, s1 = uni.mean - hi.mean, se_ab(uni, hi)
+    d2, s2 = lo.mean - uni.mean, se_ab(lo, uni)
+    level, above = abs(d1) <= 2 * s1, d2 > 2 * s2
+    rows.append(("C3", f"F(uniform) = {uni}; F(uniform) - F(0.5) = {d1:+.3f} (2 SE_ab "
+                 f"{2 * s1:.3f}); F(0.1) - F(uniform) = {d2:+.3f} (2 SE_ab {2 * s2:.3f})",
+                 verdict(level and above, level or above)))
+    return rows
+
+
+def judge_c7(runs: list[RunSeries]) -> tuple[str, str, str]:
+    early, late = sigma_phases(runs)
+    d, s = late.mean - early.mean, se_ab(early, late)
+    return ("C7", f"sigma_early = {early}, sigma_late = {late}; difference {d:+.3f}, "
+            f"2 SE_ab = {2 * s:.3f}",
+            verdict(early.mean <= 0.2 and d > 2 * s, early.mean <= 0.2))
+
+
+def judge_single(runs: list[RunSeries], metric: str) -> tuple[str, str, str]:
+    """C8 on ``metric``: T = 0.8 F(best constant), speed-up 1 - S_adaptive(T) / S_best(T)."""
+    F = final(runs, metric)
+    best_name = LOW if F[LOW].mean >= F[HIGH].mean else HIGH
+    level = 0.8 * F[best_name].mean
+    s_ada, s_best = (steps_to(runs, v, metric, level) for v in (ADAPTIVE, best_name))
+    speedup = 1.0 - s_ada.mean / s_best.mean
+    return ("C8", f"T = 0.8 x F({best_name}) = {level:.3f}; S_adaptive(T) = "
+            f"{s_ada.mean / 1e6:.2f}M, S_{best_name}(T) = {s_best.mean / 1e6:.2f}M env steps; "
+            f"speed-up {100 * speedup:+.0f}%",
+            verdict(speedup >= 0.2, speedup > 0.0))
+
+
+def table(rows: list[tuple[str, str, str]]) -> str:
+    return "\n".join(["| claim | numbers | verdict |", "|---|---|---|",
+                      *(f"| {c} | {n} | {v} |" for c, n, v in rows)])
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("which", choices=["multi", "single"])
+    p.add_argument("experiment", nargs="?", type=int)
+    p.add_argument("--server", default="http://127.0.0.1:8000")
+    p.add_argument("--logs", type=Path)
+    args = p.parse_args(argv)
+    if args.logs:
+        _, runs = from_logs(args.logs)
+    elif args.experiment is not None:
+        _, runs = from_api(UserClient(args.server), args.experiment)
+    else:
+        p.error("give EXPERIMENT (with --server) or --logs DIR")
+    for metric in METRICS:
+        rows = (judge_multi(runs, metric) if args.which == "multi"
+                else [judge_single(runs, metric)])
+        if args.which == "multi" and metric == M.SUCCESS_RATE:
+            rows.append(judge_c7(runs))
+        role = "the verdict" if metric == M.SUCCESS_RATE else "beside it"
+        print(f"\n### On `{metric}` ({role})\n\n{table(rows)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

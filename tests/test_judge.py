@@ -1,0 +1,89 @@
+"""docs/reproduction/judge.py against hand-computed cases: the criteria of REPRODUCTION.md."""
+
+import importlib.util
+import math
+import sys
+
+import numpy as np
+import pytest
+from live_server import REPO
+
+from regrow.core import records as M
+from regrow.report import RunSeries
+
+spec = importlib.util.spec_from_file_location("judge", REPO / "docs/reproduction/judge.py")
+judge = importlib.util.module_from_spec(spec)
+sys.modules["judge"] = judge  # its dataclasses look their module up
+spec.loader.exec_module(judge)
+
+ITS = np.arange(1, 101)
+
+
+def run(variant, seed, success, sigma=None):
+    """A run of 100 iterations, 1,000 env steps each, ``success`` per iteration."""
+    metrics = {M.SUCCESS_RATE: np.asarray(success, dtype=float),
+               M.EVAL_SUCCESS: np.asarray(success, dtype=float)}
+    if sigma is not None:
+        metrics[M.SIGMA] = np.asarray(sigma, dtype=float)
+    return RunSeries(variant, seed, ITS, 1000.0 * ITS, metrics)
+
+
+def flat(level):
+    return np.full(100, level)
+
+
+def test_final_value_and_se_by_hand():
+    # seeds at 0.4 and 0.6 over the last 10%: F = 0.5, SE = stdev / sqrt(2) = 0.1
+    runs = [run("a", 0, np.r_[np.zeros(89), np.full(11, 0.4)]),
+            run("a", 1, np.r_[np.zeros(89), np.full(11, 0.6)])]
+    F = judge.final(runs, M.SUCCESS_RATE)["a"]
+    assert F.mean == pytest.approx(0.5) and F.se == pytest.approx(0.1)
+
+
+def test_c1_c2_c3_verdicts():
+    runs = []
+    for seed, e in enumerate((-0.01, 0.0, 0.01)):
+        runs += [run("sigma 0.1", seed, flat(0.6 + e)), run("sigma 0.5", seed, flat(0.2 + e)),
+                 run("uniform", seed, flat(0.21 + e)), run("adaptive", seed, flat(0.6 + e))]
+    rows = {c: v for c, _, v in judge.judge_multi(runs, M.SUCCESS_RATE)}
+    # 0.6 vs 0.2: far beyond 2 SE and 3x; adaptive level with the best; uniform level with 0.5
+    assert rows == {"C1": "holds", "C2": "partly", "C3": "holds"}
+
+
+def test_c1_partly_when_better_but_not_1_5_times():
+    runs = []
+    for seed, e in enumerate((-0.001, 0.0, 0.001)):
+        runs += [run("sigma 0.1", seed, flat(0.5 + e)), run("sigma 0.5", seed, flat(0.4 + e)),
+                 run("uniform", seed, flat(0.1 + e)), run("adaptive", seed, flat(0.3 + e))]
+    rows = {c: v for c, _, v in judge.judge_multi(runs, M.SUCCESS_RATE)}
+    assert rows["C1"] == "partly" and rows["C2"] == "does not hold"
+    assert rows["C3"] == "partly"  # far below 0.5 (not level), far below 0.1 (yes)
+
+
+def test_c7_starts_low_and_relaxes_or_stays_pinned():
+    relaxing = [run("adaptive", s, flat(0.5), sigma=np.linspace(0.1, 0.5 + 0.01 * s, 100))
+                for s in range(3)]
+    assert judge.judge_c7(relaxing)[2] == "holds"
+    pinned = [run("adaptive", s, flat(0.5), sigma=flat(0.1)) for s in range(3)]
+    early, late = judge.sigma_phases(pinned)
+    assert (early.mean, late.mean) == (pytest.approx(0.1), pytest.approx(0.1))
+    assert judge.judge_c7(pinned)[2] == "partly"
+
+
+def test_c8_speedup_counts_a_seed_that_never_reaches_as_the_whole_budget():
+    ramp = np.linspace(0.0, 1.0, 100)  # reaches 0.8 x F at iteration ...
+    runs = [run("sigma 0.1", 0, ramp), run("sigma 0.1", 1, ramp),
+            run("sigma 0.5", 0, flat(0.0)), run("sigma 0.5", 1, flat(0.0)),
+            run("adaptive", 0, np.minimum(1.0, 2 * ramp)), run("adaptive", 1, flat(0.0)),
+            run("uniform", 0, flat(0.0)), run("uniform", 1, flat(0.0))]
+    F = judge.final(runs, M.SUCCESS_RATE)["sigma 0.1"].mean
+    level = 0.8 * F
+    first = int(np.flatnonzero(ramp >= level)[0]) + 1
+    first_fast = int(np.flatnonzero(np.minimum(1.0, 2 * ramp) >= level)[0]) + 1
+    s_best = 1000.0 * first
+    s_ada = (1000.0 * first_fast + 100_000.0) / 2  # seed 1 never does: the whole budget
+    claim, numbers, v = judge.judge_single(runs, M.SUCCESS_RATE)
+    speedup = 1 - s_ada / s_best
+    assert f"{100 * speedup:+.0f}%" in numbers
+    assert v == ("holds" if speedup >= 0.2 else "partly" if speedup > 0 else "does not hold")
+    assert not math.isnan(speedup)
