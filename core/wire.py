@@ -63,7 +63,8 @@ class ExperimentOut(BaseModel):
 
 
 class ExperimentDetail(ExperimentOut):
-    spec: ExperimentSpec
+    spec: ExperimentSpec | None = Field(description="null when the stored spec cannot be read")
+    spec_error: str | None = Field(default=None, description="why the spec cannot be read")
     variants: list[str]
     seeds: list[int]
 

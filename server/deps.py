@@ -20,12 +20,19 @@ from regrow.server.settings import Settings
 MAX_ID = 2**53  # ids beyond this cannot be stored: answer 404-free 422 instead of overflowing
 
 
+class SpecUnreadable(ApiError):
+    """An experiment row whose spec this server cannot parse. Its runs fail when claimed
+    (the queue goes on past them); reading or cancelling it still works."""
+
+    status = 500
+
+
 @dataclass
 class AppState:
     settings: Settings
     db: Database
     store: ArtifactStore
-    _specs: dict[int, tuple[int, ExperimentSpec]] = field(default_factory=dict)
+    _specs: dict[int, tuple[int, ExperimentSpec | SpecUnreadable]] = field(default_factory=dict)
     _geometry: dict[int, dict] = field(default_factory=dict)
     _last_sweep: float = 0.0
 
@@ -36,16 +43,38 @@ class AppState:
         self._last_sweep = now
         return True
 
-    def experiment(self, session: Session, experiment_id: int) -> tuple[int, ExperimentSpec]:
-        """(iterations, spec) of an experiment, parsed once: specs never change."""
+    def _parsed(self, session: Session, experiment_id: int
+                ) -> tuple[int, ExperimentSpec | SpecUnreadable]:
+        """(iterations, spec or why it cannot be read), parsed once: specs never change."""
         hit = self._specs.get(experiment_id)
         if hit is None:
             exp = session.get(Experiment, experiment_id)
             if exp is None:
                 raise NotFound(f"experiment {experiment_id} not found")
-            hit = (exp.iterations, ExperimentSpec.model_validate_json(exp.spec))
+            try:
+                spec: ExperimentSpec | SpecUnreadable = ExperimentSpec.model_validate_json(
+                    exp.spec)
+            except ValueError as e:  # a row this version cannot read (hand-edited, older)
+                spec = SpecUnreadable(f"experiment {experiment_id}'s stored spec cannot be "
+                                      f"read by this server: {str(e)[:1500]}")
+            hit = (exp.iterations, spec)
             self._specs[experiment_id] = hit
         return hit
+
+    def experiment(self, session: Session, experiment_id: int) -> tuple[int, ExperimentSpec]:
+        """(iterations, spec) of an experiment; SpecUnreadable if its row cannot be read."""
+        iterations, spec = self._parsed(session, experiment_id)
+        if isinstance(spec, SpecUnreadable):
+            raise spec
+        return iterations, spec
+
+    def spec_or_error(self, session: Session, experiment_id: int
+                      ) -> ExperimentSpec | SpecUnreadable:
+        return self._parsed(session, experiment_id)[1]
+
+    def iterations(self, session: Session, experiment_id: int) -> int:
+        """The budget per run, which the row keeps beside the spec (readable or not)."""
+        return self._parsed(session, experiment_id)[0]
 
     def geometry(self, session: Session, experiment_id: int) -> dict:
         """The experiment's environment drawn in goal space, built once: specs never change.

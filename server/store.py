@@ -90,12 +90,18 @@ def list_experiments(session: Session, *, limit: int, offset: int
     return [experiment_out(e, summaries[e.id]) for e in exps], total
 
 
-def experiment_detail(session: Session, exp: Experiment, spec: ExperimentSpec
+def experiment_detail(session: Session, exp: Experiment, spec: ExperimentSpec | Exception
                       ) -> ExperimentDetail:
-    """The experiment with its spec (parsed once by ``AppState.experiment``)."""
+    """The experiment with its spec (parsed once by ``AppState``), or, for a row whose spec
+    cannot be read, why, with the variants and seeds its runs have."""
     base = experiment_out(exp, _summaries(session, [exp.id])[exp.id])
-    return ExperimentDetail(**base.model_dump(), spec=spec,
-                            variants=[v.name for v in spec.variants], seeds=spec.seeds)
+    if isinstance(spec, ExperimentSpec):
+        return ExperimentDetail(**base.model_dump(), spec=spec,
+                                variants=[v.name for v in spec.variants], seeds=spec.seeds)
+    runs = experiment_runs(session, exp.id)
+    return ExperimentDetail(**base.model_dump(), spec=None, spec_error=str(spec),
+                            variants=list(dict.fromkeys(r.variant for r in runs)),
+                            seeds=sorted({r.seed for r in runs}))
 
 
 def _run_view(run: Run, *, iterations: int, checkpoint_iteration: int | None,

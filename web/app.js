@@ -346,12 +346,14 @@ async function showExperiment(id) {
   if (!view || view.id !== id) {
     const detail = await api(`/experiments/${id}`);
     view = { id, detail, xKey: "iteration", hidden: new Set(), charts: {}, region: { runId: null, iterations: [] },
-             regionVariants: new Set(detail.spec.variants.filter((v) => v.sampler === "region").map((v) => v.name)),
+             // a row whose spec the server cannot read has spec null and spec_error set
+             regionVariants: new Set((detail.spec?.variants ?? []).filter((v) => v.sampler === "region").map((v) => v.name)),
              geometry: await api(`/experiments/${id}/geometry`).catch(() => null) };
     regrow.charts = {}; regrow.chartData = {}; regrow.region = null;
     main.replaceChildren(
       el("p", {}, el("a", { href: "#/" }, "← experiments")),
       el("h1", {}, detail.name),
+      detail.spec_error ? el("p", { class: "error" }, detail.spec_error) : "",
       el("p", { class: "muted", id: "summary" }),
       el("div", { class: "controls" },
          el("div", { class: "legend", id: "legend" }),

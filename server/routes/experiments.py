@@ -46,7 +46,7 @@ def list_experiments(state: State, limit: Annotated[int, Query(ge=1, le=200)] = 
 def get_experiment(experiment_id: ExperimentId, state: State) -> ExperimentDetail:
     with state.db.read() as s:
         exp = store.get_experiment(s, experiment_id)
-        return store.experiment_detail(s, exp, state.experiment(s, exp.id)[1])
+        return store.experiment_detail(s, exp, state.spec_or_error(s, exp.id))
 
 
 @router.post("/{experiment_id}/cancel", response_model=ExperimentDetail, dependencies=[Writer])
@@ -57,7 +57,7 @@ def cancel_experiment(experiment_id: ExperimentId, state: State) -> ExperimentDe
         for run in store.experiment_runs(s, exp.id):
             queue.cancel(s, run, now=now)
         s.flush()
-        return store.experiment_detail(s, exp, state.experiment(s, exp.id)[1])
+        return store.experiment_detail(s, exp, state.spec_or_error(s, exp.id))
 
 
 @router.get("/{experiment_id}/geometry")

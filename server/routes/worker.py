@@ -7,6 +7,7 @@ did and a retry resumes from there; once the run is retried, that attempt is ref
 
 from __future__ import annotations
 
+import logging
 import time
 from typing import Annotated
 
@@ -14,7 +15,7 @@ from fastapi import APIRouter, Header, Query, Request, Response, status
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse
 
-from regrow.core.spec import MAX_ITERATIONS
+from regrow.core.spec import MAX_ITERATIONS, ExperimentSpec
 from regrow.core.wire import (
     AttemptIn,
     CheckpointInfo,
@@ -36,6 +37,7 @@ from regrow.server.errors import NotFound
 from regrow.server.models import Artifact
 
 router = APIRouter(prefix="/api/v1", tags=["worker"])
+log = logging.getLogger("regrow.server")
 AttemptQ = Annotated[int, Query(ge=1, le=1_000_000)]
 IterationQ = Annotated[int, Query(ge=0, le=MAX_ITERATIONS)]
 Sha256H = Annotated[str | None, Header(alias="X-Content-SHA256")]
@@ -51,12 +53,19 @@ def claim(body: ClaimIn, state: State) -> ClaimOut | Response:
     with state.db.write() as s:
         if state.sweep_due(now):
             queue.fail_exhausted(s, now=now, max_attempts=cfg.max_attempts)
-        run = queue.claim(s, worker=body.worker, now=now, lease_seconds=cfg.lease_seconds,
-                          max_attempts=cfg.max_attempts)
-        if run is None:
-            queue.fail_exhausted(s, now=now, max_attempts=cfg.max_attempts)
-            return Response(status_code=status.HTTP_204_NO_CONTENT)
-        iterations, spec = state.experiment(s, run.experiment_id)
+        while True:
+            run = queue.claim(s, worker=body.worker, now=now, lease_seconds=cfg.lease_seconds,
+                              max_attempts=cfg.max_attempts)
+            if run is None:
+                queue.fail_exhausted(s, now=now, max_attempts=cfg.max_attempts)
+                return Response(status_code=status.HTTP_204_NO_CONTENT)
+            iterations, spec = state.iterations(s, run.experiment_id), state.spec_or_error(
+                s, run.experiment_id)
+            if isinstance(spec, ExperimentSpec):
+                break
+            # a row no worker could train: fail it and go on, so it blocks nothing behind it
+            log.error("run %d failed at claim: %s", run.id, spec)
+            queue.fail(s, run.id, run.attempt, now=now, error=str(spec))
         ckpt = queue.latest_checkpoint(s, run.id) if run.attempt > 1 else None
         out = store.run_out(s, run, iterations=iterations, checkpoint=ckpt,
                             log_parts=None if run.attempt > 1 else 0)
@@ -79,7 +88,7 @@ def heartbeat(run_id: RunId, body: HeartbeatIn, state: State) -> HeartbeatOut:
 def post_iterations(run_id: RunId, body: IterationBatch, state: State) -> IngestOut:
     with state.db.write() as s:
         run = queue.fence(s, run_id, body.attempt, allow_cancelled=True)
-        limit = state.experiment(s, run.experiment_id)[0]
+        limit = state.iterations(s, run.experiment_id)
         n = store.store_iterations(s, run=run, attempt=body.attempt, iterations_limit=limit,
                                    records=body.records, now=time.time())
         return IngestOut(stored=n, iteration=run.iteration,
@@ -161,7 +170,7 @@ async def put_log_part(run_id: RunId, request: Request, state: State, attempt: A
 @router.post("/runs/{run_id}/complete", response_model=RunOut, dependencies=[Writer])
 def complete(run_id: RunId, body: AttemptIn, state: State) -> RunOut:
     with state.db.write() as s:
-        iterations = state.experiment(s, queue.get_run(s, run_id).experiment_id)[0]
+        iterations = state.iterations(s, queue.get_run(s, run_id).experiment_id)
         run = queue.complete(s, run_id, body.attempt, now=time.time(), iterations=iterations,
                              stored=store.stored_iterations(s, run_id))
         return store.run_out(s, run, iterations=iterations)

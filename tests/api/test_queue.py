@@ -229,3 +229,30 @@ def test_experiments_list_is_paginated(client):
     page = client.get("/api/v1/experiments", params={"limit": 2, "offset": 1}).json()
     assert page["total"] == 5 and [e["name"] for e in page["items"]] == ["e3", "e2"]
     assert client.get("/api/v1/experiments", params={"limit": 0}).status_code == 422
+
+
+def test_a_row_whose_spec_cannot_be_read_fails_at_claim_and_blocks_nothing(make_client, db_url):
+    """Defence in depth (issue D1's class): whatever makes a stored spec unreadable, its runs
+    fail with the reason when claimed, the claim goes on to the next run, and the
+    experiment can still be read and cancelled."""
+    from sqlalchemy import create_engine, text
+    c = make_client(db_url)
+    bad = create(c, name="poisoned", seeds=[0, 1])
+    good = create(c, name="healthy", seeds=[0], variants=[{"name": "u", "sampler": "uniform"}])
+    engine = create_engine(db_url)
+    with engine.begin() as conn:   # as a hand edit or an older version might leave it
+        conn.execute(text("UPDATE experiments SET spec = :s WHERE id = :i"),
+                     {"s": '{"name": "poisoned", "curriculum": {"k_sigma": null}}',
+                      "i": bad["id"]})
+    engine.dispose()
+    job = claim(c)
+    assert job is not None and job["run"]["experiment_id"] == good["id"]
+    runs = c.get(f"/api/v1/experiments/{bad['id']}/runs").json()
+    assert {r["state"] for r in runs} == {"failed"}
+    assert all("stored spec cannot be read" in r["error"] for r in runs)
+    detail = c.get(f"/api/v1/experiments/{bad['id']}")
+    assert detail.status_code == 200, detail.text
+    assert detail.json()["spec"] is None and "cannot be read" in detail.json()["spec_error"]
+    assert sorted(detail.json()["variants"]) == ["adaptive", "uniform"]
+    assert c.post(f"/api/v1/experiments/{bad['id']}/cancel").status_code == 200
+    assert claim(c) is None
