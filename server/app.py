@@ -14,6 +14,7 @@ from fastapi.staticfiles import StaticFiles
 
 from regrow.server import migrate
 from regrow.server.artifacts import ArtifactStore
+from regrow.server.auth import TokenGate
 from regrow.server.db import Database
 from regrow.server.deps import AppState
 from regrow.server.errors import ApiError
@@ -70,8 +71,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     for module in (experiments, runs, worker, health):
         app.include_router(module.router)
+    # Added last, so it runs first: no body is read before the token is checked.
     app.add_middleware(BodyLimit, json_limit=settings.max_body_bytes,
                        artifact_limit=settings.max_artifact_bytes)
+    app.add_middleware(TokenGate, token=settings.token)
     web = settings.web_dir or packaged_web()
     if web.is_dir():
         app.mount("/", StaticFiles(directory=web, html=True), name="web")

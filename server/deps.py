@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import hmac
 from dataclasses import dataclass, field
 from typing import Annotated
 
@@ -12,6 +11,7 @@ from sqlalchemy.orm import Session
 from regrow.core.envs import make_env
 from regrow.core.spec import ExperimentSpec
 from regrow.server.artifacts import ArtifactStore
+from regrow.server.auth import token_problem
 from regrow.server.db import Database
 from regrow.server.errors import ApiError, NotFound
 from regrow.server.models import Experiment
@@ -109,15 +109,11 @@ class Unauthorized(ApiError):
 
 def require_token(state: State,
                   authorization: Annotated[str | None, Header()] = None) -> None:
-    """Write endpoints: with REGROW_TOKEN set, demand ``Authorization: Bearer <token>``."""
-    token = state.settings.token
-    if not token:
-        return
-    scheme, _, given = (authorization or "").partition(" ")
-    if scheme.lower() != "bearer" or not given:
-        raise Unauthorized("this server needs 'Authorization: Bearer <token>' for writes")
-    if not hmac.compare_digest(given.strip().encode(), token.encode()):
-        raise Unauthorized("wrong token")
+    """Write endpoints: with REGROW_TOKEN set, demand ``Authorization: Bearer <token>``
+    (``TokenGate`` has checked it already, before the body; this documents it in OpenAPI)."""
+    problem = token_problem(state.settings.token, authorization)
+    if problem:
+        raise Unauthorized(problem)
 
 
 Writer = Depends(require_token)

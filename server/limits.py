@@ -32,6 +32,8 @@ class BodyLimit:
                     declared = -1
                 if declared < 0 or declared > limit:
                     return await _reject(send, declared, limit)
+        if not is_artifact and not any(n == b"content-length" for n, _ in scope["headers"]):
+            return await self._buffered(scope, receive, send, limit)
         seen = 0
 
         async def counting_receive():
@@ -44,6 +46,33 @@ class BodyLimit:
             return message
 
         return await self.app(scope, counting_receive, send)
+
+
+    async def _buffered(self, scope, receive, send, limit: int):
+        """A JSON body without Content-Length (chunked): read it whole, up to ``limit``
+        (413 beyond, before the application sees any of it), then hand it on."""
+        chunks, seen = [], 0
+        while True:
+            message = await receive()
+            if message["type"] != "http.request":  # the client went away
+                return await self.app(scope, _replay([message], receive), send)
+            chunks.append(message.get("body", b""))
+            seen += len(chunks[-1])
+            if seen > limit:
+                return await _reject(send, seen, limit)
+            if not message.get("more_body", False):
+                break
+        body = {"type": "http.request", "body": b"".join(chunks), "more_body": False}
+        return await self.app(scope, _replay([body], receive), send)
+
+
+def _replay(messages: list[dict], receive):
+    """A receive that first gives back ``messages``, then reads on."""
+    pending = list(messages)
+
+    async def replay():
+        return pending.pop(0) if pending else await receive()
+    return replay
 
 
 async def _reject(send, declared: int, limit: int) -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import ipaddress
 from pathlib import Path
 
-from pydantic import Field
+from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 
@@ -30,6 +30,13 @@ class Settings(BaseSettings):
     max_artifact_bytes: int = Field(default=1 << 30, description="one checkpoint or segment")
     web_dir: Path | None = Field(default=None, description="static page; default the packaged web/")
 
+    @field_validator("token")
+    @classmethod
+    def _normalised(cls, token: str | None) -> str | None:
+        """The one normalisation of both sides of the comparison (``normalise_token``); a
+        token of only whitespace is no token."""
+        return normalise_token(token) or None
+
     @property
     def is_sqlite(self) -> bool:
         return self.database_url.startswith("sqlite")
@@ -44,8 +51,26 @@ def is_loopback(host: str) -> bool:
         return False
 
 
+MIN_TOKEN_LENGTH = 16
+"""Characters a token needs before the server listens beyond loopback (``openssl rand -hex
+16`` gives 32)."""
+
+
+def normalise_token(token: str | None) -> str:
+    """A token as compared: surrounding whitespace dropped, on the server's side and the
+    client's alike."""
+    return (token or "").strip()
+
+
 def check_bind(settings: Settings) -> None:
-    """Refuse to listen beyond this machine without a token."""
-    if not is_loopback(settings.host) and not settings.token:
+    """Refuse to listen beyond this machine without a token of ``MIN_TOKEN_LENGTH``."""
+    if is_loopback(settings.host):
+        return
+    if not settings.token:
         raise SystemExit(
             f"refusing to bind {settings.host}: set REGROW_TOKEN to serve beyond loopback")
+    if len(settings.token) < MIN_TOKEN_LENGTH:
+        raise SystemExit(
+            f"refusing to bind {settings.host}: REGROW_TOKEN has {len(settings.token)} "
+            f"characters; beyond loopback it needs at least {MIN_TOKEN_LENGTH} "
+            "(for example: openssl rand -hex 16)")

@@ -93,6 +93,22 @@ def test_json_body_limit(make_client, sqlite_url):
                headers={"content-type": "application/json"})
     assert r.status_code == 413
 
+    def chunks():  # no Content-Length (Transfer-Encoding: chunked): 413 too, not 400
+        for _ in range(10):
+            yield b" " * 500
+    r = c.post("/api/v1/experiments", content=chunks(),
+               headers={"content-type": "application/json"})
+    assert r.status_code == 413, r.text
+    assert "exceeds the limit of 2000" in r.json()["detail"]
+
+    def small():  # a chunked body under the limit reaches the route whole
+        yield b'{"name": "x", '
+        yield b'"env": "PointRoom", "iterations": 1, "variants": [{"name": "u", '
+        yield b'"sampler": "uniform"}]}'
+    r = c.post("/api/v1/experiments", content=small(),
+               headers={"content-type": "application/json"})
+    assert r.status_code == 201, r.text
+
 
 @pytest.mark.parametrize("path", [
     "/api/v1/runs/..%2F..%2Fetc%2Fpasswd",
@@ -193,13 +209,39 @@ def test_token_enforcement(make_client, sqlite_url):
     assert c.get("/api/v1/runs/1").status_code == 200
 
 
+def test_the_token_is_checked_before_the_body_is_read(make_client, sqlite_url):
+    c = make_client(sqlite_url, token="s3cret", max_body_bytes=2000)
+    r = c.post("/api/v1/experiments", content=b"{not json",
+               headers={"content-type": "application/json"})
+    assert r.status_code == 401 and r.headers["www-authenticate"] == "Bearer"
+    r = c.post("/api/v1/experiments", content=b" " * 5000,  # too large, and no token
+               headers={"content-type": "application/json"})
+    assert r.status_code == 401
+    r = c.post("/api/v1/experiments", content=b"{not json",
+               headers={"content-type": "application/json", "Authorization": "Bearer s3cret"})
+    assert r.status_code == 422
+
+
+def test_the_token_is_normalised_alike_on_both_sides(make_client, sqlite_url):
+    from api_helpers import spec
+    c = make_client(sqlite_url, token="  s3cret-with-spaces  ")
+    ok = c.post("/api/v1/experiments", json=spec(),
+                headers={"Authorization": "Bearer s3cret-with-spaces"})
+    assert ok.status_code == 201, ok.text
+    assert Settings(token="   ").token is None  # whitespace only is no token
+
+
 def test_non_loopback_bind_needs_a_token():
     assert is_loopback("127.0.0.1") and is_loopback("::1") and is_loopback("localhost")
     assert not is_loopback("0.0.0.0") and not is_loopback("example.org")
     with pytest.raises(SystemExit, match="REGROW_TOKEN"):
         check_bind(Settings(host="0.0.0.0"))
-    check_bind(Settings(host="0.0.0.0", token="t"))
+    for weak in (" ", "a", "short-token"):
+        with pytest.raises(SystemExit, match="REGROW_TOKEN"):
+            check_bind(Settings(host="0.0.0.0", token=weak))
+    check_bind(Settings(host="0.0.0.0", token="0123456789abcdef"))
     check_bind(Settings(host="127.0.0.1"))
+    check_bind(Settings(host="127.0.0.1", token="a"))  # loopback: any token, or none
 
 
 def test_record_upsert_replaces_a_resumed_attempts_values(make_client, sqlite_url):
