@@ -7,7 +7,7 @@ the seeds that reached it, and ``n`` says how many did.
 from __future__ import annotations
 
 import numpy as np
-from sqlalchemy import func, select
+from sqlalchemy import case, func, select
 from sqlalchemy.orm import Session
 
 from regrow.core.records import finite_or_none
@@ -23,14 +23,26 @@ def downsample_index(length: int, max_points: int | None) -> np.ndarray:
 
 
 def _grouped(session: Session, value, *where) -> dict[str, dict[str, np.ndarray]]:
-    """Per variant, per iteration: sum, sum of squares, min, max, count, in one query."""
+    """Per variant, per iteration: sum, sum of squares, min, max, count, in one query.
+
+    The sums are of v / s, s the group's largest |v| (a window function), so they stay
+    within [-n, n] and [0, n] whatever the values: a plain sum of v * v overflows
+    PostgreSQL's float8 (an error, not inf) beyond |v| of about 1.3e154."""
+    table = value.table
+    scale = func.max(func.abs(value)).over(partition_by=(Run.variant, table.c.iteration))
+    inner = (select(Run.variant.label("variant"), table.c.iteration.label("iteration"),
+                    value.label("v"), scale.label("s"))
+             .join(Run, Run.id == table.c.run_id)
+             .where(*where)
+             .subquery())
+    s = case((inner.c.s > 0, inner.c.s), else_=1.0)
+    scaled = inner.c.v / s
     rows = session.execute(
-        select(Run.variant, value.table.c.iteration, func.sum(value), func.sum(value * value),
-               func.min(value), func.max(value), func.count(value))
-        .join(Run, Run.id == value.table.c.run_id)
-        .where(*where)
-        .group_by(Run.variant, value.table.c.iteration)
-        .order_by(Run.variant, value.table.c.iteration)).all()
+        select(inner.c.variant, inner.c.iteration, func.max(s), func.sum(scaled),
+               func.sum(scaled * scaled), func.min(inner.c.v), func.max(inner.c.v),
+               func.count(inner.c.v))
+        .group_by(inner.c.variant, inner.c.iteration)
+        .order_by(inner.c.variant, inner.c.iteration)).all()
     out: dict[str, dict[str, np.ndarray]] = {}
     if not rows:
         return out
@@ -38,11 +50,12 @@ def _grouped(session: Session, value, *where) -> dict[str, dict[str, np.ndarray]
     cols = np.array([r[1:] for r in rows], dtype=np.float64)
     bounds = [0] + [i for i in range(1, len(rows)) if variants[i] != variants[i - 1]] + [len(rows)]
     for a, b in zip(bounds[:-1], bounds[1:], strict=True):
-        it, total, sq, lo, hi, n = cols[a:b].T
-        mean = total / n
-        with np.errstate(invalid="ignore", divide="ignore"):
-            var = np.maximum(sq - total * mean, 0.0) / np.maximum(n - 1, 1)
-            std = np.where(n > 1, np.sqrt(var), np.nan)
+        it, scale, total, sq, lo, hi, n = cols[a:b].T
+        mean_scaled = total / n
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            var_scaled = np.maximum(sq - total * mean_scaled, 0.0) / np.maximum(n - 1, 1)
+            std = np.where(n > 1, np.sqrt(var_scaled) * scale, np.nan)
+            mean = mean_scaled * scale
         out[variants[a]] = {"iteration": it.astype(np.int64), "mean": mean, "std": std,
                             "min": lo, "max": hi, "n": n.astype(np.int64)}
     return out

@@ -44,6 +44,30 @@ def test_curves_match_numpy_with_seeds_of_different_lengths(make_client, db_url)
             [0.3] * len(curve["iteration"]))
 
 
+def test_curves_of_huge_values_neither_overflow_nor_lose_precision(make_client, db_url):
+    """A diverged run's metric (1e200; 1.3e154 squared already overflows PostgreSQL's
+    float8, which then errors) still gives a curve, on both databases."""
+    c = make_client(db_url)
+    exp = create(c, iterations=2, seeds=[0, 1, 2], variants=[{"name": "u", "sampler": "uniform"}])
+    sets = {1: [1e200, -3e200, 5e199], 2: [1e307, 1.5e308, 0.0]}
+    k = 0
+    while (job := claim(c)) is not None:
+        recs = [record(i, 0.5, **{"trpo/value_loss": sets[i][k]}) for i in (1, 2)]
+        r = c.post(f"/api/v1/runs/{job['run']['id']}/iterations",
+                   json={"attempt": 1, "records": recs})
+        assert r.status_code == 200, r.text
+        k += 1
+    r = c.get(f"/api/v1/experiments/{exp['id']}/curves", params={"metric": "trpo/value_loss"})
+    assert r.status_code == 200, r.text
+    curve = r.json()["metrics"]["trpo/value_loss"]["u"]
+    for k, it in enumerate(curve["iteration"]):
+        xs = np.array(sets[it])
+        s = np.abs(xs).max()  # numpy's own std of these overflows: scale by hand
+        assert curve["mean"][k] == pytest.approx((xs / s).mean() * s, rel=1e-12)
+        assert curve["std"][k] == pytest.approx((xs / s).std(ddof=1) * s, rel=1e-12)
+        assert (curve["min"][k], curve["max"][k]) == (xs.min(), xs.max())
+
+
 def test_downsample_index():
     idx = downsample_index(1000, 50)
     assert len(idx) <= 50 and idx[0] == 0 and idx[-1] == 999
