@@ -36,3 +36,32 @@ def test_burst_stops_at_the_first_empty_answer_without_waiting():
     client = EmptyQueue()
     w = Worker(client, name="w", options=JobOptions(), burst=True, wait=waits.append)
     assert w.loop() == [] and client.claims == 1 and waits == []
+
+
+def test_one_sigterm_ends_a_worker_retrying_an_unreachable_server(tmp_path):
+    """Nothing listens on the port; --retry-for would keep it retrying for 10 minutes."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from live_server import REPO, free_port
+    port = free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "regrow.worker", "--server",
+                             f"http://127.0.0.1:{port}", "--retry-for", "600",
+                             "--log-dir", str(tmp_path / "parts")], cwd=REPO,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        seen = ""
+        while "retrying" not in seen and time.monotonic() < deadline:  # it is retrying
+            seen += proc.stdout.readline()
+        assert "retrying" in seen, seen
+        sent = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(timeout=20)
+        assert time.monotonic() - sent < 10, "the worker went on retrying after SIGTERM"
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()

@@ -7,6 +7,7 @@ import base64
 import hashlib
 import logging
 import random
+import threading
 import time
 from collections.abc import Callable
 from typing import Any
@@ -61,14 +62,19 @@ def iteration_in(record: IterationRecord) -> IterationIn:
 
 
 class ServerClient(ApiClient):
+    """``stop``, when given, is honoured by the retry loop: once it is set, a call that
+    would retry gives up at once (GaveUp), and the waits between retries end with it; so
+    one SIGTERM ends a worker that is retrying an unreachable server."""
+
     def __init__(self, url: str, *, token: str | None = None, timeout: float = 30.0,
                  retry_for: float = 600.0, backoff_max: float = 5.0,
-                 sleep: Callable[[float], None] = time.sleep,
-                 rng: random.Random | None = None):
+                 sleep: Callable[[float], object] | None = None,
+                 rng: random.Random | None = None, stop: threading.Event | None = None):
         super().__init__(url, token, timeout)
         self.retry_for = retry_for
         self.backoff_max = backoff_max
-        self.sleep = sleep
+        self.stop = stop
+        self.sleep = sleep or (stop.wait if stop is not None else time.sleep)
         self.rng = rng or random.Random()
 
     def _request(self, method: str, path: str, **kwargs) -> httpx.Response:
@@ -86,6 +92,8 @@ class ServerClient(ApiClient):
                 problem = f"{type(e).__name__}: {e}"
             if time.monotonic() + delay > deadline:
                 raise GaveUp(f"{method} {path}: {problem}")
+            if self.stop is not None and self.stop.is_set():
+                raise GaveUp(f"{method} {path}: {problem}; not retrying: the worker is stopping")
             log.warning("%s %s failed (%s); retrying", method, path, problem)
             self.sleep(self.rng.uniform(0, delay))
             delay = min(2 * delay, self.backoff_max)

@@ -165,8 +165,9 @@ def main(argv: list[str] | None = None) -> int:
         return run_procs(args, argv)
     torch.set_num_threads(1)
     name = args.name or f"{socket.gethostname()}:{os.getpid()}"
-    client = ServerClient(args.server, token=args.token, retry_for=args.retry_for)
-    worker = Worker(client, name=name, max_jobs=args.max_jobs, burst=args.burst,
+    stop = threading.Event()
+    client = ServerClient(args.server, token=args.token, retry_for=args.retry_for, stop=stop)
+    worker = Worker(client, name=name, max_jobs=args.max_jobs, burst=args.burst, stop=stop,
                     options=JobOptions(log_dir=args.log_dir,
                                        checkpoint_every=args.checkpoint_every,
                                        post_interval=args.post_interval))
