@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import IO, Any
 
 import numpy as np
-from mcap.records import Channel, Message, Schema
+from mcap.records import Channel, Footer, Message, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
@@ -202,11 +202,23 @@ class LogMessage:
         return json.loads(self.data)
 
 
-def read_messages(stream: IO[bytes] | str | Path) -> Iterator[LogMessage]:
+@dataclass
+class ReadStatus:
+    """What ``read_messages`` learnt of the file's end, once its iteration is over."""
+
+    complete: bool = False
+    """The file ended with its footer: a finished log. False for a log still being
+    written, or one cut short (a killed writer, a truncated download): it holds only the
+    chunks before the cut, possibly none."""
+
+
+def read_messages(stream: IO[bytes] | str | Path, status: ReadStatus | None = None
+                  ) -> Iterator[LogMessage]:
     """Every message of an MCAP file in file order, finished or not.
 
     Reads records linearly; a truncated tail (the chunk a killed writer had not
-    flushed) ends the iteration without an error.
+    flushed) ends the iteration without an error. Pass ``status`` to learn whether the
+    file was complete.
     """
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}
@@ -219,7 +231,10 @@ def read_messages(stream: IO[bytes] | str | Path) -> Iterator[LogMessage]:
                 return
             except Exception:  # a truncated or torn record: the end of what was flushed
                 return
-            if isinstance(record, Schema):
+            if isinstance(record, Footer):
+                if status is not None:
+                    status.complete = True
+            elif isinstance(record, Schema):
                 schemas[record.id] = record
             elif isinstance(record, Channel):
                 channels[record.id] = record
@@ -297,6 +312,10 @@ class RunLog:
     """Every metric by name, aligned with ``iterations``; NaN where an iteration lacks it."""
     snapshots: dict[int, RegionSnapshot] = field(default_factory=dict)
     """Region snapshots by iteration."""
+    complete: bool = True
+    """False when the file has no footer: the run was still being written, or the file
+    was cut short (a killed writer, a truncated download). It then holds the whole
+    chunks before the end, up to ``iterations[-1]``, possibly none at all."""
 
     def metric(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """(iterations, values) of one metric where it is defined (e.g. evaluations).
@@ -312,11 +331,13 @@ class RunLog:
 
 
 def load_run(path: str | Path | IO[bytes]) -> RunLog:
-    """Read a run's MCAP log (finished or not) into arrays by iteration."""
+    """Read a run's MCAP log (finished or not) into arrays by iteration; ``complete`` says
+    which."""
     config = None
     rows: dict[int, tuple[int, dict[str, float]]] = {}
     snapshots: dict[int, RegionSnapshot] = {}
-    for msg in read_messages(path):
+    status = ReadStatus()
+    for msg in read_messages(path, status):
         if msg.topic == CONFIG:
             config = msg.decode()
         elif msg.topic == METRICS:
@@ -337,4 +358,4 @@ def load_run(path: str | Path | IO[bytes]) -> RunLog:
                for name in names}
     env_steps = np.array([rows[i][0] for i in iterations.tolist()], dtype=np.int64)
     return RunLog(config=config, iterations=iterations, env_steps=env_steps, metrics=metrics,
-                  snapshots=snapshots)
+                  snapshots=snapshots, complete=status.complete)

@@ -111,6 +111,10 @@ def from_logs(directory: Path, progress: Callable[[int, int, str], None] = _prog
     for k, path in enumerate(paths, start=1):
         progress(k, len(paths), "reading logs")
         run = load_run(path)
+        if not run.complete:
+            last = int(run.iterations[-1]) if len(run.iterations) else 0
+            print(f"\nregrow report: {path.name} is not a finished log (still being written, "
+                  f"or cut short): read up to iteration {last}", file=sys.stderr)
         if run.config is None or not len(run.iterations):
             continue
         config = run.config.get("config", {})

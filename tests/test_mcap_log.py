@@ -43,6 +43,7 @@ def write(cfg, recs, *, finish=True, sizes=None) -> bytes:
 def test_round_trip(records):
     cfg, recs = records
     run = load_run(io.BytesIO(write(cfg, recs)))
+    assert run.complete
     assert run.iterations.tolist() == [1, 2, 3, 4, 5, 6]
     assert run.env_steps.tolist() == [r.env_steps for r in recs]
     assert run.config == {"run": {"run_id": 7}, "seed": 0, "config": cfg.to_dict()}
@@ -61,12 +62,17 @@ def test_truncated_file_gives_everything_up_to_the_last_flush(records):
     # cut inside the chunk of iteration 5: iterations 1-4 were flushed whole
     cut = data[: sizes[3] + (sizes[4] - sizes[3]) // 2]
     run = load_run(io.BytesIO(cut))
-    assert run.iterations.tolist() == [1, 2, 3, 4]
+    assert run.iterations.tolist() == [1, 2, 3, 4] and not run.complete  # and says so
     assert run.config is not None and set(run.snapshots) == {1, 2, 3, 4}
-    # an unfinished but whole file reads completely too
-    assert load_run(io.BytesIO(data)).iterations.tolist() == [1, 2, 3, 4, 5, 6]
-    # and a file cut in its header yields nothing, without an error
-    assert load_run(io.BytesIO(data[:5])).iterations.tolist() == []
+    # an unfinished but whole file reads completely too, and is not complete either
+    unfinished = load_run(io.BytesIO(data))
+    assert unfinished.iterations.tolist() == [1, 2, 3, 4, 5, 6] and not unfinished.complete
+    # and a file cut in its header yields nothing, without an error, and not complete
+    head = load_run(io.BytesIO(data[:5]))
+    assert head.iterations.tolist() == [] and not head.complete
+    # a finished file cut anywhere, even just before its end, is not complete
+    finished = write(cfg, recs)
+    assert not load_run(io.BytesIO(finished[:-20])).complete
 
 
 def test_finished_file_is_indexed_with_json_schemas(records):
