@@ -17,19 +17,20 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
 
 from regrow.core.config import (
-    ConfigError,
+    MAX_ITERATIONS,
     CurriculumConfig,
     EvalConfig,
+    Iterations,
+    Positive,
     RolloutConfig,
     TrainConfig,
     TRPOConfig,
     Variant,
-    drop_retired,
 )
 from regrow.core.envs import ENVIRONMENTS, env_class
 
-MAX_ITERATIONS = 100_000
-"""Upper limit of ``iterations`` per run (the paper's longest runs were under 1,000)."""
+__all__ = ["MAX_ITERATIONS", "ExperimentSpec", "VariantSpec"]
+
 MAX_SEEDS = 64
 """Upper limit of seeds per experiment."""
 MAX_VARIANTS = 16
@@ -51,9 +52,9 @@ class VariantSpec(BaseModel):
 
     name: VariantName
     sampler: Literal["uniform", "region"] = "region"
-    sigma: float | Literal["adaptive"] | None = Field(
+    sigma: Positive | Literal["adaptive"] | None = Field(
         default=None, description="region only: a constant sigma, or 'adaptive' (Eq. 2)")
-    sigma_init: float | None = Field(
+    sigma_init: Positive | None = Field(
         default=None, description="adaptive only: the initial sigma (default sigma_min)")
 
     def to_variant(self, curriculum: CurriculumConfig) -> Variant:
@@ -77,10 +78,12 @@ class ExperimentSpec(BaseModel):
     env: str = Field(description="a registered environment, e.g. 'PointRoom'")
     env_kwargs: dict[str, Any] = Field(default_factory=dict)
     goal_mode: Literal["multi", "single"] = "multi"
-    iterations: int = Field(gt=0, le=MAX_ITERATIONS)
+    iterations: Iterations
     seeds: list[Annotated[int, Field(ge=0, le=2**31 - 1)]] = Field(
         default_factory=lambda: list(DEFAULT_SEEDS), min_length=1, max_length=MAX_SEEDS)
-    # Declared before ``variants``: the variants' sigmas are checked against its limits.
+    # The training settings, as the config types themselves (with their constraints and
+    # their rules between fields). Declared before ``variants``: the variants' sigmas are
+    # checked against the curriculum's limits.
     curriculum: CurriculumConfig = Field(default_factory=CurriculumConfig)
     trpo: TRPOConfig = Field(default_factory=TRPOConfig)
     rollout: RolloutConfig = Field(default_factory=RolloutConfig)
@@ -130,23 +133,6 @@ class ExperimentSpec(BaseModel):
             raise ValueError("seeds must be unique")
         return seeds
 
-    @field_validator("eval", "trpo", mode="before")
-    @classmethod
-    def _drop_retired(cls, value: Any, info: ValidationInfo) -> Any:
-        """Specs stored by earlier versions name ``eval.deterministic`` or
-        ``trpo.vf_optimizer``: drop them."""
-        config = {"eval": EvalConfig, "trpo": TRPOConfig}[str(info.field_name)]
-        return drop_retired(config, value) if isinstance(value, dict) else value
-
-    @field_validator("curriculum", "trpo", "rollout", "eval")
-    @classmethod
-    def _consistent(cls, value: Any, info: ValidationInfo) -> Any:
-        try:
-            value.validate(prefix=info.field_name)
-        except ConfigError as e:
-            raise ValueError(str(e)) from None
-        return value
-
     @field_validator("variants")
     @classmethod
     def _variants(cls, variants: list[VariantSpec], info: ValidationInfo) -> list[VariantSpec]:
@@ -166,10 +152,9 @@ class ExperimentSpec(BaseModel):
             if v.sigma != "adaptive" and v.sigma_init is not None:
                 raise ValueError(f"{where}: sigma_init is only for sigma 'adaptive'")
             if curriculum is not None:
-                try:
-                    v.to_variant(curriculum).validate(curriculum, prefix=where)
-                except ConfigError as e:
-                    raise ValueError(str(e)) from None
+                problem = v.to_variant(curriculum).sigma_problem(curriculum)
+                if problem:
+                    raise ValueError(f"{where}: {problem}")
         return variants
 
     def variant(self, name: str) -> VariantSpec:

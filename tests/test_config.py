@@ -1,7 +1,7 @@
 import pytest
+from pydantic import ValidationError
 
 from regrow.core.config import (
-    ConfigError,
     CurriculumConfig,
     RolloutConfig,
     TrainConfig,
@@ -22,26 +22,34 @@ def test_configs_are_frozen():
         CurriculumConfig().K = 3  # type: ignore[misc]
 
 
+def where(err: pytest.ExceptionInfo) -> list[str]:
+    """Each error as 'dotted.loc: message'."""
+    return [".".join(str(p) for p in e["loc"]) + ": " + e["msg"] for e in err.value.errors()]
+
+
 @pytest.mark.parametrize(
-    ("kwargs", "field"),
+    ("make", "words"),
     [
-        ({"curriculum": CurriculumConfig(R_min=0.95)}, "curriculum.R_min"),
-        ({"curriculum": CurriculumConfig(sigma_min=0.5, sigma_max=0.2)}, "curriculum.sigma_min"),
-        ({"curriculum": CurriculumConfig(K=0)}, "curriculum.K"),
-        ({"curriculum": CurriculumConfig(P_new=1.5)}, "curriculum.P_new"),
-        ({"variant": Variant.constant(2.0)}, "variant.sigma"),
-        ({"variant": Variant(name="u", sampler="uniform", adaptive=True)}, "variant.adaptive"),
-        ({"iterations": 0}, "iterations"),
-        ({"goal_mode": "both"}, "goal_mode"),
-        ({"trpo": TRPOConfig(ls_shrink=1.0)}, "trpo.ls_shrink"),
-        ({"trpo": TRPOConfig(max_kl=0.0)}, "trpo.max_kl"),
-        ({"rollout": RolloutConfig(horizon=0)}, "rollout.horizon"),
+        (lambda: CurriculumConfig(R_min=0.95), ": Value error, R_min (0.95) must not exceed R_max"),
+        (lambda: CurriculumConfig(sigma_min=0.5, sigma_max=0.2), "sigma_min (0.5) must not"),
+        (lambda: CurriculumConfig(K=0), "K: Input should be greater than or equal to 1"),
+        (lambda: CurriculumConfig(P_new=1.5), "P_new: Input should be less than or equal to 1"),
+        (lambda: CurriculumConfig(k_sigma=float("inf")), "k_sigma: Input should be a finite"),
+        (lambda: TrainConfig(variant=Variant.constant(2.0)), "variant.sigma 2 must lie in"),
+        (lambda: Variant(name="u", sampler="uniform", adaptive=True), "no sigma to adapt"),
+        (lambda: TrainConfig(iterations=0), "iterations: Input should be greater than or"),
+        (lambda: TrainConfig(goal_mode="both"), "goal_mode: Input should be 'multi' or"),
+        (lambda: TRPOConfig(ls_shrink=1.0), "ls_shrink: Input should be less than 1"),
+        (lambda: TRPOConfig(max_kl=0.0), "max_kl: Input should be greater than 0"),
+        (lambda: TRPOConfig(hidden=(10**9,)), "hidden.0: Input should be less than or equal"),
+        (lambda: RolloutConfig(horizon=0), "horizon: Input should be greater than or equal"),
+        (lambda: RolloutConfig(batch_size=10**30), "batch_size: Input should be less than"),
     ],
 )
-def test_invalid_values_name_their_field(kwargs, field):
-    with pytest.raises(ConfigError) as err:
-        TrainConfig(**kwargs)
-    assert err.value.field == field
+def test_invalid_values_name_their_field(make, words):
+    with pytest.raises(ValidationError) as err:
+        make()
+    assert any(words in line for line in where(err)), where(err)
 
 
 def test_round_trip_through_plain_dicts():
@@ -70,9 +78,9 @@ def test_round_trip_through_plain_dicts():
     ],
 )
 def test_from_dict_rejects_unknown_fields_and_wrong_types(data, field):
-    with pytest.raises(ConfigError) as err:
+    with pytest.raises(ValidationError) as err:
         TrainConfig.from_dict(data)
-    assert err.value.field == field
+    assert any(line.startswith(field + ":") for line in where(err)), where(err)
 
 
 def test_the_retired_keys_still_load_and_nothing_else_does():

@@ -16,7 +16,7 @@ from api_helpers import spec
          "sigma_min"),
         ({"variants": [{"name": "c", "sigma": 1.5}]}, ["body", "variants"], "sigma"),
         ({"variants": [{"name": "c", "sigma": 0.05}]}, ["body", "variants"], "sigma"),
-        ({"iterations": 0}, ["body", "iterations"], "greater than 0"),
+        ({"iterations": 0}, ["body", "iterations"], "greater than or equal to 1"),
         ({"iterations": 100_001}, ["body", "iterations"], "less than or equal"),
         ({"seeds": list(range(65))}, ["body", "seeds"], "at most 64"),
         ({"seeds": [1, 1]}, ["body", "seeds"], "unique"),
@@ -36,7 +36,15 @@ from api_helpers import spec
          "must be positive"),
         ({"env": "PointRoom", "env_kwargs": {"walls": [[-1, -1, 0, 0]]}},
          ["body", "env_kwargs"], "not in free space"),
-        ({"trpo": {"max_kl": -1}}, ["body", "trpo"], "max_kl"),
+        ({"trpo": {"max_kl": -1}}, ["body", "trpo", "max_kl"], "greater than 0"),
+        # sizes a worker could not hold (issue D6)
+        ({"rollout": {"batch_size": 10**30}}, ["body", "rollout", "batch_size"],
+         "less than or equal to 1000000"),
+        ({"eval": {"n_pairs": 10**12}}, ["body", "eval", "n_pairs"], "less than or equal"),
+        ({"trpo": {"hidden": [10**9]}}, ["body", "trpo", "hidden", 0], "less than or equal"),
+        ({"trpo": {"hidden": [64] * 9}}, ["body", "trpo", "hidden"], "at most 8"),
+        ({"trpo": {"hidden": []}}, ["body", "trpo", "hidden"], "at least 1"),
+        ({"iterations": True}, ["body", "iterations"], "integer"),
     ],
 )
 def test_invalid_spec_gets_a_field_level_422(client, patch, loc, words):
@@ -64,3 +72,20 @@ def test_valid_spec_with_overrides_round_trips(client):
     from regrow.core.spec import ExperimentSpec
     cfg = ExperimentSpec.model_validate(body["spec"]).train_config("adaptive")
     assert cfg.variant.adaptive and cfg.variant.sigma == 0.5 and cfg.curriculum.N_new == 50
+
+
+@pytest.mark.parametrize("field", ["curriculum.k_sigma", "curriculum.delta_sigma_max",
+                                   "trpo.max_kl", "rollout.step_penalty"])
+@pytest.mark.parametrize("number", ["1e999", "Infinity", "-Infinity", "NaN"])
+def test_a_non_finite_number_is_a_422_not_a_stored_spec(client, field, number):
+    """JSON's 1e999 parses as infinity (and Python's json takes Infinity and NaN): such a
+    spec was answered 201 and then blocked the queue (issue D1)."""
+    import json
+    group, name = field.split(".")
+    body = json.dumps(spec()).replace('"iterations": 5', f'"{group}": {{"{name}": {number}}}, '
+                                      '"iterations": 5')
+    r = client.post("/api/v1/experiments", content=body,
+                    headers={"content-type": "application/json"})
+    assert r.status_code == 422, r.text
+    assert any(e["loc"][:3] == ["body", group, name] for e in r.json()["detail"]), r.text
+    assert client.get("/api/v1/experiments").json()["total"] == 0
