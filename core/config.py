@@ -21,7 +21,7 @@ from __future__ import annotations
 from dataclasses import field
 from typing import Annotated, Any, Literal
 
-from pydantic import ConfigDict, Field, Strict, TypeAdapter, model_validator
+from pydantic import BeforeValidator, ConfigDict, Field, Strict, TypeAdapter, model_validator
 from pydantic.dataclasses import dataclass
 
 GoalMode = Literal["multi", "single"]
@@ -30,8 +30,17 @@ SamplerKind = Literal["uniform", "region"]
 CONFIG = ConfigDict(extra="forbid")
 """As API overrides and in checkpoints: an unknown key is an error, never ignored."""
 
-# Field types. Floats must be finite (JSON's 1e999 parses as infinity); integers are
-# integers (not true, not "5").
+# Field types. Floats must be finite (JSON's 1e999 parses as infinity). Integers are
+# numbers with no fraction (5 or 5.0, as JSON Schema's "integer" allows), not true or "5".
+
+
+def _a_number(value: Any) -> Any:
+    if isinstance(value, bool | str):
+        raise ValueError("Input should be a valid integer")
+    return value
+
+
+_NUMBER = BeforeValidator(_a_number)
 Unit = Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)]
 Positive = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
 NonNegative = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
@@ -47,15 +56,15 @@ MAX_STATES = 1_000_000
 MAX_WIDTH = 4096
 MAX_LAYERS = 8
 
-Iterations = Annotated[int, Strict(), Field(ge=1, le=MAX_ITERATIONS)]
-Count = Annotated[int, Strict(), Field(ge=1, le=100_000)]
+Iterations = Annotated[int, Field(ge=1, le=MAX_ITERATIONS), _NUMBER]
+Count = Annotated[int, Field(ge=1, le=100_000), _NUMBER]
 """Periods, horizons, rollouts per round, environments."""
-Small = Annotated[int, Strict(), Field(ge=1, le=1000)]
+Small = Annotated[int, Field(ge=1, le=1000), _NUMBER]
 """Solver iterations, strides, tries, epochs."""
-States = Annotated[int, Strict(), Field(ge=1, le=MAX_STATES)]
-StatesOrNone = Annotated[int, Strict(), Field(ge=0, le=MAX_STATES)]
-Steps = Annotated[int, Strict(), Field(ge=1, le=MAX_STEPS)]
-Width = Annotated[int, Strict(), Field(ge=1, le=MAX_WIDTH)]
+States = Annotated[int, Field(ge=1, le=MAX_STATES), _NUMBER]
+StatesOrNone = Annotated[int, Field(ge=0, le=MAX_STATES), _NUMBER]
+Steps = Annotated[int, Field(ge=1, le=MAX_STEPS), _NUMBER]
+Width = Annotated[int, Field(ge=1, le=MAX_WIDTH), _NUMBER]
 
 
 def drop_retired(cls: type, data: dict[str, Any]) -> dict[str, Any]:

@@ -14,7 +14,7 @@ from __future__ import annotations
 import inspect
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
+from pydantic import BaseModel, ConfigDict, Field, JsonValue, ValidationInfo, field_validator
 
 from regrow.core.config import (
     MAX_ITERATIONS,
@@ -48,7 +48,14 @@ class VariantSpec(BaseModel):
     ``{"name": "adaptive", "sampler": "region", "sigma": "adaptive"}``.
     """
 
-    model_config = ConfigDict(extra="forbid")
+    # What the rules below say, as JSON Schema (so generated clients and fuzzers know):
+    # a uniform variant has no sigma, a region variant needs one.
+    model_config = ConfigDict(extra="forbid", json_schema_extra={
+        "if": {"properties": {"sampler": {"const": "uniform"}}, "required": ["sampler"]},
+        "then": {"properties": {"sigma": {"type": "null"}, "sigma_init": {"type": "null"}}},
+        "else": {"required": ["sigma"],
+                 "properties": {"sigma": {"anyOf": [{"type": "number", "exclusiveMinimum": 0},
+                                                    {"const": "adaptive"}]}}}})
 
     name: VariantName
     sampler: Literal["uniform", "region"] = "region"
@@ -75,12 +82,14 @@ class ExperimentSpec(BaseModel):
     name: str = Field(min_length=1, max_length=200)
     description: str = Field(default="", max_length=2000,
                              description="free text: purpose, compute budget, ...")
-    env: str = Field(description="a registered environment, e.g. 'PointRoom'")
+    env: str = Field(description="a registered environment, e.g. 'PointRoom'",
+                     json_schema_extra={"enum": list[JsonValue](sorted(ENVIRONMENTS))})
     env_kwargs: dict[str, Any] = Field(default_factory=dict)
     goal_mode: Literal["multi", "single"] = "multi"
     iterations: Iterations
     seeds: list[Annotated[int, Field(ge=0, le=2**31 - 1)]] = Field(
-        default_factory=lambda: list(DEFAULT_SEEDS), min_length=1, max_length=MAX_SEEDS)
+        default_factory=lambda: list(DEFAULT_SEEDS), min_length=1, max_length=MAX_SEEDS,
+        json_schema_extra={"uniqueItems": True})
     # The training settings, as the config types themselves (with their constraints and
     # their rules between fields). Declared before ``variants``: the variants' sigmas are
     # checked against the curriculum's limits.

@@ -17,7 +17,7 @@ from regrow.server.artifacts import ArtifactStore
 from regrow.server.auth import TokenGate
 from regrow.server.db import Database
 from regrow.server.deps import AppState
-from regrow.server.errors import ApiError
+from regrow.server.errors import ApiError, CatchAll
 from regrow.server.limits import BodyLimit
 from regrow.server.routes import experiments, health, runs, worker
 from regrow.server.settings import Settings
@@ -63,14 +63,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                    "type": e.get("type", "")} for e in exc.errors()]
         return JSONResponse({"detail": errors}, status_code=422)
 
-    @app.exception_handler(Exception)
-    async def unexpected(_: Request, exc: Exception) -> JSONResponse:
-        log.exception("unhandled error")
-        return JSONResponse({"detail": f"internal error: {type(exc).__name__}"},
-                            status_code=500)
-
     for module in (experiments, runs, worker, health):
         app.include_router(module.router)
+    app.add_middleware(CatchAll)  # innermost: an unhandled error is answered, not re-raised
     # Added last, so it runs first: no body is read before the token is checked.
     app.add_middleware(BodyLimit, json_limit=settings.max_body_bytes,
                        artifact_limit=settings.max_artifact_bytes)

@@ -14,9 +14,10 @@ from regrow.core.spec import ExperimentSpec
 from regrow.core.wire import CurvesOut, ExperimentDetail, ExperimentPage, MetricName, RunOut
 from regrow.server import curves, queue, store
 from regrow.server.deps import ExperimentId, State, Writer
-from regrow.server.errors import BadRequest
+from regrow.server.errors import BadRequest, documented
 
-router = APIRouter(prefix="/api/v1/experiments", tags=["experiments"])
+router = APIRouter(prefix="/api/v1/experiments", tags=["experiments"],
+                   responses=documented(400, 401, 404, 413, 500))
 
 DEFAULT_CURVES = [M.SUCCESS_RATE, M.EVAL_SUCCESS, M.EVAL_SUCCESS_MEAN_ACTION, M.SIGMA]
 

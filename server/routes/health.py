@@ -16,7 +16,8 @@ except PackageNotFoundError:  # run from a checkout that was never installed
     VERSION = "0+unknown"
 
 
-@router.get("/health", response_model=Health)
+@router.get("/health", response_model=Health,
+            responses={503: {"model": Health, "description": "the database does not answer"}})
 def health(state: State, response: Response) -> Health:
     try:
         state.db.ping()

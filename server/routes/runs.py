@@ -18,9 +18,10 @@ from regrow.core.wire import MetricName, RunMetricsOut, RunOut, SnapshotList, Sn
 from regrow.server import queue, store
 from regrow.server.artifacts import merged_log_name
 from regrow.server.deps import RunId, State, Writer
-from regrow.server.errors import NotFound
+from regrow.server.errors import NotFound, documented
 
-router = APIRouter(prefix="/api/v1/runs", tags=["runs"])
+router = APIRouter(prefix="/api/v1/runs", tags=["runs"],
+                   responses=documented(400, 401, 404, 409, 413))
 
 
 @router.get("/{run_id}", response_model=RunOut)

@@ -33,10 +33,11 @@ from regrow.core.wire import (
 from regrow.server import queue, store
 from regrow.server.artifacts import checkpoint_name, log_part_name
 from regrow.server.deps import AppState, RunId, State, Writer
-from regrow.server.errors import NotFound
+from regrow.server.errors import NotFound, documented
 from regrow.server.models import Artifact
 
-router = APIRouter(prefix="/api/v1", tags=["worker"])
+router = APIRouter(prefix="/api/v1", tags=["worker"],
+                   responses=documented(400, 401, 404, 409, 413))
 log = logging.getLogger("regrow.server")
 AttemptQ = Annotated[int, Query(ge=1, le=1_000_000)]
 IterationQ = Annotated[int, Query(ge=0, le=MAX_ITERATIONS)]
