@@ -77,10 +77,11 @@ def test_valid_spec_with_overrides_round_trips(client):
 @pytest.mark.parametrize("field", ["curriculum.k_sigma", "curriculum.delta_sigma_max",
                                    "trpo.max_kl", "rollout.step_penalty"])
 @pytest.mark.parametrize("number", ["1e999", "Infinity", "-Infinity", "NaN"])
-def test_a_non_finite_number_is_a_422_not_a_stored_spec(client, field, number):
+def test_a_non_finite_number_is_a_422_not_a_stored_spec(make_client, db_url, field, number):
     """JSON's 1e999 parses as infinity (and Python's json takes Infinity and NaN): such a
     spec was answered 201 and then blocked the queue (issue D1)."""
     import json
+    client = make_client(db_url)
     group, name = field.split(".")
     body = json.dumps(spec()).replace('"iterations": 5', f'"{group}": {{"{name}": {number}}}, '
                                       '"iterations": 5')
