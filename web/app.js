@@ -6,7 +6,8 @@
 import uPlot from "./vendor/uplot/uPlot.esm.js";
 import { rewardColor, variantColor, withAlpha } from "./lib/colors.js";
 import { ago, boundsOf, compact, fitTransform, percent } from "./lib/format.js";
-import { uplotData } from "./lib/series.js";
+import { chartSvg, curvesCsv } from "./lib/export.js";
+import { smoothed, uplotData } from "./lib/series.js";
 import { ACTIVE, RETRYABLE, RUN_STATES } from "./lib/states.js";
 
 const API = "/api/v1";
@@ -14,11 +15,11 @@ const POLL_MS = 3000;
 const MAX_POINTS = 500;
 // The headline is the evaluation with sampled actions (docs/algorithm.md, "Evaluation").
 const METRICS = [
-  { name: "train/success_rate", title: "Training reward (success rate of training episodes)" },
-  { name: "eval/success_rate", title: "Evaluation success on uniform start-goal pairs (sampled actions)" },
-  { name: "eval/success_rate_mean_action", title: "Evaluation success, mean action",
+  { name: "train/success_rate", y: "success rate", title: "Training reward (success rate of training episodes)" },
+  { name: "eval/success_rate", y: "success rate", title: "Evaluation success on uniform start-goal pairs (sampled actions)" },
+  { name: "eval/success_rate_mean_action", y: "success rate", title: "Evaluation success, mean action",
     empty: "No data yet (runs from before this metric existed never record it)." },
-  { name: "sampler/sigma", title: "Sampling sigma", empty: "No region variant reports sigma yet." },
+  { name: "sampler/sigma", y: "sigma", title: "Sampling sigma", empty: "No region variant reports sigma yet." },
 ];
 
 // State the browser tests read.
@@ -152,7 +153,8 @@ function chartOptions(metric, variants, width) {
     width, height: 240, series, bands,
     legend: { show: false },
     scales: { x: { time: false }, y: metric.name === "sampler/sigma" ? { auto: true } : { range: [0, 1.02] } },
-    axes: [{ label: series[0].label, values: (u, ticks) => ticks.map(compact) }, { size: 44 }],
+    axes: [{ label: series[0].label, values: (u, ticks) => ticks.map(compact) },
+           { label: metric.y, size: 56 }],
     cursor: { drag: { x: true, y: false } },
     hooks: { setCursor: [(u) => readout(metric.name, u)] },
   };
@@ -173,6 +175,38 @@ function readout(metricName, u) {
     parts.push(`${v}: ${mean.toFixed(3)} ± ${sd.toFixed(3)} (n=${c.n[v][i]})`);
   });
   out.textContent = parts.join("   ");
+}
+
+function download(name, blob) {
+  const a = el("a", { href: URL.createObjectURL(blob), download: name });
+  document.body.append(a);
+  a.click();
+  a.remove();
+  setTimeout(() => URL.revokeObjectURL(a.href), 10000);
+}
+
+function exportChart(metric, kind) {
+  const c = view.charts[metric.name];
+  const stem = `experiment${view.id}-${metric.name.replace("/", "_")}`;
+  if (kind === "csv") {
+    const text = curvesCsv(view.curves?.metrics[metric.name] ?? {}, c?.variants ?? [], view.xKey);
+    download(`${stem}.csv`, new Blob([text], { type: "text/csv" }));
+    return;
+  }
+  if (!c?.u) return;
+  if (kind === "png") {
+    c.u.ctx.canvas.toBlob((blob) => download(`${stem}.png`, blob), "image/png");
+    return;
+  }
+  const visible = c.variants.filter((v) => !view.hidden.has(v));
+  const data = [c.u.data[0], ...visible.flatMap((v) => {
+    const k = c.variants.indexOf(v);
+    return [c.u.data[1 + 3 * k], c.u.data[2 + 3 * k], c.u.data[3 + 3 * k]];
+  })];
+  const svg = chartSvg({ title: metric.title + $(".smooth-note", c.holder).textContent,
+                         xLabel: c.u.series[0].label, yLabel: metric.y, data, variants: visible,
+                         colors: visible.map((v) => variantColor(view.detail.variants.indexOf(v))) });
+  download(`${stem}.svg`, new Blob([svg], { type: "image/svg+xml" }));
 }
 
 function renderLegend() {
@@ -201,7 +235,13 @@ function chartHolders() {
   for (const metric of METRICS) {
     if ($(`.chart[data-metric="${metric.name}"]`, box)) continue;
     box.append(el("div", { class: "chart", "data-metric": metric.name },
-                  el("h3", {}, metric.title), el("div", { class: "plot" }),
+                  el("div", { class: "chart-head" },
+                     el("h3", {}, metric.title, el("span", { class: "smooth-note muted" })),
+                     el("span", { class: "exports" },
+                        ...["png", "svg", "csv"].map((kind) => el("button", {
+                          class: "small", "data-export": kind, title: `download this chart as ${kind.toUpperCase()}`,
+                          onclick: () => exportChart(metric, kind) }, kind.toUpperCase())))),
+                  el("div", { class: "plot" }),
                   el("div", { class: "readout" })));
   }
   const observer = new ResizeObserver(() => {
@@ -216,11 +256,14 @@ function chartHolders() {
 
 function updateCharts(curves) {
   const box = $("#charts");
+  view.curves = curves;
   for (const metric of METRICS) {
-    const { data, variants, n } = uplotData(curves.metrics[metric.name] ?? {}, view.detail.variants, view.xKey);
-    regrow.chartData[metric.name] = { data, variants, n };
+    const { data: raw, variants, n } = uplotData(curves.metrics[metric.name] ?? {}, view.detail.variants, view.xKey);
+    regrow.chartData[metric.name] = { data: raw, variants, n };
+    const data = smoothed(raw, view.smoothing);
     const holder = $(`.chart[data-metric="${metric.name}"]`, box);
     const readoutEl = $(".readout", holder);
+    $(".smooth-note", holder).textContent = view.smoothing ? ` · smoothed (EMA ${view.smoothing.toFixed(2)})` : "";
     let c = view.charts[metric.name];
     const same = c && c.variants.join("\n") === variants.join("\n") && c.xKey === view.xKey;
     if (!same) {
@@ -346,6 +389,7 @@ async function showExperiment(id) {
   if (!view || view.id !== id) {
     const detail = await api(`/experiments/${id}`);
     view = { id, detail, xKey: "iteration", hidden: new Set(), charts: {}, region: { runId: null, iterations: [] },
+             smoothing: 0, curves: null,
              // a row whose spec the server cannot read has spec null and spec_error set
              regionVariants: new Set((detail.spec?.variants ?? []).filter((v) => v.sampler === "region").map((v) => v.name)),
              geometry: await api(`/experiments/${id}/geometry`).catch(() => null) };
@@ -360,6 +404,12 @@ async function showExperiment(id) {
          el("label", {}, "x axis ",
             el("select", { id: "x-axis", onchange: (e) => { view.xKey = e.target.value; refresh(); } },
                el("option", { value: "iteration" }, "iteration"), el("option", { value: "env_steps" }, "env steps"))),
+         el("label", {}, "smoothing ",
+            el("input", { type: "range", id: "smoothing", min: 0, max: 0.99, step: 0.01, value: 0,
+                          oninput: (e) => { view.smoothing = Number(e.target.value);
+                                            $("#smoothing-value").textContent = view.smoothing ? view.smoothing.toFixed(2) : "off";
+                                            if (view.curves) updateCharts(view.curves); } }),
+            el("span", { id: "smoothing-value", class: "muted" }, "off")),
          el("span", { class: "muted" }, "drag to zoom, double-click to reset")),
       el("div", { class: "charts", id: "charts" }),
       el("h2", {}, "Reachability region"),

@@ -47,7 +47,8 @@ def page(browser, seeded):
     context.close()
     assert not errors, errors
     server = seeded[0]
-    outside = [u for u in requests if not u.startswith(server.url) and not u.startswith("data:")]
+    local = (server.url, "data:", f"blob:{server.url}")  # blob: the page's own exports
+    outside = [u for u in requests if not u.startswith(local)]
     assert not outside, outside  # the page loads nothing from the internet
 
 

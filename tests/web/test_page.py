@@ -175,4 +175,77 @@ def test_javascript_unit_tests():
     r = subprocess.run([node, "--test", "web/tests/"], cwd=REPO, capture_output=True, text=True,
                        timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr
-    assert "# fail 0" in r.stdout and "# pass 9" in r.stdout
+    assert "# fail 0" in r.stdout and "# pass 12" in r.stdout
+
+
+def test_charts_export_png_svg_and_csv_that_parse(page, seeded, output_dir):
+    import csv
+    import io
+    import xml.etree.ElementTree as ET
+    server, data = seeded
+    exp_id = data["experiment"]["id"]
+    open_experiment(page, server, exp_id)
+    chart = '.chart[data-metric="train/success_rate"]'
+    files = {}
+    for kind in ("png", "svg", "csv"):
+        with page.expect_download() as d:
+            page.click(f'{chart} button[data-export="{kind}"]')
+        path = output_dir / d.value.suggested_filename
+        d.value.save_as(path)
+        files[kind] = path.read_bytes()
+    assert files["png"].startswith(b"\x89PNG\r\n\x1a\n")
+    svg = ET.fromstring(files["svg"])
+    means = [e for e in svg.iter() if e.get("class") == "mean"]
+    assert {e.get("data-variant") for e in means} == {"uniform", "sigma 0.5", "adaptive"}
+    rows = list(csv.DictReader(io.StringIO(files["csv"].decode())))
+    api = httpx.get(f"{server.url}/api/v1/experiments/{exp_id}/curves",
+                    params={"metric": "train/success_rate", "max_points": 500}).json()
+    curves = api["metrics"]["train/success_rate"]
+    assert len(rows) == sum(len(c["mean"]) for c in curves.values())
+    first = curves["adaptive"]
+    row = next(r for r in rows if r["variant"] == "adaptive" and r["iteration"] == "1")
+    assert float(row["mean"]) == pytest.approx(first["mean"][0])
+    assert int(row["n"]) == first["n"][0]
+
+
+def test_smoothing_is_off_by_default_and_smooths_mean_and_band_alike(page, seeded, output_dir):
+    server, data = seeded
+    open_experiment(page, server, data["experiment"]["id"])
+    plotted = "() => window.regrow.charts['train/success_rate'].data.map(s => Array.from(s))"
+    raw = page.evaluate("window.regrow.chartData['train/success_rate'].data")
+    assert page.evaluate(plotted) == raw
+    assert page.inner_text('.chart[data-metric="train/success_rate"] .smooth-note') == ""
+    page.fill("#smoothing", "0.9")
+    page.dispatch_event("#smoothing", "input")
+    smooth = page.evaluate(plotted)
+    assert smooth[0] == raw[0]
+    for k in range(1, len(raw)):  # every series: s_i = 0.9 s_(i-1) + 0.1 v_i over non-nulls
+        s, expect = None, []
+        for v in raw[k]:
+            if v is None:
+                expect.append(None)
+                continue
+            s = v if s is None else 0.9 * s + 0.1 * v
+            expect.append(s)
+        assert smooth[k] == pytest.approx(expect)
+    assert "EMA 0.90" in page.inner_text('.chart[data-metric="train/success_rate"] .smooth-note')
+    page.screenshot(path=str(output_dir / "smoothing.png"), full_page=True)
+
+
+def test_axes_are_labelled_and_the_readout_shows_every_visible_variant(page, seeded):
+    server, data = seeded
+    open_experiment(page, server, data["experiment"]["id"])
+    labels = page.evaluate(
+        "() => window.regrow.charts['train/success_rate'].axes.map(a => a.label)")
+    assert labels == ["iteration", "success rate"]
+    assert page.evaluate("() => window.regrow.charts['sampler/sigma'].axes[1].label") == "sigma"
+    box = page.locator('.chart[data-metric="train/success_rate"] .plot .u-over').bounding_box()
+    page.mouse.move(box["x"] + box["width"] * 0.5, box["y"] + box["height"] * 0.5)
+    readout = page.inner_text('.chart[data-metric="train/success_rate"] .readout')
+    i = page.evaluate("window.regrow.charts['train/success_rate'].cursor.idx")
+    u = page.evaluate(
+        "() => window.regrow.charts['train/success_rate'].data.map(s => Array.from(s))")
+    for k, v in enumerate(["uniform", "sigma 0.5", "adaptive"]):
+        mean = u[1 + 3 * k][i]
+        if mean is not None:
+            assert f"{v}: {mean:.3f} ± {u[3 + 3 * k][i] - mean:.3f}" in readout, readout

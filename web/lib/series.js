@@ -61,3 +61,23 @@ export function uplotData(metricCurves, variants, xKey = "iteration") {
   }
   return { data, variants: present, n: Object.fromEntries(present.map((v) => [v, series[v].n])) };
 }
+
+/**
+ * Exponential moving average, skipping nulls (a null stays null and does not reset the
+ * average): s_i = alpha * s_(i-1) + (1 - alpha) * v_i, so alpha = 0 is no smoothing.
+ */
+export function ema(values, alpha) {
+  if (!alpha) return values.slice();
+  let s = null;
+  return values.map((v) => {
+    if (v === null || v === undefined) return null;
+    s = s === null ? v : alpha * s + (1 - alpha) * v;
+    return s;
+  });
+}
+
+/** uPlot data with every series but x smoothed by ``ema`` (the mean and its band alike). */
+export function smoothed(data, alpha) {
+  if (!alpha) return data;
+  return [data[0], ...data.slice(1).map((s) => ema(s, alpha))];
+}

@@ -72,3 +72,32 @@ test("ago reads naturally", () => {
   assert.equal(ago(null), "-");
   assert.equal(ago(0, 7200), "2 h ago");
 });
+
+import { ema, smoothed } from "../lib/series.js";
+import { chartSvg, curvesCsv } from "../lib/export.js";
+
+test("ema by hand, nulls skipped, alpha 0 is no smoothing", () => {
+  assert.deepEqual(ema([1, null, 3, 5], 0.5), [1, null, 2, 3.5]);
+  assert.deepEqual(ema([1, 2, 3], 0), [1, 2, 3]);
+  const d = [[1, 2, 3], [0, 1, 1], [0, 0, 0], [0, 2, 2]];
+  const s = smoothed(d, 0.5);
+  assert.deepEqual(s[0], [1, 2, 3]);            // x untouched
+  assert.deepEqual(s[1], [0, 0.5, 0.75]);       // mean and band alike
+  assert.deepEqual(s[3], [0, 1, 1.5]);
+});
+
+test("curves CSV: a row per variant and point, empty std where unknown, quoted names", () => {
+  const csv = curvesCsv({ "a,b": curve }, ["a,b"], "iteration");
+  assert.equal(csv, 'variant,iteration,mean,std,n\n"a,b",1,0.5,0.1,3\n"a,b",2,0.6,,1\n"a,b",3,0.7,0.2,2\n');
+  const bySteps = curvesCsv({ v: curve }, ["v"], "env_steps");
+  assert.equal(bySteps.trim().split("\n").length, 3);   // the point without env steps is left out
+});
+
+test("chart SVG: a band and a mean line per variant, nulls break them", () => {
+  const data = [[1, 2, 3, 4], [0.1, 0.2, null, 0.4], [0, 0.1, null, 0.3], [0.2, 0.3, null, 0.5]];
+  const svg = chartSvg({ title: "t <x>", xLabel: "iteration", yLabel: "success rate", data,
+                         variants: ["v"], colors: ["#123456"] });
+  assert.ok(svg.startsWith("<svg") && svg.includes("t &lt;x&gt;"));
+  assert.equal((svg.match(/class="mean"/g) || []).length, 2);
+  assert.equal((svg.match(/class="band"/g) || []).length, 2);
+});
