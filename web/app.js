@@ -7,7 +7,7 @@ import uPlot from "./vendor/uplot/uPlot.esm.js";
 import { rewardColor, variantColor, withAlpha } from "./lib/colors.js";
 import { ago, boundsOf, compact, fitTransform, percent } from "./lib/format.js";
 import { chartSvg, curvesCsv } from "./lib/export.js";
-import { smoothed, uplotData } from "./lib/series.js";
+import { ema, seedLines, smoothed, uplotData } from "./lib/series.js";
 import { ACTIVE, RETRYABLE, RUN_STATES } from "./lib/states.js";
 
 const API = "/api/v1";
@@ -137,7 +137,7 @@ async function showList() {
 
 let view = null;  // {id, detail, xKey, hidden:Set, charts:{metric: {u, variants}}, region:{...}}
 
-function chartOptions(metric, variants, width) {
+function chartOptions(metric, variants, width, seeds = []) {
   const series = [{ label: view.xKey === "env_steps" ? "env steps" : "iteration" }];
   const bands = [];
   variants.forEach((v) => {
@@ -149,6 +149,11 @@ function chartOptions(metric, variants, width) {
                 { label: `${v} +std`, stroke: withAlpha(color, 0.0), spanGaps: true, show, points: { show: false } });
     bands.push({ series: [base + 2, base + 1], fill: withAlpha(color, 0.18) });
   });
+  for (const s of seeds) {  // after all the variants' triples: thin, one per seed
+    const color = variantColor(view.detail.variants.indexOf(s.variant));
+    series.push({ label: `${s.variant} seed ${s.seed}`, stroke: withAlpha(color, 0.55), width: 1,
+                  spanGaps: true, show: !view.hidden.has(s.variant), points: { show: false } });
+  }
   return {
     width, height: 240, series, bands,
     legend: { show: false },
@@ -175,6 +180,28 @@ function readout(metricName, u) {
     parts.push(`${v}: ${mean.toFixed(3)} ± ${sd.toFixed(3)} (n=${c.n[v][i]})`);
   });
   out.textContent = parts.join("   ");
+}
+
+async function loadSeeds(runs) {
+  // GET /runs/{id}/metrics per run; a finished run's answer is kept, a running one's re-read
+  const query = METRICS.map((m) => `metric=${encodeURIComponent(m.name)}`).join("&");
+  await Promise.all(runs.map(async (r) => {
+    const cached = view.seedCache.get(r.id);
+    if (cached && cached.state === r.state && !ACTIVE.includes(r.state)) return;
+    view.seedCache.set(r.id, { state: r.state, run: r, data: await api(`/runs/${r.id}/metrics?${query}`) });
+  }));
+  const seeds = {};
+  for (const { run, data } of view.seedCache.values()) {
+    for (const [name, values] of Object.entries(data.metrics)) {
+      const byIteration = new Map();
+      data.iteration.forEach((it, i) => { if (values[i] !== null) byIteration.set(it, values[i]); });
+      ((seeds[name] ??= {})[run.variant] ??= []).push({ seed: run.seed, values: byIteration });
+    }
+  }
+  for (const byVariant of Object.values(seeds)) {
+    for (const list of Object.values(byVariant)) list.sort((a, b) => a.seed - b.seed);
+  }
+  view.seeds = seeds;
 }
 
 function download(name, blob) {
@@ -225,6 +252,9 @@ function toggleVariant(v) {
     const show = !view.hidden.has(v);
     if (!c.u) continue;
     for (let j = 0; j < 3; j++) c.u.setSeries(1 + 3 * k + j, { show });
+    (c.seeds ?? []).forEach((s, j) => {
+      if (s.variant === v) c.u.setSeries(1 + 3 * c.variants.length + j, { show });
+    });
   }
   renderLegend();
 }
@@ -260,24 +290,31 @@ function updateCharts(curves) {
   for (const metric of METRICS) {
     const { data: raw, variants, n } = uplotData(curves.metrics[metric.name] ?? {}, view.detail.variants, view.xKey);
     regrow.chartData[metric.name] = { data: raw, variants, n };
-    const data = smoothed(raw, view.smoothing);
+    const seeds = view.perSeed && view.seeds
+      ? seedLines(curves.metrics[metric.name] ?? {}, variants, view.xKey, raw[0], view.seeds[metric.name] ?? {})
+      : [];
+    const data = [...smoothed(raw, view.smoothing), ...seeds.map((s) => ema(s.values, view.smoothing))];
     const holder = $(`.chart[data-metric="${metric.name}"]`, box);
     const readoutEl = $(".readout", holder);
     $(".smooth-note", holder).textContent = view.smoothing ? ` · smoothed (EMA ${view.smoothing.toFixed(2)})` : "";
     let c = view.charts[metric.name];
-    const same = c && c.variants.join("\n") === variants.join("\n") && c.xKey === view.xKey;
+    const seedKey = seeds.map((s) => `${s.variant}/${s.seed}`).join("\n");
+    const same = c && c.variants.join("\n") === variants.join("\n") && c.xKey === view.xKey &&
+      c.seedKey === seedKey;
     if (!same) {
       if (c?.u) c.u.destroy();
       const plot = $(".plot", holder);
       plot.replaceChildren();
       if (!variants.length) {
         plot.append(el("p", { class: "muted" }, metric.empty ?? "No data yet."));
-        view.charts[metric.name] = { holder, variants, xKey: view.xKey, u: null, n, readout: readoutEl };
+        view.charts[metric.name] = { holder, variants, xKey: view.xKey, u: null, n, readout: readoutEl,
+                                     seeds, seedKey };
         continue;
       }
       const width = Math.max(300, holder.clientWidth - 16);
-      const u = new uPlot(chartOptions(metric, variants, width), data, plot);
-      view.charts[metric.name] = { holder, u, variants, xKey: view.xKey, n, readout: readoutEl };
+      const u = new uPlot(chartOptions(metric, variants, width, seeds), data, plot);
+      view.charts[metric.name] = { holder, u, variants, xKey: view.xKey, n, readout: readoutEl,
+                                   seeds, seedKey };
       regrow.charts[metric.name] = u;
       continue;
     }
@@ -389,7 +426,7 @@ async function showExperiment(id) {
   if (!view || view.id !== id) {
     const detail = await api(`/experiments/${id}`);
     view = { id, detail, xKey: "iteration", hidden: new Set(), charts: {}, region: { runId: null, iterations: [] },
-             smoothing: 0, curves: null,
+             smoothing: 0, curves: null, perSeed: false, seeds: null, seedCache: new Map(),
              // a row whose spec the server cannot read has spec null and spec_error set
              regionVariants: new Set((detail.spec?.variants ?? []).filter((v) => v.sampler === "region").map((v) => v.name)),
              geometry: await api(`/experiments/${id}/geometry`).catch(() => null) };
@@ -404,6 +441,9 @@ async function showExperiment(id) {
          el("label", {}, "x axis ",
             el("select", { id: "x-axis", onchange: (e) => { view.xKey = e.target.value; refresh(); } },
                el("option", { value: "iteration" }, "iteration"), el("option", { value: "env_steps" }, "env steps"))),
+         el("label", {}, el("input", { type: "checkbox", id: "per-seed",
+                                       onchange: (e) => { view.perSeed = e.target.checked; refresh(); } }),
+            " seeds"),
          el("label", {}, "smoothing ",
             el("input", { type: "range", id: "smoothing", min: 0, max: 0.99, step: 0.01, value: 0,
                           oninput: (e) => { view.smoothing = Number(e.target.value);
@@ -438,6 +478,7 @@ async function showExperiment(id) {
   $("#summary").textContent = `${detail.env} · ${detail.goal_mode}-goal · ${detail.iterations} iterations · ` +
     `${detail.runs} runs (${c.succeeded} done, ${c.running} running, ${c.queued} queued` +
     `${c.failed ? `, ${c.failed} failed` : ""}${c.cancelled ? `, ${c.cancelled} cancelled` : ""}) · ${percent(detail.progress)}`;
+  if (view.perSeed) await loadSeeds(runs);
   updateCharts(curves);
   renderRuns(runs);
   await updateRegion(runs);

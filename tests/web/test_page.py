@@ -175,7 +175,7 @@ def test_javascript_unit_tests():
     r = subprocess.run([node, "--test", "web/tests/"], cwd=REPO, capture_output=True, text=True,
                        timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr
-    assert "# fail 0" in r.stdout and "# pass 12" in r.stdout
+    assert "# fail 0" in r.stdout and "# pass 13" in r.stdout
 
 
 def test_charts_export_png_svg_and_csv_that_parse(page, seeded, output_dir):
@@ -249,3 +249,30 @@ def test_axes_are_labelled_and_the_readout_shows_every_visible_variant(page, see
         mean = u[1 + 3 * k][i]
         if mean is not None:
             assert f"{v}: {mean:.3f} ± {u[3 + 3 * k][i] - mean:.3f}" in readout, readout
+
+
+def test_the_seeds_toggle_draws_each_run_as_a_thin_line(page, seeded, output_dir):
+    server, data = seeded
+    exp_id = data["experiment"]["id"]
+    open_experiment(page, server, exp_id)
+    count = "() => window.regrow.charts['train/success_rate'].series.length"
+    before = page.evaluate(count)
+    assert before == 1 + 3 * 3  # x and three variants' mean, lower, upper
+    page.check("#per-seed")
+    page.wait_for_function(f"({count})() > {before}", timeout=15000)
+    runs = httpx.get(f"{server.url}/api/v1/experiments/{exp_id}/runs").json()
+    assert page.evaluate(count) == before + len(runs)  # every run has stored iterations
+    labels = page.evaluate(
+        "() => window.regrow.charts['train/success_rate'].series.slice(10).map(s => s.label)")
+    plotted = page.evaluate(
+        "() => window.regrow.charts['train/success_rate'].data.map(s => Array.from(s))")
+    x = plotted[0]
+    run = next(r for r in runs if r["variant"] == "adaptive" and r["seed"] == 1)
+    line = plotted[10 + labels.index("adaptive seed 1")]
+    stored = httpx.get(f"{server.url}/api/v1/runs/{run['id']}/metrics",
+                       params={"metric": "train/success_rate"}).json()
+    for it, v in zip(stored["iteration"], stored["metrics"]["train/success_rate"], strict=True):
+        assert line[x.index(it)] == pytest.approx(v)
+    page.screenshot(path=str(output_dir / "seeds.png"), full_page=True)
+    page.uncheck("#per-seed")
+    page.wait_for_function(f"({count})() === {before}", timeout=15000)

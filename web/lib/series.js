@@ -81,3 +81,29 @@ export function smoothed(data, alpha) {
   if (!alpha) return data;
   return [data[0], ...data.slice(1).map((s) => ema(s, alpha))];
 }
+
+/**
+ * Each seed of each variant as a line on the chart's x (``x``, from ``uplotData``): the
+ * value the run stored at the iteration of each point of its variant's curve.
+ * @param {Object<string, {iteration:number[], env_steps:(number|null)[]}>} metricCurves
+ * @param {Object<string, {seed:number, values:Map<number, number>}[]>} seedsByVariant
+ * @returns {{variant:string, seed:number, values:(number|null)[]}[]}
+ */
+export function seedLines(metricCurves, variants, xKey, x, seedsByVariant) {
+  const index = new Map(x.map((v, i) => [v, i]));
+  const lines = [];
+  for (const v of variants) {
+    const curve = metricCurves[v];
+    if (!curve) continue;
+    const xs = xKey === "env_steps" ? curve.env_steps : curve.iteration;
+    for (const { seed, values } of seedsByVariant[v] ?? []) {
+      const line = new Array(x.length).fill(null);
+      curve.iteration.forEach((it, i) => {
+        const k = index.get(xs[i]);
+        if (k !== undefined && values.has(it)) line[k] = values.get(it);
+      });
+      lines.push({ variant: v, seed, values: line });
+    }
+  }
+  return lines;
+}

@@ -101,3 +101,16 @@ test("chart SVG: a band and a mean line per variant, nulls break them", () => {
   assert.equal((svg.match(/class="mean"/g) || []).length, 2);
   assert.equal((svg.match(/class="band"/g) || []).length, 2);
 });
+
+import { seedLines } from "../lib/series.js";
+
+test("seed lines: each seed's value at the iterations of its variant's points", () => {
+  const curves = { a: { iteration: [1, 3], env_steps: [10, 30] }, b: { iteration: [2], env_steps: [20] } };
+  const seeds = { a: [{ seed: 0, values: new Map([[1, 0.1], [3, 0.3]]) }, { seed: 1, values: new Map([[3, 0.9]]) }],
+                  b: [{ seed: 0, values: new Map([[2, 0.5]]) }] };
+  const lines = seedLines(curves, ["a", "b"], "iteration", [1, 2, 3], seeds);
+  assert.deepEqual(lines.map((l) => [l.variant, l.seed, l.values]),
+                   [["a", 0, [0.1, null, 0.3]], ["a", 1, [null, null, 0.9]], ["b", 0, [null, 0.5, null]]]);
+  const bySteps = seedLines(curves, ["a"], "env_steps", [10, 30], seeds);
+  assert.deepEqual(bySteps[0].values, [0.1, 0.3]);
+});
