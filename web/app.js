@@ -128,6 +128,7 @@ async function showList() {
     el("td", {}, progressBar(e.progress), el("span", { class: "muted" }, ` ${e.iterations_done} / ${e.iterations_total}`)),
     el("td", { class: "muted" }, new Date(e.created_at * 1000).toLocaleString())));
   main.replaceChildren(el("h1", {}, "Experiments"),
+    el("p", {}, el("a", { href: "#/compare", id: "compare-link" }, "Compare variants across experiments →")),
     el("table", { id: "experiments" },
        el("thead", {}, el("tr", {}, ...["name", "environment", "goals", "runs", "progress", "created"].map((h) => el("th", {}, h)))),
        el("tbody", {}, rows)));
@@ -484,6 +485,91 @@ async function showExperiment(id) {
   await updateRegion(runs);
 }
 
+// ---------------------------------------------------------------- compare view
+// #/compare?env=NAME&pick=EXP:VARIANT,EXP:VARIANT: variants of any experiments of one
+// environment, drawn together. Their curves come from each experiment's curves endpoint,
+// each labelled "#EXP VARIANT"; the charts, legend, smoothing and exports are the
+// experiment view's.
+
+const compareLabel = (exp, variant) => `#${exp} ${variant}`;
+
+function parseCompare(hash) {
+  const params = new URLSearchParams(hash.split("?")[1] ?? "");
+  const picks = (params.get("pick") ?? "").split(",").filter(Boolean).map((p) => {
+    const i = p.indexOf(":");
+    return { exp: Number(p.slice(0, i)), variant: decodeURIComponent(p.slice(i + 1)) };
+  });
+  return { env: params.get("env"), picks };
+}
+
+function compareHash(env, picks) {
+  const pick = picks.map((p) => `${p.exp}:${encodeURIComponent(p.variant)}`).join(",");
+  return `#/compare?env=${encodeURIComponent(env ?? "")}&pick=${pick}`;
+}
+
+async function showCompare() {
+  const { env: wanted, picks } = parseCompare(location.hash);
+  const list = (await api("/experiments?limit=200")).items;
+  const envs = [...new Set(list.map((e) => e.env))].sort();
+  const env = wanted || envs[0] || "";
+  const same = list.filter((e) => e.env === env);
+  const details = await Promise.all(same.map((e) => api(`/experiments/${e.id}`)));
+  const labels = picks.map((p) => compareLabel(p.exp, p.variant));
+  const key = `${env}|${labels.join("|")}`;
+  if (!view || view.id !== "compare" || view.key !== key) {
+    view = { id: "compare", key, detail: { variants: labels }, xKey: "iteration", hidden: new Set(),
+             charts: {}, smoothing: 0, curves: null, perSeed: false };
+    regrow.charts = {}; regrow.chartData = {}; regrow.region = null;
+    const picked = new Set(labels);
+    const toggle = (exp, variant, on) => {
+      const rest = picks.filter((p) => compareLabel(p.exp, p.variant) !== compareLabel(exp, variant));
+      location.hash = compareHash(env, on ? [...rest, { exp, variant }] : rest);
+    };
+    main.replaceChildren(
+      el("p", {}, el("a", { href: "#/" }, "← experiments")),
+      el("h1", {}, "Compare variants"),
+      el("div", { class: "controls" },
+         el("label", {}, "environment ",
+            el("select", { id: "compare-env", onchange: (e) => { location.hash = compareHash(e.target.value, []); } },
+               ...envs.map((name) => el("option", name === env ? { value: name, selected: "" } : { value: name }, name))))),
+      el("div", { class: "picker", id: "compare-picker" },
+         ...details.map((d) => el("div", { class: "pick-exp" },
+            el("a", { href: `#/experiments/${d.id}` }, `#${d.id} ${d.name}`),
+            el("span", { class: "muted" }, ` ${d.goal_mode}-goal, ${d.iterations} iterations: `),
+            ...d.variants.map((v) => el("label", { class: "pick" },
+               el("input", { type: "checkbox", "data-pick": compareLabel(d.id, v),
+                             ...(picked.has(compareLabel(d.id, v)) ? { checked: "" } : {}),
+                             onchange: (e) => toggle(d.id, v, e.target.checked) }), ` ${v}`))))),
+      el("div", { class: "controls" },
+         el("div", { class: "legend", id: "legend" }),
+         el("label", {}, "x axis ",
+            el("select", { id: "x-axis", onchange: (e) => { view.xKey = e.target.value; refresh(); } },
+               el("option", { value: "iteration" }, "iteration"), el("option", { value: "env_steps" }, "env steps"))),
+         el("label", {}, "smoothing ",
+            el("input", { type: "range", id: "smoothing", min: 0, max: 0.99, step: 0.01, value: 0,
+                          oninput: (e) => { view.smoothing = Number(e.target.value);
+                                            if (view.curves) updateCharts(view.curves); } }))),
+      picks.length ? "" : el("p", { class: "muted" }, "Pick variants above to draw them together."),
+      el("div", { class: "charts", id: "charts" }));
+    renderLegend();
+    chartHolders();
+    regrow.view = "compare";
+  }
+  const query = METRICS.map((m) => `metric=${encodeURIComponent(m.name)}`).join("&");
+  const byExp = [...new Set(picks.map((p) => p.exp))];
+  const answers = await Promise.all(byExp.map((id) => api(`/experiments/${id}/curves?${query}&max_points=${MAX_POINTS}`)));
+  const merged = { metrics: Object.fromEntries(METRICS.map((m) => [m.name, {}])) };
+  byExp.forEach((id, i) => {
+    for (const m of METRICS) {
+      for (const p of picks.filter((q) => q.exp === id)) {
+        const curve = answers[i].metrics[m.name]?.[p.variant];
+        if (curve) merged.metrics[m.name][compareLabel(id, p.variant)] = curve;
+      }
+    }
+  });
+  updateCharts(merged);
+}
+
 // ---------------------------------------------------------------- routing and polling
 
 let refreshing = false;
@@ -494,6 +580,7 @@ async function refresh() {
   try {
     const m = location.hash.match(/^#\/experiments\/(\d+)/);
     if (m) await showExperiment(Number(m[1]));
+    else if (location.hash.startsWith("#/compare")) await showCompare();
     else { view = null; await showList(); }
     $("#status").textContent = `updated ${new Date().toLocaleTimeString()}`;
     regrow.refreshes += 1;

@@ -276,3 +276,29 @@ def test_the_seeds_toggle_draws_each_run_as_a_thin_line(page, seeded, output_dir
     page.screenshot(path=str(output_dir / "seeds.png"), full_page=True)
     page.uncheck("#per-seed")
     page.wait_for_function(f"({count})() === {before}", timeout=15000)
+
+
+def test_compare_draws_variants_of_two_experiments_together(page, seeded, output_dir):
+    """Last in this file: it adds a second experiment to the module's server."""
+    from fabricated import fabricate
+    server, data = seeded
+    first = data["experiment"]["id"]
+    second = fabricate(server.url)["experiment"]["id"]
+    page.goto(f"{server.url}/#/compare?env=PointRoom&pick={first}:adaptive,{second}:uniform")
+    page.wait_for_function("window.regrow && window.regrow.view === 'compare' && "
+                           "window.regrow.chartData['train/success_rate'] && "
+                           "window.regrow.chartData['train/success_rate'].variants.length === 2")
+    chart = page.evaluate("window.regrow.chartData['train/success_rate']")
+    assert chart["variants"] == [f"#{first} adaptive", f"#{second} uniform"]
+    x = chart["data"][0]
+    for k, (exp, variant) in enumerate([(first, "adaptive"), (second, "uniform")]):
+        curve = httpx.get(f"{server.url}/api/v1/experiments/{exp}/curves",
+                          params={"metric": "train/success_rate", "max_points": 500}
+                          ).json()["metrics"]["train/success_rate"][variant]
+        for it, m in zip(curve["iteration"], curve["mean"], strict=True):
+            assert chart["data"][1 + 3 * k][x.index(it)] == pytest.approx(m)
+    page.check(f'input[data-pick="#{second} adaptive"]')
+    page.wait_for_function(
+        "window.regrow.chartData['train/success_rate']?.variants.length === 3")
+    assert f"pick={first}:adaptive,{second}:uniform,{second}:adaptive" in page.url
+    page.screenshot(path=str(output_dir / "compare.png"), full_page=True)
