@@ -65,6 +65,11 @@ def test_c7_starts_low_and_relaxes_or_stays_pinned():
                 for s in range(3)]
     assert judge.judge_c7(relaxing)[2] == "holds"
     pinned = [run("adaptive", s, flat(0.5), sigma=flat(0.1)) for s in range(3)]
+    # two means of the constant 0.1 differ by rounding (about 1e-17, SE 0): not relaxing
+    rounding = [run("adaptive", s, flat(0.5), sigma=np.r_[np.full(10, 0.1 - 1e-17),
+                                                           np.full(90, 0.1 + 1e-17)])
+                for s in range(3)]
+    assert judge.judge_c7(rounding)[2] == "partly"
     early, late = judge.sigma_phases(pinned)
     assert (early.mean, late.mean) == (pytest.approx(0.1), pytest.approx(0.1))
     assert judge.judge_c7(pinned)[2] == "partly"

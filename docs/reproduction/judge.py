@@ -26,6 +26,11 @@ from regrow.core import records as M
 from regrow.report import RunSeries, from_api, from_logs, seed_stats
 
 UNIFORM, LOW, HIGH, ADAPTIVE = "uniform", "sigma 0.1", "sigma 0.5", "adaptive"
+EPS = 1e-9
+"""Differences below this are rounding, not a difference: two means of the same constant
+(sigma held at 0.1 for a whole run, SE 0) differ by about 1e-17. Added after the first
+C7 verdict of the multi-goal run came out 'holds' from such a difference; the criterion
+as written (exact arithmetic) says 'partly' there, and no other verdict moves."""
 METRICS = (M.SUCCESS_RATE, M.EVAL_SUCCESS)
 
 
@@ -91,16 +96,17 @@ def judge_multi(runs: list[RunSeries], metric: str) -> list[tuple[str, str, str]
     ratio = lo.mean / hi.mean if hi.mean > 0 else math.inf
     rows.append(("C1", f"F(0.1) = {lo}, F(0.5) = {hi}; difference {d:+.3f}, 2 SE_ab = "
                  f"{2 * s:.3f}; ratio {ratio:.2f}",
-                 verdict(d > 2 * s and lo.mean >= 1.5 * hi.mean, d > 2 * s)))
+                 verdict(d > 2 * s + EPS and lo.mean >= 1.5 * hi.mean, d > 2 * s + EPS)))
     best_name = LOW if lo.mean >= hi.mean else HIGH
     best = F[best_name]
     d, s = ada.mean - best.mean, se_ab(ada, best)
     rows.append(("C2", f"F(adaptive) = {ada}, best constant ({best_name}) {best}; "
                  f"difference {d:+.3f}, 2 SE_ab = {2 * s:.3f}",
-                 "holds" if d > 2 * s else "partly" if abs(d) <= 2 * s else "does not hold"))
+                 "holds" if d > 2 * s + EPS else "partly" if abs(d) <= 2 * s + EPS
+                 else "does not hold"))
     d1, s1 = uni.mean - hi.mean, se_ab(uni, hi)
     d2, s2 = lo.mean - uni.mean, se_ab(lo, uni)
-    level, above = abs(d1) <= 2 * s1, d2 > 2 * s2
+    level, above = abs(d1) <= 2 * s1 + EPS, d2 > 2 * s2 + EPS
     rows.append(("C3", f"F(uniform) = {uni}; F(uniform) - F(0.5) = {d1:+.3f} (2 SE_ab "
                  f"{2 * s1:.3f}); F(0.1) - F(uniform) = {d2:+.3f} (2 SE_ab {2 * s2:.3f})",
                  verdict(level and above, level or above)))
@@ -112,7 +118,7 @@ def judge_c7(runs: list[RunSeries]) -> tuple[str, str, str]:
     d, s = late.mean - early.mean, se_ab(early, late)
     return ("C7", f"sigma_early = {early}, sigma_late = {late}; difference {d:+.3f}, "
             f"2 SE_ab = {2 * s:.3f}",
-            verdict(early.mean <= 0.2 and d > 2 * s, early.mean <= 0.2))
+            verdict(early.mean <= 0.2 and d > 2 * s + EPS, early.mean <= 0.2))
 
 
 def judge_single(runs: list[RunSeries], metric: str) -> tuple[str, str, str]:
