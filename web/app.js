@@ -319,6 +319,7 @@ function updateCharts(curves) {
       regrow.charts[metric.name] = u;
       continue;
     }
+    if (!c.u) continue;  // still no data for this chart: its "no data yet" stays
     // In place: keep the user's zoom if they zoomed in, else follow the data.
     const x = c.u.data[0];
     const zoomed = x.length && (c.u.scales.x.min > x[0] || c.u.scales.x.max < x[x.length - 1]);

@@ -302,3 +302,23 @@ def test_compare_draws_variants_of_two_experiments_together(page, seeded, output
         "window.regrow.chartData['train/success_rate']?.variants.length === 3")
     assert f"pick={first}:adaptive,{second}:uniform,{second}:adaptive" in page.url
     page.screenshot(path=str(output_dir / "compare.png"), full_page=True)
+
+
+def test_a_chart_without_data_survives_refreshes(page, seeded):
+    """An experiment whose runs never record some charted metric (logs from before it
+    existed): the page kept polling into a TypeError on its empty chart (bench/page.py's
+    experiment, with 3 of the 4 charted metrics, stopped refreshing)."""
+    server, _ = seeded
+    http = httpx.Client(base_url=server.url + "/api/v1", timeout=30)
+    exp = http.post("/experiments", json={
+        "name": "train metrics only", "env": "PointRoom", "iterations": 5, "seeds": [0],
+        "variants": [{"name": "u", "sampler": "uniform"}]}).json()
+    job = http.post("/worker/claim", json={"worker": "t"}).json()
+    http.post(f"/runs/{job['run']['id']}/iterations", json={"attempt": job["attempt"], "records": [
+        {"iteration": i, "env_steps": 100 * i, "metrics": {"train/success_rate": 0.1 * i}}
+        for i in (1, 2, 3)]}).raise_for_status()
+    page.goto(f"{server.url}/#/experiments/{exp['id']}")
+    page.wait_for_function("window.regrow && window.regrow.view === 'experiment' && "
+                           "window.regrow.refreshes >= 3", timeout=20000)
+    assert page.inner_text("#banner").strip() == ""
+    assert "No data yet" in page.inner_text('.chart[data-metric="eval/success_rate"]')
