@@ -6,6 +6,8 @@ the seeds that reached it, and ``n`` says how many did.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from sqlalchemy import case, func, select
 from sqlalchemy.orm import Session
@@ -22,43 +24,70 @@ def downsample_index(length: int, max_points: int | None) -> np.ndarray:
     return np.unique(np.round(np.linspace(0, length - 1, max_points)).astype(np.int64))
 
 
+HUGE = 1e150
+"""Values at least this large (in magnitude) are kept out of the SQL sums: their squares
+would overflow PostgreSQL's float8 (an error there, not inf) from about 1.3e154."""
+
+
+def _scaled_stats(values: np.ndarray) -> tuple[float, float]:
+    """(mean, sample std) of values of any finite size: computed on v / max|v|."""
+    s = float(np.abs(values).max()) or 1.0
+    x = values / s
+    return float(x.mean() * s), float(x.std(ddof=1) * s) if len(x) > 1 else math.nan
+
+
 def _grouped(session: Session, value, *where) -> dict[str, dict[str, np.ndarray]]:
     """Per variant, per iteration: sum, sum of squares, min, max, count, in one query.
 
-    The sums are of v / s, s the group's largest |v| (a window function), so they stay
-    within [-n, n] and [0, n] whatever the values: a plain sum of v * v overflows
-    PostgreSQL's float8 (an error, not inf) beyond |v| of about 1.3e154."""
+    The sums take only values below ``HUGE``; a point that holds a larger one (a diverged
+    run's loss) is recomputed from its raw values, scaled, in a second query that only
+    such points need. So the common case stays one aggregate pass, and no value overflows
+    the sums on either database."""
     table = value.table
-    scale = func.max(func.abs(value)).over(partition_by=(Run.variant, table.c.iteration))
-    inner = (select(Run.variant.label("variant"), table.c.iteration.label("iteration"),
-                    value.label("v"), scale.label("s"))
-             .join(Run, Run.id == table.c.run_id)
-             .where(*where)
-             .subquery())
-    s = case((inner.c.s > 0, inner.c.s), else_=1.0)
-    scaled = inner.c.v / s
+    small = func.abs(value) < HUGE
     rows = session.execute(
-        select(inner.c.variant, inner.c.iteration, func.max(s), func.sum(scaled),
-               func.sum(scaled * scaled), func.min(inner.c.v), func.max(inner.c.v),
-               func.count(inner.c.v))
-        .group_by(inner.c.variant, inner.c.iteration)
-        .order_by(inner.c.variant, inner.c.iteration)).all()
+        select(Run.variant, table.c.iteration, func.sum(case((small, value))),
+               func.sum(case((small, value * value))), func.min(value), func.max(value),
+               func.count(value), func.sum(case((small, 0), else_=1)))
+        .join(Run, Run.id == table.c.run_id)
+        .where(*where)
+        .group_by(Run.variant, table.c.iteration)
+        .order_by(Run.variant, table.c.iteration)).all()
     out: dict[str, dict[str, np.ndarray]] = {}
     if not rows:
         return out
     variants = [r[0] for r in rows]
-    cols = np.array([r[1:] for r in rows], dtype=np.float64)
+    cols = np.array([[(0.0 if x is None else x) for x in r[1:]] for r in rows], dtype=np.float64)
+    huge = {(variants[k], int(cols[k, 0])) for k in np.flatnonzero(cols[:, 6] > 0)}
+    exact = _huge_points(session, value, where, huge) if huge else {}
     bounds = [0] + [i for i in range(1, len(rows)) if variants[i] != variants[i - 1]] + [len(rows)]
     for a, b in zip(bounds[:-1], bounds[1:], strict=True):
-        it, scale, total, sq, lo, hi, n = cols[a:b].T
-        mean_scaled = total / n
-        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-            var_scaled = np.maximum(sq - total * mean_scaled, 0.0) / np.maximum(n - 1, 1)
-            std = np.where(n > 1, np.sqrt(var_scaled) * scale, np.nan)
-            mean = mean_scaled * scale
+        it, total, sq, lo, hi, n, _ = cols[a:b].T
+        mean = total / n
+        with np.errstate(invalid="ignore", divide="ignore"):
+            var = np.maximum(sq - total * mean, 0.0) / np.maximum(n - 1, 1)
+            std = np.where(n > 1, np.sqrt(var), np.nan)
+        for k, iteration in enumerate(it.astype(np.int64).tolist()):
+            if (variants[a], iteration) in exact:
+                mean[k], std[k] = exact[(variants[a], iteration)]
         out[variants[a]] = {"iteration": it.astype(np.int64), "mean": mean, "std": std,
                             "min": lo, "max": hi, "n": n.astype(np.int64)}
     return out
+
+
+def _huge_points(session: Session, value, where: tuple, points: set[tuple[str, int]]
+                 ) -> dict[tuple[str, int], tuple[float, float]]:
+    """(mean, std) of the points that hold a value of at least ``HUGE``, from raw values."""
+    table = value.table
+    iterations = sorted({it for _, it in points})
+    raw: dict[tuple[str, int], list[float]] = {}
+    for variant, iteration, v in session.execute(
+            select(Run.variant, table.c.iteration, value)
+            .join(Run, Run.id == table.c.run_id)
+            .where(*where, table.c.iteration.in_(iterations))).all():
+        if (variant, iteration) in points:
+            raw.setdefault((variant, iteration), []).append(v)
+    return {p: _scaled_stats(np.array(vs, dtype=np.float64)) for p, vs in raw.items()}
 
 
 def experiment_curves(session: Session, *, experiment_id: int, metrics: list[str],
