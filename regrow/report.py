@@ -77,8 +77,12 @@ SUMMARY_METRICS = (M.SUCCESS_RATE, M.EVAL_SUCCESS, M.EVAL_SUCCESS_MEAN_ACTION, M
 
 
 def _progress(k: int, n: int, what: str) -> None:
-    end = "\n" if k == n else ""
-    print(f"\rregrow report: {what} {k}/{n}", end=end, file=sys.stderr, flush=True)
+    """One line redrawn in place on a terminal; into a log, a line every 10% and the last."""
+    if sys.stderr.isatty():
+        end = "\n" if k == n else ""
+        print(f"\rregrow report: {what} {k}/{n}", end=end, file=sys.stderr, flush=True)
+    elif k == n or k % max(1, n // 10) == 0:
+        print(f"regrow report: {what} {k}/{n}", file=sys.stderr, flush=True)
 
 
 def from_api(client: UserClient, experiment_id: int,
