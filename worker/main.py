@@ -29,15 +29,16 @@ log = logging.getLogger("regrow.worker")
 
 
 @contextlib.contextmanager
-def graceful_signals(stop: threading.Event) -> Iterator[None]:
+def graceful_signals(stop: threading.Event, name: str = "worker") -> Iterator[None]:
     """First SIGTERM/SIGINT sets ``stop``; the second exits the process immediately.
-    The previous handlers are restored on exit."""
+    The previous handlers are restored on exit. Log lines name the worker: with
+    ``--procs`` several share one log."""
     def handler(signum, _frame):
         if stop.is_set():
-            log.warning("second %s: exiting now", signal.Signals(signum).name)
+            log.warning("worker %s: second %s: exiting now", name, signal.Signals(signum).name)
             os._exit(128 + signum)
-        log.warning("%s: finishing the current iteration, then giving the run back "
-                    "(send it again to exit at once)", signal.Signals(signum).name)
+        log.warning("worker %s: %s: finishing the current iteration, then giving the run back "
+                    "(send it again to exit at once)", name, signal.Signals(signum).name)
         stop.set()
 
     previous = {s: signal.signal(s, handler) for s in (signal.SIGTERM, signal.SIGINT)}
@@ -171,7 +172,7 @@ def main(argv: list[str] | None = None) -> int:
                     options=JobOptions(log_dir=args.log_dir,
                                        checkpoint_every=args.checkpoint_every,
                                        post_interval=args.post_interval))
-    with graceful_signals(worker.stop):
+    with graceful_signals(worker.stop, name):
         started = time.monotonic()
         outcomes = worker.loop()
     log.info("worker %s done: %d runs in %.0f s (%s)", name, len(outcomes),
