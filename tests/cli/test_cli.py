@@ -138,6 +138,64 @@ def test_ctrl_c_stops_cleanly_and_up_resumes(tmp_path):
     c.close()
 
 
+def start_up(tmp_path: Path, iterations: int, *extra: str) -> tuple[subprocess.Popen, Path]:
+    """``regrow up`` of a one-run demo spec in its own process group, as a terminal job."""
+    spec = json.loads((REPO / "core/presets/demo.json").read_text())
+    spec.update(name="moments", iterations=iterations, seeds=[0], variants=spec["variants"][2:])
+    path = tmp_path / "spec.json"
+    path.write_text(json.dumps(spec))
+    proc = subprocess.Popen([*REGROW, "up", str(path), "--port", str(free_port()), "--dir",
+                             str(tmp_path), "--workers", "1", *extra], cwd=REPO,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            start_new_session=True)
+    return proc, path
+
+
+def read_until(proc: subprocess.Popen, marker: str, timeout: float = 120) -> str:
+    seen, deadline = "", time.monotonic() + timeout
+    while marker not in seen:
+        assert time.monotonic() < deadline and proc.poll() is None, seen
+        seen += proc.stdout.readline()
+    return seen
+
+
+def test_ctrl_c_before_the_first_claim_stops_cleanly(tmp_path):
+    proc, _ = start_up(tmp_path, 40, "--exit-when-done")
+    read_until(proc, "local worker process")  # workers started, nothing claimed yet
+    os.killpg(proc.pid, signal.SIGINT)
+    out, _ = proc.communicate(timeout=120)
+    assert proc.returncode == 130, out
+    assert processes_mentioning(str(tmp_path)) == []
+    c = sqlite3.connect(tmp_path / "regrow.db")
+    assert c.execute("SELECT state FROM runs").fetchall() == [("queued",)]
+    c.close()
+
+
+def test_ctrl_c_when_done_and_serving_the_page_exits_0(tmp_path):
+    proc, _ = start_up(tmp_path, 3)
+    read_until(proc, "the page stays up")
+    os.killpg(proc.pid, signal.SIGINT)
+    out, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 0, out
+    assert processes_mentioning(str(tmp_path)) == []
+
+
+def test_a_second_ctrl_c_forces_the_stop_within_seconds(tmp_path):
+    proc, _ = start_up(tmp_path, 400, "--exit-when-done")
+    read_until(proc, "1 running")  # training
+    os.killpg(proc.pid, signal.SIGINT)
+    time.sleep(0.3)
+    sent = time.monotonic()
+    os.killpg(proc.pid, signal.SIGINT)
+    proc.communicate(timeout=60)
+    assert time.monotonic() - sent < 10
+    assert proc.returncode == 130
+    deadline = time.monotonic() + 10
+    while processes_mentioning(str(tmp_path)) and time.monotonic() < deadline:
+        time.sleep(0.2)  # SIGKILLed groups are reaped by init
+    assert processes_mentioning(str(tmp_path)) == []
+
+
 def test_cli_against_a_server(tmp_path):
     with LiveServer(tmp_path / "s") as server:
         s = ["--server", server.url]
