@@ -404,7 +404,13 @@ function drawRegion(snap) {
     ctx.fillStyle = "#111"; ctx.beginPath();
     ctx.moveTo(t.x(p.x), t.y(p.y) - 7); ctx.lineTo(t.x(p.x) + 6, t.y(p.y) + 5); ctx.lineTo(t.x(p.x) - 6, t.y(p.y) + 5);
     ctx.fill();
-    ctx.fillText(p.label, t.x(p.x) + 8, t.y(p.y) + 4);
+    // the label on a white box, so the region's points under it do not hide it
+    ctx.font = "12px sans-serif";
+    const w = ctx.measureText(p.label).width;
+    ctx.fillStyle = "rgba(255,255,255,0.85)";
+    ctx.fillRect(t.x(p.x) + 7, t.y(p.y) - 8, w + 4, 15);
+    ctx.fillStyle = "#111";
+    ctx.fillText(p.label, t.x(p.x) + 9, t.y(p.y) + 4);
   }
 }
 
