@@ -259,3 +259,21 @@ def test_at_rest_zeroes_exactly_the_velocities(reacher, maze, rng):
     room = PointRoom()
     s = np.array([[0.2, -0.3, 0.5, -0.4]])
     np.testing.assert_array_equal(room.at_rest(s), [[0.2, -0.3, 0.0, 0.0]])
+
+
+def test_importing_the_package_registers_every_gymnasium_id():
+    """The Gymnasium-Robotics convention: ``import regrow`` (or ``gym.register_envs``)."""
+    import subprocess
+    import sys
+
+    from regrow.core.config import RolloutConfig
+    from regrow.core.envs.gym_ids import ENV_IDS, MAX_EPISODE_STEPS
+    assert RolloutConfig().horizon == MAX_EPISODE_STEPS
+    code = ("import gymnasium as gym, regrow; gym.register_envs(regrow); "
+            f"ids = {sorted(ENV_IDS)!r}; "
+            "missing = [i for i in ids if i not in gym.registry]; assert not missing, missing; "
+            "env = gym.make('regrow/PointRoom-v0'); obs, _ = env.reset(seed=0); "
+            "assert set(obs) == {'observation', 'achieved_goal', 'desired_goal'}; "
+            "assert env.spec.max_episode_steps == 50")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr

@@ -1,9 +1,8 @@
 """Single-environment Gymnasium wrappers of the batched environments (GoalEnv style).
 
-Importing this module registers the ids (Gymnasium 1.x has no plugin entry points):
-``import regrow.core.envs.gym_env`` then ``gym.make("regrow/Maze-v0")``, or in one step
-``gym.make("regrow.core.envs.gym_env:regrow/Maze-v0")``. Time limit: the default episode
-horizon, 50 steps.
+``import regrow`` registers the ids (``regrow.core.envs.gym_ids``), then
+``gym.make("regrow/Maze-v0")``; ``gym.register_envs(regrow)`` says so to linters. Time
+limit: the default episode horizon, 50 steps.
 
 | id | environment | goals |
 |---|---|---|
@@ -33,6 +32,7 @@ from gymnasium import spaces
 
 from regrow.core.config import RolloutConfig
 from regrow.core.envs import make_env
+from regrow.core.envs.gym_ids import ENV_IDS, register_envs
 
 DEFAULT_PENALTY = RolloutConfig().step_penalty
 DEFAULT_HORIZON = RolloutConfig().horizon
@@ -114,22 +114,6 @@ class RegrowGoalEnv(gym.Env):
         return (near & still).astype(np.float64) - self.step_penalty
 
 
-ENV_IDS = {
-    "regrow/PointRoom-v0": ("PointRoom", "multi"),
-    "regrow/SparseReacher-v0": ("SparseReacher", "multi"),
-    "regrow/SparseReacherSingle-v0": ("SparseReacher", "single"),
-    "regrow/Maze-v0": ("Maze", "multi"),
-    "regrow/MazeSingle-v0": ("Maze", "single"),
-}
-
-
-def register_envs() -> None:
-    """Register every id with Gymnasium (done on import)."""
-    for env_id, (name, mode) in ENV_IDS.items():
-        if env_id not in gym.registry:
-            gym.register(id=env_id, entry_point="regrow.core.envs.gym_env:RegrowGoalEnv",
-                         kwargs={"env_name": name, "goal_mode": mode},
-                         max_episode_steps=DEFAULT_HORIZON)
-
+__all__ = ["ENV_IDS", "RegrowGoalEnv", "register_envs"]
 
 register_envs()
