@@ -185,7 +185,7 @@ def test_wrapper_agrees_with_the_batched_engine_step_for_step(env_id, rng):
     start = batched.sample_uniform_states(1, rng)[0]
     goal = batched.goal_of(batched.sample_uniform_states(1, rng))[0]
     obs, _ = env.reset(seed=0, options={"start": start, "goal": goal})
-    np.testing.assert_array_equal(obs["desired_goal"], goal)
+    np.testing.assert_array_equal(obs["desired_goal"], np.append(goal, 1.0))
     state = start[None]
     for _ in range(5):
         a = rng.uniform(-1, 1, size=2)
@@ -193,9 +193,11 @@ def test_wrapper_agrees_with_the_batched_engine_step_for_step(env_id, rng):
         state = batched.step(state, a[None])
         np.testing.assert_allclose(env.state, state[0], atol=1e-12)
         np.testing.assert_allclose(obs["observation"], batched.observe(state)[0], atol=1e-12)
-        np.testing.assert_allclose(obs["achieved_goal"], batched.goal_of(state)[0], atol=1e-12)
+        np.testing.assert_allclose(obs["achieved_goal"][:-1], batched.goal_of(state)[0],
+                                   atol=1e-12)
+        assert obs["achieved_goal"][-1] == float(info["is_still"])
         assert reward == info["reward_success"] + info["reward_time_penalty"]
-        assert reward == env.compute_reward(obs["achieved_goal"], obs["desired_goal"], info)
+        assert reward == env.compute_reward(obs["achieved_goal"], obs["desired_goal"], {})
 
 
 def test_wrapper_episode_ends_on_success_with_the_sparse_reward():
@@ -215,13 +217,17 @@ def test_wrapper_episode_ends_on_success_with_the_sparse_reward():
 def test_wrapper_single_goal_and_vectorised_compute_reward():
     env = gym.make("regrow/MazeSingle-v0").unwrapped
     obs, _ = env.reset(seed=3)
-    np.testing.assert_allclose(obs["desired_goal"], env.seed_goal)
-    a = np.zeros((4, 2))
-    d = a.copy()
-    d[1, 0] = 1.0
-    info = {"is_still": np.array([True, True, False, True])}
-    np.testing.assert_allclose(env.compute_reward(a, d, info),
+    np.testing.assert_allclose(obs["desired_goal"], np.append(env.seed_goal, 1.0))
+    a = np.zeros((4, 3))                  # position (2) and stillness
+    a[:, 2] = [1, 1, 0, 1]                # the third state is moving
+    d = np.zeros((4, 3))
+    d[:, 2] = 1.0                         # every goal asks for stillness
+    d[1, 0] = 1.0                         # the second goal is far
+    np.testing.assert_allclose(env.compute_reward(a, d, {}),
                                np.array([1, 0, 0, 1]) - env.step_penalty)
+    relabelled = d.copy()
+    relabelled[2, 2] = 0.0                # a relabelled goal whose state was moving
+    assert env.compute_reward(a, relabelled, None)[2] == 1 - env.step_penalty
     with pytest.raises(ValueError):
         env.reset(options={"start": np.zeros(3)})
 

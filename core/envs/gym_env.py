@@ -13,13 +13,17 @@ limit: the default episode horizon, 50 steps.
 | ``regrow/MazeSingle-v0`` | Maze | the seed state's goal |
 
 Observation: a dict with ``observation`` (the environment's observation),
-``achieved_goal`` (f_g of the state) and ``desired_goal``. Reward, as in the
-paper and in the training loop: ``1{success} - step_penalty``; the episode
-terminates on success. ``info`` carries every reward term (``reward_success``,
-``reward_time_penalty``), ``is_success`` and ``is_still`` (the "slow" half of
-the success test), so ``compute_reward(achieved, desired, info)`` equals the
-step reward. ``reset(options={"start": state, "goal": goal})`` sets both; without
-options the start is a uniform feasible state and the goal uniform (or the seed's).
+``achieved_goal`` and ``desired_goal``. A goal is f_g (the position the paper's goals
+name) followed by one stillness component: the achieved goal carries 1 when the state is
+still (the "slow" half of the paper's success test) and 0 when not, the desired goal
+always asks for 1. So success, near in position and still, is a function of the two
+goals alone: ``compute_reward(achieved, desired, info)`` needs nothing from ``info``,
+as hindsight-relabelling libraries (SB3's HerReplayBuffer) call it with empty dicts.
+Reward, as in the paper and in the training loop: ``1{success} - step_penalty``; the
+episode terminates on success. ``info`` carries every reward term (``reward_success``,
+``reward_time_penalty``), ``is_success`` and ``is_still``. ``reset(options={"start":
+state, "goal": goal})`` sets both (``goal``: a position, f_g's length); without options
+the start is a uniform feasible state and the goal uniform (or the seed's).
 """
 
 from __future__ import annotations
@@ -52,8 +56,8 @@ class RegrowGoalEnv(gym.Env):
         self.seed_goal = b.goal_of(b.seed_state[None])[0]
         box = lambda n: spaces.Box(-np.inf, np.inf, shape=(n,), dtype=np.float64)  # noqa: E731
         self.observation_space = spaces.Dict({"observation": box(b.obs_dim),
-                                              "achieved_goal": box(b.goal_dim),
-                                              "desired_goal": box(b.goal_dim)})
+                                              "achieved_goal": box(b.goal_dim + 1),
+                                              "desired_goal": box(b.goal_dim + 1)})
         self.action_space = spaces.Box(b.action_low.astype(np.float32),
                                        b.action_high.astype(np.float32), dtype=np.float32)
         self.state = b.seed_state
@@ -61,9 +65,10 @@ class RegrowGoalEnv(gym.Env):
 
     def _obs(self) -> dict[str, np.ndarray]:
         s = self.state[None]
+        achieved = self.batched.goal_of(s)[0].astype(np.float64)
         return {"observation": self.batched.observe(s)[0].astype(np.float64),
-                "achieved_goal": self.batched.goal_of(s)[0].astype(np.float64),
-                "desired_goal": self.goal.astype(np.float64).copy()}
+                "achieved_goal": np.append(achieved, float(self._still(self.state))),
+                "desired_goal": np.append(self.goal.astype(np.float64), 1.0)}
 
     def _still(self, state: np.ndarray) -> bool:
         # the success test against the state's own goal is exactly its "slow" half
@@ -101,16 +106,16 @@ class RegrowGoalEnv(gym.Env):
         reward = info["reward_success"] + info["reward_time_penalty"]
         return self._obs(), reward, success, False, info
 
-    def compute_reward(self, achieved_goal, desired_goal, info):
-        """The step reward from goals and info, vectorised over leading axes (for HER)."""
+    def compute_reward(self, achieved_goal, desired_goal, info=None):
+        """The step reward from the two goals alone, vectorised over leading axes (for
+        HER): success is near in position (within epsilon) and at least as still as the
+        desired goal asks (its last component; 1 for every goal this environment sets, a
+        relabelled goal asks what its state had). ``info`` is not read."""
         achieved = np.asarray(achieved_goal, dtype=np.float64)
         desired = np.asarray(desired_goal, dtype=np.float64)
-        if isinstance(info, dict):
-            still = np.asarray(info["is_still"], dtype=bool)
-        else:
-            still = np.array([i["is_still"] for i in np.ravel(info)], dtype=bool).reshape(
-                achieved.shape[:-1])
-        near = np.linalg.norm(achieved - desired, axis=-1) < self.batched.epsilon
+        gap = np.linalg.norm(achieved[..., :-1] - desired[..., :-1], axis=-1)
+        near = gap < self.batched.epsilon
+        still = achieved[..., -1] >= desired[..., -1]
         return (near & still).astype(np.float64) - self.step_penalty
 
 
