@@ -87,8 +87,8 @@ def test_artifact_size_limit(make_client, sqlite_url):
     assert not list((c.app.state.regrow.store.root / "tmp").iterdir())
 
 
-def test_json_body_limit(make_client, sqlite_url):
-    c = make_client(sqlite_url, max_body_bytes=2000)
+def test_json_body_limit(make_client, db_url):
+    c = make_client(db_url, max_body_bytes=2000)
     r = c.post("/api/v1/experiments", content=b"{" + b" " * 5000 + b"}",
                headers={"content-type": "application/json"})
     assert r.status_code == 413
@@ -209,8 +209,8 @@ def test_token_enforcement(make_client, sqlite_url):
     assert c.get("/api/v1/runs/1").status_code == 200
 
 
-def test_the_token_is_checked_before_the_body_is_read(make_client, sqlite_url):
-    c = make_client(sqlite_url, token="s3cret", max_body_bytes=2000)
+def test_the_token_is_checked_before_the_body_is_read(make_client, db_url):
+    c = make_client(db_url, token="s3cret", max_body_bytes=2000)
     r = c.post("/api/v1/experiments", content=b"{not json",
                headers={"content-type": "application/json"})
     assert r.status_code == 401 and r.headers["www-authenticate"] == "Bearer"
@@ -222,9 +222,9 @@ def test_the_token_is_checked_before_the_body_is_read(make_client, sqlite_url):
     assert r.status_code == 422
 
 
-def test_the_token_is_normalised_alike_on_both_sides(make_client, sqlite_url):
+def test_the_token_is_normalised_alike_on_both_sides(make_client, db_url):
     from api_helpers import spec
-    c = make_client(sqlite_url, token="  s3cret-with-spaces  ")
+    c = make_client(db_url, token="  s3cret-with-spaces  ")
     ok = c.post("/api/v1/experiments", json=spec(),
                 headers={"Authorization": "Bearer s3cret-with-spaces"})
     assert ok.status_code == 201, ok.text
