@@ -44,7 +44,6 @@ _NUMBER = BeforeValidator(_a_number)
 Unit = Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)]
 Positive = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
 NonNegative = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
-Real = Annotated[float, Field(allow_inf_nan=False)]
 
 
 # Upper limits: what one run may ask a worker to hold. A 24 GiB worker keeps a batch of
@@ -62,7 +61,7 @@ Count = Annotated[int, Field(ge=1, le=100_000), _NUMBER]
 Small = Annotated[int, Field(ge=1, le=1000), _NUMBER]
 """Solver iterations, strides, tries, epochs."""
 States = Annotated[int, Field(ge=1, le=MAX_STATES), _NUMBER]
-StatesOrNone = Annotated[int, Field(ge=0, le=MAX_STATES), _NUMBER]
+StatesOrZero = Annotated[int, Field(ge=0, le=MAX_STATES), _NUMBER]
 Steps = Annotated[int, Field(ge=1, le=MAX_STEPS), _NUMBER]
 Width = Annotated[int, Field(ge=1, le=MAX_WIDTH), _NUMBER]
 
@@ -89,7 +88,7 @@ class CurriculumConfig:
     """Sampling period: the region is updated every K-th iteration."""
     N_new: States = 135
     """States drawn from the oversampled Brownian set into the new region s."""
-    N_old: StatesOrNone = 65
+    N_old: StatesOrZero = 65
     """States drawn from the pool s_old into the new region s."""
     P_new: Unit = 0.6
     """Probability that a rollout's goal comes from s rather than from s_old."""
