@@ -11,7 +11,7 @@ Topics, each with its own schema:
 |            |                    | ``success_rate_mean_action`` (absent in older logs)   |
 | ``/region``  | every snapshot     | ``iteration``, region states, goals, average rewards  |
 
-A metric named ``group/name`` (``core.records``) is the nested field
+A metric named ``group/name`` (``regrow.core.records``) is the nested field
 ``group.name`` of ``/metrics``, so Foxglove's Plot panel reads it as
 ``/metrics.train.success_rate``. Log time is ``iteration * 1 s``: derived from
 the iteration, never the wall clock, so segments written by different attempts
@@ -34,12 +34,12 @@ from pathlib import Path
 from typing import IO, Any
 
 import numpy as np
-from mcap.records import Channel, Message, Schema
+from mcap.records import Channel, Footer, Message, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
-from core import records as M
-from core.records import IterationRecord, RegionSnapshot
+from regrow.core import records as M
+from regrow.core.records import IterationRecord, RegionSnapshot
 
 ITERATION_NS = 1_000_000_000
 """Log time of iteration i is i * ITERATION_NS nanoseconds."""
@@ -84,16 +84,12 @@ SCHEMAS: dict[str, dict[str, Any]] = {
 SCHEMA_NAMES = {topic: schema["title"] for topic, schema in SCHEMAS.items()}
 
 
-def _finite_or_none(x: float) -> float | None:
-    return float(x) if math.isfinite(x) else None
-
-
 def nest_metrics(metrics: dict[str, float]) -> dict[str, dict[str, float | None]]:
     """``{"train/success_rate": 0.5}`` -> ``{"train": {"success_rate": 0.5}}``."""
     nested: dict[str, dict[str, float | None]] = {}
     for name, value in metrics.items():
         group, _, leaf = name.partition("/")
-        nested.setdefault(group, {})[leaf] = _finite_or_none(value)
+        nested.setdefault(group, {})[leaf] = M.finite_or_none(value)
     return nested
 
 
@@ -109,13 +105,13 @@ def _opened(target: IO[bytes] | str | Path, mode: str) -> Iterator[IO[bytes]]:
     """A path opened (and closed after), or a stream passed through untouched."""
     if isinstance(target, str | Path):
         with open(target, mode) as f:
-            yield f  # type: ignore[misc]
+            yield f
     else:
         yield target
 
 
 def _rows(a: np.ndarray) -> list:
-    return [[_finite_or_none(x) for x in row] for row in a.tolist()]
+    return [[M.finite_or_none(x) for x in row] for row in a.tolist()]
 
 
 class RunLogWriter:
@@ -125,7 +121,8 @@ class RunLogWriter:
         self._own = isinstance(output, str | Path)
         # Kept open across calls and closed by close(): a context manager cannot span them.
         self._file: IO[bytes] = (
-            open(output, "wb") if self._own else output)  # type: ignore[arg-type]  # noqa: SIM115
+            open(output, "wb") if isinstance(output, str | Path)  # noqa: SIM115
+            else output)
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._writer.start(profile=PROFILE, library="regrow")
         self._channels: dict[str, int] = {}
@@ -162,7 +159,7 @@ class RunLogWriter:
             self._add(REGION, record.iteration, {
                 "iteration": record.iteration, "states": _rows(snap.states),
                 "goals": _rows(snap.goals),
-                "avg_reward": [_finite_or_none(x) for x in snap.avg_reward.tolist()]})
+                "avg_reward": [M.finite_or_none(x) for x in snap.avg_reward.tolist()]})
         self.flush()
 
     def flush(self) -> None:
@@ -205,11 +202,23 @@ class LogMessage:
         return json.loads(self.data)
 
 
-def read_messages(stream: IO[bytes] | str | Path) -> Iterator[LogMessage]:
+@dataclass
+class ReadStatus:
+    """What ``read_messages`` learnt of the file's end, once its iteration is over."""
+
+    complete: bool = False
+    """The file ended with its footer: a finished log. False for a log still being
+    written, or one cut short (a killed writer, a truncated download): it holds only the
+    chunks before the cut, possibly none."""
+
+
+def read_messages(stream: IO[bytes] | str | Path, status: ReadStatus | None = None
+                  ) -> Iterator[LogMessage]:
     """Every message of an MCAP file in file order, finished or not.
 
     Reads records linearly; a truncated tail (the chunk a killed writer had not
-    flushed) ends the iteration without an error.
+    flushed) ends the iteration without an error. Pass ``status`` to learn whether the
+    file was complete.
     """
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}
@@ -222,7 +231,10 @@ def read_messages(stream: IO[bytes] | str | Path) -> Iterator[LogMessage]:
                 return
             except Exception:  # a truncated or torn record: the end of what was flushed
                 return
-            if isinstance(record, Schema):
+            if isinstance(record, Footer):
+                if status is not None:
+                    status.complete = True
+            elif isinstance(record, Schema):
                 schemas[record.id] = record
             elif isinstance(record, Channel):
                 channels[record.id] = record
@@ -300,6 +312,10 @@ class RunLog:
     """Every metric by name, aligned with ``iterations``; NaN where an iteration lacks it."""
     snapshots: dict[int, RegionSnapshot] = field(default_factory=dict)
     """Region snapshots by iteration."""
+    complete: bool = True
+    """False when the file has no footer: the run was still being written, or the file
+    was cut short (a killed writer, a truncated download). It then holds the whole
+    chunks before the end, up to ``iterations[-1]``, possibly none at all."""
 
     def metric(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """(iterations, values) of one metric where it is defined (e.g. evaluations).
@@ -315,11 +331,13 @@ class RunLog:
 
 
 def load_run(path: str | Path | IO[bytes]) -> RunLog:
-    """Read a run's MCAP log (finished or not) into arrays by iteration."""
+    """Read a run's MCAP log (finished or not) into arrays by iteration; ``complete`` says
+    which."""
     config = None
     rows: dict[int, tuple[int, dict[str, float]]] = {}
     snapshots: dict[int, RegionSnapshot] = {}
-    for msg in read_messages(path):
+    status = ReadStatus()
+    for msg in read_messages(path, status):
         if msg.topic == CONFIG:
             config = msg.decode()
         elif msg.topic == METRICS:
@@ -332,8 +350,7 @@ def load_run(path: str | Path | IO[bytes]) -> RunLog:
             snapshots[int(body["iteration"])] = RegionSnapshot(
                 states=np.array(body["states"], dtype=np.float32),
                 goals=np.array(body["goals"], dtype=np.float32),
-                avg_reward=np.array([np.nan if x is None else x for x in body["avg_reward"]],
-                                    dtype=np.float32),
+                avg_reward=M.none_to_nan(body["avg_reward"]).astype(np.float32),
             )
     iterations = np.array(sorted(rows), dtype=np.int64)
     names = sorted({name for _, m in rows.values() for name in m})
@@ -341,4 +358,4 @@ def load_run(path: str | Path | IO[bytes]) -> RunLog:
                for name in names}
     env_steps = np.array([rows[i][0] for i in iterations.tolist()], dtype=np.int64)
     return RunLog(config=config, iterations=iterations, env_steps=env_steps, metrics=metrics,
-                  snapshots=snapshots)
+                  snapshots=snapshots, complete=status.complete)

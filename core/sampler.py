@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from core.envs.base import BatchedEnv
+from regrow.core.envs.base import BatchedEnv
 
 
 def update_variance(

@@ -14,22 +14,23 @@ from __future__ import annotations
 import inspect
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
+from pydantic import BaseModel, ConfigDict, Field, JsonValue, ValidationInfo, field_validator
 
-from core.config import (
-    ConfigError,
+from regrow.core.config import (
+    MAX_ITERATIONS,
     CurriculumConfig,
     EvalConfig,
+    Iterations,
+    Positive,
     RolloutConfig,
     TrainConfig,
     TRPOConfig,
     Variant,
-    drop_retired,
 )
-from core.envs import ENVIRONMENTS, env_class
+from regrow.core.envs import ENVIRONMENTS, env_class
 
-MAX_ITERATIONS = 100_000
-"""Upper limit of ``iterations`` per run (the paper's longest runs were under 1,000)."""
+__all__ = ["MAX_ITERATIONS", "ExperimentSpec", "VariantSpec"]
+
 MAX_SEEDS = 64
 """Upper limit of seeds per experiment."""
 MAX_VARIANTS = 16
@@ -47,13 +48,20 @@ class VariantSpec(BaseModel):
     ``{"name": "adaptive", "sampler": "region", "sigma": "adaptive"}``.
     """
 
-    model_config = ConfigDict(extra="forbid")
+    # What the rules below say, as JSON Schema (so generated clients and fuzzers know):
+    # a uniform variant has no sigma, a region variant needs one.
+    model_config = ConfigDict(extra="forbid", json_schema_extra={
+        "if": {"properties": {"sampler": {"const": "uniform"}}, "required": ["sampler"]},
+        "then": {"properties": {"sigma": {"type": "null"}, "sigma_init": {"type": "null"}}},
+        "else": {"required": ["sigma"],
+                 "properties": {"sigma": {"anyOf": [{"type": "number", "exclusiveMinimum": 0},
+                                                    {"const": "adaptive"}]}}}})
 
     name: VariantName
     sampler: Literal["uniform", "region"] = "region"
-    sigma: float | Literal["adaptive"] | None = Field(
+    sigma: Positive | Literal["adaptive"] | None = Field(
         default=None, description="region only: a constant sigma, or 'adaptive' (Eq. 2)")
-    sigma_init: float | None = Field(
+    sigma_init: Positive | None = Field(
         default=None, description="adaptive only: the initial sigma (default sigma_min)")
 
     def to_variant(self, curriculum: CurriculumConfig) -> Variant:
@@ -74,13 +82,17 @@ class ExperimentSpec(BaseModel):
     name: str = Field(min_length=1, max_length=200)
     description: str = Field(default="", max_length=2000,
                              description="free text: purpose, compute budget, ...")
-    env: str = Field(description="a registered environment, e.g. 'PointRoom'")
+    env: str = Field(description="a registered environment, e.g. 'PointRoom'",
+                     json_schema_extra={"enum": list[JsonValue](sorted(ENVIRONMENTS))})
     env_kwargs: dict[str, Any] = Field(default_factory=dict)
     goal_mode: Literal["multi", "single"] = "multi"
-    iterations: int = Field(gt=0, le=MAX_ITERATIONS)
+    iterations: Iterations
     seeds: list[Annotated[int, Field(ge=0, le=2**31 - 1)]] = Field(
-        default_factory=lambda: list(DEFAULT_SEEDS), min_length=1, max_length=MAX_SEEDS)
-    # Declared before ``variants``: the variants' sigmas are checked against its limits.
+        default_factory=lambda: list(DEFAULT_SEEDS), min_length=1, max_length=MAX_SEEDS,
+        json_schema_extra={"uniqueItems": True})
+    # The training settings, as the config types themselves (with their constraints and
+    # their rules between fields). Declared before ``variants``: the variants' sigmas are
+    # checked against the curriculum's limits.
     curriculum: CurriculumConfig = Field(default_factory=CurriculumConfig)
     trpo: TRPOConfig = Field(default_factory=TRPOConfig)
     rollout: RolloutConfig = Field(default_factory=RolloutConfig)
@@ -98,19 +110,30 @@ class ExperimentSpec(BaseModel):
     @field_validator("env_kwargs")
     @classmethod
     def _env_kwargs_fit(cls, kwargs: dict[str, Any], info: ValidationInfo) -> dict[str, Any]:
+        """The names must fit the environment's constructor. The values are checked by
+        ``check_env``, which builds it: parsing a stored spec (the server's cache, a claim)
+        builds no environment."""
         name = info.data.get("env", "")
         if name in ENVIRONMENTS and kwargs:
-            make = env_class(name)
             try:
-                inspect.signature(make).bind(**kwargs)
+                inspect.signature(env_class(name)).bind(**kwargs)
             except TypeError as e:
                 raise ValueError(f"does not fit {name}: {e}") from None
-            try:  # the values too: build it once (milliseconds), as a worker will
-                env = make(**kwargs)
-            except (TypeError, ValueError) as e:
-                raise ValueError(f"does not fit {name}: {e}") from None
-            env.close()
         return kwargs
+
+    def check_env(self) -> None:
+        """Build the environment once with ``env_kwargs`` (milliseconds), as a worker will:
+        values that fit the signature but not the environment (a seed inside a wall, a
+        thread count of 0) fail here, before the experiment is stored. Raises ValueError
+        whose message starts ``does not fit ENV``; the server answers it with a 422 at
+        ``env_kwargs``."""
+        if not self.env_kwargs:
+            return
+        try:
+            env = env_class(self.env)(**self.env_kwargs)
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"does not fit {self.env}: {e}") from None
+        env.close()
 
     @field_validator("seeds")
     @classmethod
@@ -118,21 +141,6 @@ class ExperimentSpec(BaseModel):
         if len(set(seeds)) != len(seeds):
             raise ValueError("seeds must be unique")
         return seeds
-
-    @field_validator("eval", mode="before")
-    @classmethod
-    def _drop_retired(cls, value: Any) -> Any:
-        """Specs stored by earlier versions name ``eval.deterministic``: drop it."""
-        return drop_retired(EvalConfig, value) if isinstance(value, dict) else value
-
-    @field_validator("curriculum", "trpo", "rollout", "eval")
-    @classmethod
-    def _consistent(cls, value: Any, info: ValidationInfo) -> Any:
-        try:
-            value.validate(prefix=info.field_name)
-        except ConfigError as e:
-            raise ValueError(str(e)) from None
-        return value
 
     @field_validator("variants")
     @classmethod
@@ -153,10 +161,9 @@ class ExperimentSpec(BaseModel):
             if v.sigma != "adaptive" and v.sigma_init is not None:
                 raise ValueError(f"{where}: sigma_init is only for sigma 'adaptive'")
             if curriculum is not None:
-                try:
-                    v.to_variant(curriculum).validate(curriculum, prefix=where)
-                except ConfigError as e:
-                    raise ValueError(str(e)) from None
+                problem = v.to_variant(curriculum).sigma_problem(curriculum)
+                if problem:
+                    raise ValueError(f"{where}: {problem}")
         return variants
 
     def variant(self, name: str) -> VariantSpec:

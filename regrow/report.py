@@ -29,8 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-from core import records as M
 from regrow.client import CliError, UserClient
+from regrow.core import records as M
 
 FINAL_SHARE = 0.1
 """``final`` averages the iterations in the last 10% of a run's budget."""
@@ -77,8 +77,12 @@ SUMMARY_METRICS = (M.SUCCESS_RATE, M.EVAL_SUCCESS, M.EVAL_SUCCESS_MEAN_ACTION, M
 
 
 def _progress(k: int, n: int, what: str) -> None:
-    end = "\n" if k == n else ""
-    print(f"\rregrow report: {what} {k}/{n}", end=end, file=sys.stderr, flush=True)
+    """One line redrawn in place on a terminal; into a log, a line every 10% and the last."""
+    if sys.stderr.isatty():
+        end = "\n" if k == n else ""
+        print(f"\rregrow report: {what} {k}/{n}", end=end, file=sys.stderr, flush=True)
+    elif k == n or k % max(1, n // 10) == 0:
+        print(f"regrow report: {what} {k}/{n}", file=sys.stderr, flush=True)
 
 
 def from_api(client: UserClient, experiment_id: int,
@@ -93,7 +97,7 @@ def from_api(client: UserClient, experiment_id: int,
         data = client.run_metrics(run["id"])
         if not data["iteration"]:
             continue
-        metrics = {name: np.array([math.nan if v is None else v for v in values])
+        metrics = {name: M.none_to_nan(values)
                    for name, values in data["metrics"].items()}
         out.append(RunSeries(run["variant"], run["seed"], np.array(data["iteration"]),
                              np.array(data["env_steps"], dtype=np.float64), metrics))
@@ -103,7 +107,7 @@ def from_api(client: UserClient, experiment_id: int,
 def from_logs(directory: Path, progress: Callable[[int, int, str], None] = _progress
               ) -> tuple[str, list[RunSeries]]:
     """Every ``*.mcap`` run log in ``directory`` (as ``regrow logs pull`` writes them)."""
-    from core.mcap_log import load_run
+    from regrow.core.mcap_log import load_run
     paths = sorted(directory.glob("*.mcap"))
     if not paths:
         raise CliError(f"no .mcap files in {directory} (regrow logs pull EXPERIMENT --out DIR)")
@@ -111,6 +115,10 @@ def from_logs(directory: Path, progress: Callable[[int, int, str], None] = _prog
     for k, path in enumerate(paths, start=1):
         progress(k, len(paths), "reading logs")
         run = load_run(path)
+        if not run.complete:
+            last = int(run.iterations[-1]) if len(run.iterations) else 0
+            print(f"\nregrow report: {path.name} is not a finished log (still being written, "
+                  f"or cut short): read up to iteration {last}", file=sys.stderr)
         if run.config is None or not len(run.iterations):
             continue
         config = run.config.get("config", {})

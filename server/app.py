@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 from contextlib import asynccontextmanager
+from importlib import resources
 from pathlib import Path
 
 from fastapi import FastAPI, Request
@@ -11,17 +12,23 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from fastapi.staticfiles import StaticFiles
 
-from server import migrate
-from server.artifacts import ArtifactStore
-from server.db import Database
-from server.deps import AppState
-from server.errors import ApiError
-from server.limits import BodyLimit
-from server.routes import experiments, health, runs, worker
-from server.settings import Settings
+from regrow.server import migrate
+from regrow.server.artifacts import ArtifactStore
+from regrow.server.auth import TokenGate
+from regrow.server.db import Database
+from regrow.server.deps import AppState
+from regrow.server.errors import ApiError, CatchAll
+from regrow.server.limits import BodyLimit
+from regrow.server.routes import experiments, health, runs, worker
+from regrow.server.settings import Settings
 
 log = logging.getLogger("regrow.server")
-REPO_WEB = Path(__file__).resolve().parent.parent / "web"
+
+
+def packaged_web() -> Path:
+    """The page's folder: ``web/`` of the checkout, or its copy inside an installed wheel
+    (both are the package ``regrow.server.web``)."""
+    return Path(str(resources.files("regrow.server.web")))
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -56,17 +63,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                    "type": e.get("type", "")} for e in exc.errors()]
         return JSONResponse({"detail": errors}, status_code=422)
 
-    @app.exception_handler(Exception)
-    async def unexpected(_: Request, exc: Exception) -> JSONResponse:
-        log.exception("unhandled error")
-        return JSONResponse({"detail": f"internal error: {type(exc).__name__}"},
-                            status_code=500)
-
     for module in (experiments, runs, worker, health):
         app.include_router(module.router)
+    app.add_middleware(CatchAll)  # innermost: an unhandled error is answered, not re-raised
+    # Added last, so it runs first: no body is read before the token is checked.
     app.add_middleware(BodyLimit, json_limit=settings.max_body_bytes,
                        artifact_limit=settings.max_artifact_bytes)
-    web = settings.web_dir or REPO_WEB
+    app.add_middleware(TokenGate, token=settings.token)
+    web = settings.web_dir or packaged_web()
     if web.is_dir():
         app.mount("/", StaticFiles(directory=web, html=True), name="web")
     return app

@@ -18,16 +18,17 @@ attempt still holds the run.
 
 from __future__ import annotations
 
-from sqlalchemy import and_, delete, func, or_, select, update
+from sqlalchemy import CursorResult, and_, delete, func, or_, select, update
 from sqlalchemy.orm import Session
 
-from server.errors import Conflict, NotFound
-from server.models import ACTIVE_STATES, Artifact, Run, RunState
+from regrow.core.wire import ACTIVE_STATES, RunState
+from regrow.server.errors import Conflict, NotFound
+from regrow.server.models import Artifact, Run
 
 
 def fail_exhausted(session: Session, *, now: float, max_attempts: int) -> int:
     """Runs whose lease expired on their last allowed attempt fail, with the reason kept."""
-    result = session.execute(
+    result: CursorResult = session.execute(  # type: ignore[assignment]  # an UPDATE's result
         update(Run)
         .where(Run.state == RunState.RUNNING, Run.lease_until < now,
                Run.attempt - Run.released >= max_attempts)
@@ -141,7 +142,7 @@ def cancel(session: Session, run: Run, *, now: float) -> bool:
     return True
 
 
-def retry(session: Session, run: Run, *, now: float) -> Run:
+def retry(run: Run) -> Run:
     """Queue a failed or cancelled run again, with a fresh budget of attempts.
 
     Its stored iterations and checkpoint stay: the next attempt resumes from the

@@ -12,10 +12,19 @@ from sqlalchemy import func, select
 from sqlalchemy.dialects import postgresql, sqlite
 from sqlalchemy.orm import Session
 
-from core.spec import ExperimentSpec
-from server import queue
-from server.errors import BadRequest, NotFound
-from server.models import (
+from regrow.core.records import snapshot_nbytes
+from regrow.core.spec import ExperimentSpec
+from regrow.core.wire import (
+    ExperimentDetail,
+    ExperimentOut,
+    IterationIn,
+    RunCounts,
+    RunMetricsOut,
+    RunOut,
+)
+from regrow.server import queue
+from regrow.server.errors import BadRequest, NotFound
+from regrow.server.models import (
     Artifact,
     Experiment,
     IterationRow,
@@ -23,13 +32,6 @@ from server.models import (
     Run,
     RunState,
     SnapshotRow,
-)
-from server.schemas import (
-    ExperimentDetail,
-    ExperimentOut,
-    IterationIn,
-    RunCounts,
-    RunOut,
 )
 
 
@@ -88,19 +90,26 @@ def list_experiments(session: Session, *, limit: int, offset: int
     return [experiment_out(e, summaries[e.id]) for e in exps], total
 
 
-def experiment_detail(session: Session, exp: Experiment, spec: ExperimentSpec
+def experiment_detail(session: Session, exp: Experiment, spec: ExperimentSpec | Exception
                       ) -> ExperimentDetail:
-    """The experiment with its spec (parsed once by ``AppState.experiment``)."""
+    """The experiment with its spec (parsed once by ``AppState``), or, for a row whose spec
+    cannot be read, why, with the variants and seeds its runs have."""
     base = experiment_out(exp, _summaries(session, [exp.id])[exp.id])
-    return ExperimentDetail(**base.model_dump(), spec=spec,
-                            variants=[v.name for v in spec.variants], seeds=spec.seeds)
+    if isinstance(spec, ExperimentSpec):
+        return ExperimentDetail(**base.model_dump(), spec=spec,
+                                variants=[v.name for v in spec.variants], seeds=spec.seeds)
+    runs = experiment_runs(session, exp.id)
+    return ExperimentDetail(**base.model_dump(), spec=None, spec_error=str(spec),
+                            variants=list(dict.fromkeys(r.variant for r in runs)),
+                            seeds=sorted({r.seed for r in runs}))
 
 
 def _run_view(run: Run, *, iterations: int, checkpoint_iteration: int | None,
               log_parts: int) -> RunOut:
     return RunOut(
         id=run.id, experiment_id=run.experiment_id, variant=run.variant, seed=run.seed,
-        state=run.state, attempt=run.attempt, iteration=run.iteration, iterations=iterations,
+        state=RunState(run.state), attempt=run.attempt, iteration=run.iteration,
+        iterations=iterations,
         worker=run.worker, claimed_at=run.claimed_at, heartbeat_at=run.heartbeat_at,
         lease_until=run.lease_until, finished_at=run.finished_at, error=run.error,
         checkpoint_iteration=checkpoint_iteration, log_parts=log_parts)
@@ -160,7 +169,9 @@ def store_iterations(session: Session, *, run: Run, attempt: int, iterations_lim
                      records: list[IterationIn], now: float) -> int:
     """Upsert iteration records keyed by (run, iteration): a repeated post is harmless,
     and a resumed attempt's records replace those it recomputes."""
-    its, metrics, snaps = [], [], []
+    its: list[dict] = []
+    metrics: list[dict] = []
+    snaps: list[dict] = []
     seen: set[int] = set()
     for rec in records:
         if rec.iteration > iterations_limit:
@@ -181,7 +192,7 @@ def store_iterations(session: Session, *, run: Run, attempt: int, iterations_lim
             except (binascii.Error, ValueError):
                 raise BadRequest(f"iteration {rec.iteration}: snapshot data is not base64"
                                  ) from None
-            expected = 4 * s.n * (s.state_dim + s.goal_dim + 1)
+            expected = snapshot_nbytes(s.n, s.state_dim, s.goal_dim)
             if len(data) != expected:
                 raise BadRequest(f"iteration {rec.iteration}: snapshot of {s.n} states needs "
                                  f"{expected} bytes, got {len(data)}")
@@ -197,3 +208,68 @@ def store_iterations(session: Session, *, run: Run, attempt: int, iterations_lim
 def stored_iterations(session: Session, run_id: int) -> int:
     return session.scalar(select(func.count()).select_from(IterationRow)
                           .where(IterationRow.run_id == run_id)) or 0
+
+
+def run_metrics(session: Session, run_id: int, names: list[str] | None = None
+                ) -> RunMetricsOut:
+    """One run's stored records by iteration: every metric, or the ones in ``names``,
+    aligned with the iterations (None where an iteration lacks a metric)."""
+    its = session.execute(select(IterationRow.iteration, IterationRow.env_steps,
+                                 IterationRow.attempt)
+                          .where(IterationRow.run_id == run_id)
+                          .order_by(IterationRow.iteration)).all()
+    stmt = select(MetricRow.name, MetricRow.iteration, MetricRow.value).where(
+        MetricRow.run_id == run_id)
+    if names:
+        stmt = stmt.where(MetricRow.name.in_(names))
+    index = {it: k for k, (it, _, _) in enumerate(its)}
+    metrics: dict[str, list[float | None]] = {}
+    for name, it, value in session.execute(stmt).all():
+        column = metrics.setdefault(name, [None] * len(its))
+        if it in index:
+            column[index[it]] = value
+    return RunMetricsOut(run_id=run_id, iteration=[r[0] for r in its],
+                         env_steps=[r[1] for r in its], attempt=[r[2] for r in its],
+                         metrics=dict(sorted(metrics.items())))
+
+
+def snapshot_iterations(session: Session, run_id: int) -> list[int]:
+    return list(session.execute(select(SnapshotRow.iteration)
+                                .where(SnapshotRow.run_id == run_id)
+                                .order_by(SnapshotRow.iteration)).scalars().all())
+
+
+def snapshot_at(session: Session, run_id: int, iteration: int) -> SnapshotRow | None:
+    """The latest snapshot at or before ``iteration`` (0: the latest of all)."""
+    stmt = select(SnapshotRow).where(SnapshotRow.run_id == run_id)
+    if iteration > 0:
+        stmt = stmt.where(SnapshotRow.iteration <= iteration)
+    return session.execute(stmt.order_by(SnapshotRow.iteration.desc()).limit(1)
+                           ).scalar_one_or_none()
+
+
+def log_parts(session: Session, run_id: int) -> list[Artifact]:
+    """A run's uploaded MCAP parts, by attempt then first iteration."""
+    return list(session.execute(select(Artifact).where(Artifact.run_id == run_id,
+                                                       Artifact.kind == "mcap")
+                                .order_by(Artifact.attempt, Artifact.iteration)
+                                ).scalars().all())
+
+
+def put_artifact(session: Session, *, run_id: int, kind: str, attempt: int, iteration: int,
+                 path: str, size: int, sha256: str, now: float) -> Artifact:
+    """Record an uploaded file; uploading the same (kind, attempt, iteration) again
+    replaces the record."""
+    art = session.execute(select(Artifact).where(
+        Artifact.run_id == run_id, Artifact.kind == kind, Artifact.attempt == attempt,
+        Artifact.iteration == iteration)).scalar_one_or_none()
+    if art is None:
+        art = Artifact(run_id=run_id, kind=kind, attempt=attempt, iteration=iteration)
+        session.add(art)
+    art.path, art.size, art.sha256, art.created_at = path, size, sha256, now
+    session.flush()
+    return art
+
+
+def experiment_runs(session: Session, experiment_id: int) -> list[Run]:
+    return list(session.query(Run).filter(Run.experiment_id == experiment_id).all())

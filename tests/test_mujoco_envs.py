@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from core.envs import make_env
-from core.envs.gym_env import ENV_IDS
-from core.envs.maze import ASSET, MazeParams, maze_xml
-from core.envs.sparse_reacher import L1, L2, SparseReacher
+from regrow.core.envs import make_env
+from regrow.core.envs.gym_env import ENV_IDS
+from regrow.core.envs.maze import ASSET, MazeParams, maze_xml
+from regrow.core.envs.sparse_reacher import L1, L2, SparseReacher
 
 
 @pytest.fixture(scope="module")
@@ -185,7 +185,7 @@ def test_wrapper_agrees_with_the_batched_engine_step_for_step(env_id, rng):
     start = batched.sample_uniform_states(1, rng)[0]
     goal = batched.goal_of(batched.sample_uniform_states(1, rng))[0]
     obs, _ = env.reset(seed=0, options={"start": start, "goal": goal})
-    np.testing.assert_array_equal(obs["desired_goal"], goal)
+    np.testing.assert_array_equal(obs["desired_goal"], np.append(goal, 1.0))
     state = start[None]
     for _ in range(5):
         a = rng.uniform(-1, 1, size=2)
@@ -193,9 +193,11 @@ def test_wrapper_agrees_with_the_batched_engine_step_for_step(env_id, rng):
         state = batched.step(state, a[None])
         np.testing.assert_allclose(env.state, state[0], atol=1e-12)
         np.testing.assert_allclose(obs["observation"], batched.observe(state)[0], atol=1e-12)
-        np.testing.assert_allclose(obs["achieved_goal"], batched.goal_of(state)[0], atol=1e-12)
+        np.testing.assert_allclose(obs["achieved_goal"][:-1], batched.goal_of(state)[0],
+                                   atol=1e-12)
+        assert obs["achieved_goal"][-1] == float(info["is_still"])
         assert reward == info["reward_success"] + info["reward_time_penalty"]
-        assert reward == env.compute_reward(obs["achieved_goal"], obs["desired_goal"], info)
+        assert reward == env.compute_reward(obs["achieved_goal"], obs["desired_goal"], {})
 
 
 def test_wrapper_episode_ends_on_success_with_the_sparse_reward():
@@ -215,20 +217,24 @@ def test_wrapper_episode_ends_on_success_with_the_sparse_reward():
 def test_wrapper_single_goal_and_vectorised_compute_reward():
     env = gym.make("regrow/MazeSingle-v0").unwrapped
     obs, _ = env.reset(seed=3)
-    np.testing.assert_allclose(obs["desired_goal"], env.seed_goal)
-    a = np.zeros((4, 2))
-    d = a.copy()
-    d[1, 0] = 1.0
-    info = {"is_still": np.array([True, True, False, True])}
-    np.testing.assert_allclose(env.compute_reward(a, d, info),
+    np.testing.assert_allclose(obs["desired_goal"], np.append(env.seed_goal, 1.0))
+    a = np.zeros((4, 3))                  # position (2) and stillness
+    a[:, 2] = [1, 1, 0, 1]                # the third state is moving
+    d = np.zeros((4, 3))
+    d[:, 2] = 1.0                         # every goal asks for stillness
+    d[1, 0] = 1.0                         # the second goal is far
+    np.testing.assert_allclose(env.compute_reward(a, d, {}),
                                np.array([1, 0, 0, 1]) - env.step_penalty)
+    relabelled = d.copy()
+    relabelled[2, 2] = 0.0                # a relabelled goal whose state was moving
+    assert env.compute_reward(a, relabelled, None)[2] == 1 - env.step_penalty
     with pytest.raises(ValueError):
         env.reset(options={"start": np.zeros(3)})
 
 
 def test_training_loop_runs_on_both(rng):
-    from core.config import CurriculumConfig, EvalConfig, RolloutConfig, TrainConfig
-    from core.loop import Trainer
+    from regrow.core.config import CurriculumConfig, EvalConfig, RolloutConfig, TrainConfig
+    from regrow.core.loop import Trainer
     for name in ("SparseReacher", "Maze"):
         cfg = TrainConfig(env=name, iterations=2,
                           rollout=RolloutConfig(batch_size=200, n_envs=16, horizon=10),
@@ -243,7 +249,7 @@ def test_training_loop_runs_on_both(rng):
 def test_at_rest_zeroes_exactly_the_velocities(reacher, maze, rng):
     """P_rest's helper: the same configuration, standing still (SparseReacher's joint
     speeds, the Maze cube's qvel, PointRoom's velocity), nothing else touched."""
-    from core.envs import PointRoom
+    from regrow.core.envs import PointRoom
     moving = reacher.step(reacher.sample_uniform_states(16, rng),
                           rng.uniform(-1, 1, size=(16, 2)))
     assert np.linalg.norm(reacher.fingertip_velocity(moving), axis=1).min() > 0
@@ -259,3 +265,21 @@ def test_at_rest_zeroes_exactly_the_velocities(reacher, maze, rng):
     room = PointRoom()
     s = np.array([[0.2, -0.3, 0.5, -0.4]])
     np.testing.assert_array_equal(room.at_rest(s), [[0.2, -0.3, 0.0, 0.0]])
+
+
+def test_importing_the_package_registers_every_gymnasium_id():
+    """The Gymnasium-Robotics convention: ``import regrow`` (or ``gym.register_envs``)."""
+    import subprocess
+    import sys
+
+    from regrow.core.config import RolloutConfig
+    from regrow.core.envs.gym_ids import ENV_IDS, MAX_EPISODE_STEPS
+    assert RolloutConfig().horizon == MAX_EPISODE_STEPS
+    code = ("import gymnasium as gym, regrow; gym.register_envs(regrow); "
+            f"ids = {sorted(ENV_IDS)!r}; "
+            "missing = [i for i in ids if i not in gym.registry]; assert not missing, missing; "
+            "env = gym.make('regrow/PointRoom-v0'); obs, _ = env.reset(seed=0); "
+            "assert set(obs) == {'observation', 'achieved_goal', 'desired_goal'}; "
+            "assert env.spec.max_episode_steps == 50")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr

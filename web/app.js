@@ -6,18 +6,20 @@
 import uPlot from "./vendor/uplot/uPlot.esm.js";
 import { rewardColor, variantColor, withAlpha } from "./lib/colors.js";
 import { ago, boundsOf, compact, fitTransform, percent } from "./lib/format.js";
-import { uplotData } from "./lib/series.js";
+import { chartSvg, curvesCsv } from "./lib/export.js";
+import { ema, seedLines, smoothed, uplotData } from "./lib/series.js";
+import { ACTIVE, RETRYABLE, RUN_STATES } from "./lib/states.js";
 
 const API = "/api/v1";
 const POLL_MS = 3000;
 const MAX_POINTS = 500;
 // The headline is the evaluation with sampled actions (docs/algorithm.md, "Evaluation").
 const METRICS = [
-  { name: "train/success_rate", title: "Training reward (success rate of training episodes)" },
-  { name: "eval/success_rate", title: "Evaluation success on uniform start-goal pairs (sampled actions)" },
-  { name: "eval/success_rate_mean_action", title: "Evaluation success, mean action",
+  { name: "train/success_rate", y: "success rate", title: "Training reward (success rate of training episodes)" },
+  { name: "eval/success_rate", y: "success rate", title: "Evaluation success on uniform start-goal pairs (sampled actions)" },
+  { name: "eval/success_rate_mean_action", y: "success rate", title: "Evaluation success, mean action",
     empty: "No data yet (runs from before this metric existed never record it)." },
-  { name: "sampler/sigma", title: "Sampling sigma", empty: "No region variant reports sigma yet." },
+  { name: "sampler/sigma", y: "sigma", title: "Sampling sigma", empty: "No region variant reports sigma yet." },
 ];
 
 // State the browser tests read.
@@ -121,11 +123,12 @@ async function showList() {
   const rows = page.items.map((e) => el("tr", { class: "clickable", onclick: () => (location.hash = `#/experiments/${e.id}`) },
     el("td", {}, el("a", { href: `#/experiments/${e.id}` }, e.name)),
     el("td", {}, e.env), el("td", {}, e.goal_mode),
-    el("td", {}, ...["queued", "running", "succeeded", "failed", "cancelled"]
+    el("td", {}, ...RUN_STATES
       .filter((s) => e.counts[s]).map((s) => el("span", {}, stateBadge(s), ` ${e.counts[s]} `))),
     el("td", {}, progressBar(e.progress), el("span", { class: "muted" }, ` ${e.iterations_done} / ${e.iterations_total}`)),
     el("td", { class: "muted" }, new Date(e.created_at * 1000).toLocaleString())));
   main.replaceChildren(el("h1", {}, "Experiments"),
+    el("p", {}, el("a", { href: "#/compare", id: "compare-link" }, "Compare variants across experiments →")),
     el("table", { id: "experiments" },
        el("thead", {}, el("tr", {}, ...["name", "environment", "goals", "runs", "progress", "created"].map((h) => el("th", {}, h)))),
        el("tbody", {}, rows)));
@@ -135,7 +138,7 @@ async function showList() {
 
 let view = null;  // {id, detail, xKey, hidden:Set, charts:{metric: {u, variants}}, region:{...}}
 
-function chartOptions(metric, variants, width) {
+function chartOptions(metric, variants, width, seeds = []) {
   const series = [{ label: view.xKey === "env_steps" ? "env steps" : "iteration" }];
   const bands = [];
   variants.forEach((v) => {
@@ -147,11 +150,17 @@ function chartOptions(metric, variants, width) {
                 { label: `${v} +std`, stroke: withAlpha(color, 0.0), spanGaps: true, show, points: { show: false } });
     bands.push({ series: [base + 2, base + 1], fill: withAlpha(color, 0.18) });
   });
+  for (const s of seeds) {  // after all the variants' triples: thin, one per seed
+    const color = variantColor(view.detail.variants.indexOf(s.variant));
+    series.push({ label: `${s.variant} seed ${s.seed}`, stroke: withAlpha(color, 0.55), width: 1,
+                  spanGaps: true, show: !view.hidden.has(s.variant), points: { show: false } });
+  }
   return {
     width, height: 240, series, bands,
     legend: { show: false },
     scales: { x: { time: false }, y: metric.name === "sampler/sigma" ? { auto: true } : { range: [0, 1.02] } },
-    axes: [{ label: series[0].label, values: (u, ticks) => ticks.map(compact) }, { size: 44 }],
+    axes: [{ label: series[0].label, values: (u, ticks) => ticks.map(compact) },
+           { label: metric.y, size: 56 }],
     cursor: { drag: { x: true, y: false } },
     hooks: { setCursor: [(u) => readout(metric.name, u)] },
   };
@@ -174,6 +183,60 @@ function readout(metricName, u) {
   out.textContent = parts.join("   ");
 }
 
+async function loadSeeds(runs) {
+  // GET /runs/{id}/metrics per run; a finished run's answer is kept, a running one's re-read
+  const query = METRICS.map((m) => `metric=${encodeURIComponent(m.name)}`).join("&");
+  await Promise.all(runs.map(async (r) => {
+    const cached = view.seedCache.get(r.id);
+    if (cached && cached.state === r.state && !ACTIVE.includes(r.state)) return;
+    view.seedCache.set(r.id, { state: r.state, run: r, data: await api(`/runs/${r.id}/metrics?${query}`) });
+  }));
+  const seeds = {};
+  for (const { run, data } of view.seedCache.values()) {
+    for (const [name, values] of Object.entries(data.metrics)) {
+      const byIteration = new Map();
+      data.iteration.forEach((it, i) => { if (values[i] !== null) byIteration.set(it, values[i]); });
+      ((seeds[name] ??= {})[run.variant] ??= []).push({ seed: run.seed, values: byIteration });
+    }
+  }
+  for (const byVariant of Object.values(seeds)) {
+    for (const list of Object.values(byVariant)) list.sort((a, b) => a.seed - b.seed);
+  }
+  view.seeds = seeds;
+}
+
+function download(name, blob) {
+  const a = el("a", { href: URL.createObjectURL(blob), download: name });
+  document.body.append(a);
+  a.click();
+  a.remove();
+  setTimeout(() => URL.revokeObjectURL(a.href), 10000);
+}
+
+function exportChart(metric, kind) {
+  const c = view.charts[metric.name];
+  const stem = `experiment${view.id}-${metric.name.replace("/", "_")}`;
+  if (kind === "csv") {
+    const text = curvesCsv(view.curves?.metrics[metric.name] ?? {}, c?.variants ?? [], view.xKey);
+    download(`${stem}.csv`, new Blob([text], { type: "text/csv" }));
+    return;
+  }
+  if (!c?.u) return;
+  if (kind === "png") {
+    c.u.ctx.canvas.toBlob((blob) => download(`${stem}.png`, blob), "image/png");
+    return;
+  }
+  const visible = c.variants.filter((v) => !view.hidden.has(v));
+  const data = [c.u.data[0], ...visible.flatMap((v) => {
+    const k = c.variants.indexOf(v);
+    return [c.u.data[1 + 3 * k], c.u.data[2 + 3 * k], c.u.data[3 + 3 * k]];
+  })];
+  const svg = chartSvg({ title: metric.title + $(".smooth-note", c.holder).textContent,
+                         xLabel: c.u.series[0].label, yLabel: metric.y, data, variants: visible,
+                         colors: visible.map((v) => variantColor(view.detail.variants.indexOf(v))) });
+  download(`${stem}.svg`, new Blob([svg], { type: "image/svg+xml" }));
+}
+
 function renderLegend() {
   const legend = $("#legend");
   legend.replaceChildren(...view.detail.variants.map((v, i) => el("button", {
@@ -190,6 +253,9 @@ function toggleVariant(v) {
     const show = !view.hidden.has(v);
     if (!c.u) continue;
     for (let j = 0; j < 3; j++) c.u.setSeries(1 + 3 * k + j, { show });
+    (c.seeds ?? []).forEach((s, j) => {
+      if (s.variant === v) c.u.setSeries(1 + 3 * c.variants.length + j, { show });
+    });
   }
   renderLegend();
 }
@@ -200,7 +266,13 @@ function chartHolders() {
   for (const metric of METRICS) {
     if ($(`.chart[data-metric="${metric.name}"]`, box)) continue;
     box.append(el("div", { class: "chart", "data-metric": metric.name },
-                  el("h3", {}, metric.title), el("div", { class: "plot" }),
+                  el("div", { class: "chart-head" },
+                     el("h3", {}, metric.title, el("span", { class: "smooth-note muted" })),
+                     el("span", { class: "exports" },
+                        ...["png", "svg", "csv"].map((kind) => el("button", {
+                          class: "small", "data-export": kind, title: `download this chart as ${kind.toUpperCase()}`,
+                          onclick: () => exportChart(metric, kind) }, kind.toUpperCase())))),
+                  el("div", { class: "plot" }),
                   el("div", { class: "readout" })));
   }
   const observer = new ResizeObserver(() => {
@@ -215,28 +287,39 @@ function chartHolders() {
 
 function updateCharts(curves) {
   const box = $("#charts");
+  view.curves = curves;
   for (const metric of METRICS) {
-    const { data, variants, n } = uplotData(curves.metrics[metric.name] ?? {}, view.detail.variants, view.xKey);
-    regrow.chartData[metric.name] = { data, variants, n };
+    const { data: raw, variants, n } = uplotData(curves.metrics[metric.name] ?? {}, view.detail.variants, view.xKey);
+    regrow.chartData[metric.name] = { data: raw, variants, n };
+    const seeds = view.perSeed && view.seeds
+      ? seedLines(curves.metrics[metric.name] ?? {}, variants, view.xKey, raw[0], view.seeds[metric.name] ?? {})
+      : [];
+    const data = [...smoothed(raw, view.smoothing), ...seeds.map((s) => ema(s.values, view.smoothing))];
     const holder = $(`.chart[data-metric="${metric.name}"]`, box);
     const readoutEl = $(".readout", holder);
+    $(".smooth-note", holder).textContent = view.smoothing ? ` · smoothed (EMA ${view.smoothing.toFixed(2)})` : "";
     let c = view.charts[metric.name];
-    const same = c && c.variants.join("\n") === variants.join("\n") && c.xKey === view.xKey;
+    const seedKey = seeds.map((s) => `${s.variant}/${s.seed}`).join("\n");
+    const same = c && c.variants.join("\n") === variants.join("\n") && c.xKey === view.xKey &&
+      c.seedKey === seedKey;
     if (!same) {
       if (c?.u) c.u.destroy();
       const plot = $(".plot", holder);
       plot.replaceChildren();
       if (!variants.length) {
         plot.append(el("p", { class: "muted" }, metric.empty ?? "No data yet."));
-        view.charts[metric.name] = { holder, variants, xKey: view.xKey, u: null, n, readout: readoutEl };
+        view.charts[metric.name] = { holder, variants, xKey: view.xKey, u: null, n, readout: readoutEl,
+                                     seeds, seedKey };
         continue;
       }
       const width = Math.max(300, holder.clientWidth - 16);
-      const u = new uPlot(chartOptions(metric, variants, width), data, plot);
-      view.charts[metric.name] = { holder, u, variants, xKey: view.xKey, n, readout: readoutEl };
+      const u = new uPlot(chartOptions(metric, variants, width, seeds), data, plot);
+      view.charts[metric.name] = { holder, u, variants, xKey: view.xKey, n, readout: readoutEl,
+                                   seeds, seedKey };
       regrow.charts[metric.name] = u;
       continue;
     }
+    if (!c.u) continue;  // still no data for this chart: its "no data yet" stays
     // In place: keep the user's zoom if they zoomed in, else follow the data.
     const x = c.u.data[0];
     const zoomed = x.length && (c.u.scales.x.min > x[0] || c.u.scales.x.max < x[x.length - 1]);
@@ -321,7 +404,13 @@ function drawRegion(snap) {
     ctx.fillStyle = "#111"; ctx.beginPath();
     ctx.moveTo(t.x(p.x), t.y(p.y) - 7); ctx.lineTo(t.x(p.x) + 6, t.y(p.y) + 5); ctx.lineTo(t.x(p.x) - 6, t.y(p.y) + 5);
     ctx.fill();
-    ctx.fillText(p.label, t.x(p.x) + 8, t.y(p.y) + 4);
+    // the label on a white box, so the region's points under it do not hide it
+    ctx.font = "12px sans-serif";
+    const w = ctx.measureText(p.label).width;
+    ctx.fillStyle = "rgba(255,255,255,0.85)";
+    ctx.fillRect(t.x(p.x) + 7, t.y(p.y) - 8, w + 4, 15);
+    ctx.fillStyle = "#111";
+    ctx.fillText(p.label, t.x(p.x) + 9, t.y(p.y) + 4);
   }
 }
 
@@ -336,8 +425,8 @@ function renderRuns(runs) {
     el("td", {}, r.error ? el("details", {}, el("summary", {}, r.error.trim().split("\n").pop().slice(0, 80)), el("pre", { class: "error" }, r.error)) : ""),
     el("td", {}, r.log_parts > 0 ? el("a", { href: `${API}/runs/${r.id}/log.mcap`, download: `run-${r.id}.mcap`, class: "mcap" }, "MCAP") : ""),
     el("td", {},
-       ["queued", "running"].includes(r.state) ? el("button", { class: "small", onclick: () => write(`/runs/${r.id}/cancel`) }, "cancel") : "",
-       ["failed", "cancelled"].includes(r.state) ? el("button", { class: "small", onclick: () => write(`/runs/${r.id}/retry`) }, "retry") : "")));
+       ACTIVE.includes(r.state) ? el("button", { class: "small", onclick: () => write(`/runs/${r.id}/cancel`) }, "cancel") : "",
+       RETRYABLE.includes(r.state) ? el("button", { class: "small", onclick: () => write(`/runs/${r.id}/retry`) }, "retry") : "")));
   $("#runs tbody").replaceChildren(...rows);
 }
 
@@ -345,18 +434,30 @@ async function showExperiment(id) {
   if (!view || view.id !== id) {
     const detail = await api(`/experiments/${id}`);
     view = { id, detail, xKey: "iteration", hidden: new Set(), charts: {}, region: { runId: null, iterations: [] },
-             regionVariants: new Set(detail.spec.variants.filter((v) => v.sampler === "region").map((v) => v.name)),
+             smoothing: 0, curves: null, perSeed: false, seeds: null, seedCache: new Map(),
+             // a row whose spec the server cannot read has spec null and spec_error set
+             regionVariants: new Set((detail.spec?.variants ?? []).filter((v) => v.sampler === "region").map((v) => v.name)),
              geometry: await api(`/experiments/${id}/geometry`).catch(() => null) };
     regrow.charts = {}; regrow.chartData = {}; regrow.region = null;
     main.replaceChildren(
       el("p", {}, el("a", { href: "#/" }, "← experiments")),
       el("h1", {}, detail.name),
+      detail.spec_error ? el("p", { class: "error" }, detail.spec_error) : "",
       el("p", { class: "muted", id: "summary" }),
       el("div", { class: "controls" },
          el("div", { class: "legend", id: "legend" }),
          el("label", {}, "x axis ",
             el("select", { id: "x-axis", onchange: (e) => { view.xKey = e.target.value; refresh(); } },
                el("option", { value: "iteration" }, "iteration"), el("option", { value: "env_steps" }, "env steps"))),
+         el("label", {}, el("input", { type: "checkbox", id: "per-seed",
+                                       onchange: (e) => { view.perSeed = e.target.checked; refresh(); } }),
+            " seeds"),
+         el("label", {}, "smoothing ",
+            el("input", { type: "range", id: "smoothing", min: 0, max: 0.99, step: 0.01, value: 0,
+                          oninput: (e) => { view.smoothing = Number(e.target.value);
+                                            $("#smoothing-value").textContent = view.smoothing ? view.smoothing.toFixed(2) : "off";
+                                            if (view.curves) updateCharts(view.curves); } }),
+            el("span", { id: "smoothing-value", class: "muted" }, "off")),
          el("span", { class: "muted" }, "drag to zoom, double-click to reset")),
       el("div", { class: "charts", id: "charts" }),
       el("h2", {}, "Reachability region"),
@@ -385,9 +486,95 @@ async function showExperiment(id) {
   $("#summary").textContent = `${detail.env} · ${detail.goal_mode}-goal · ${detail.iterations} iterations · ` +
     `${detail.runs} runs (${c.succeeded} done, ${c.running} running, ${c.queued} queued` +
     `${c.failed ? `, ${c.failed} failed` : ""}${c.cancelled ? `, ${c.cancelled} cancelled` : ""}) · ${percent(detail.progress)}`;
+  if (view.perSeed) await loadSeeds(runs);
   updateCharts(curves);
   renderRuns(runs);
   await updateRegion(runs);
+}
+
+// ---------------------------------------------------------------- compare view
+// #/compare?env=NAME&pick=EXP:VARIANT,EXP:VARIANT: variants of any experiments of one
+// environment, drawn together. Their curves come from each experiment's curves endpoint,
+// each labelled "#EXP VARIANT"; the charts, legend, smoothing and exports are the
+// experiment view's.
+
+const compareLabel = (exp, variant) => `#${exp} ${variant}`;
+
+function parseCompare(hash) {
+  const params = new URLSearchParams(hash.split("?")[1] ?? "");
+  const picks = (params.get("pick") ?? "").split(",").filter(Boolean).map((p) => {
+    const i = p.indexOf(":");
+    return { exp: Number(p.slice(0, i)), variant: decodeURIComponent(p.slice(i + 1)) };
+  });
+  return { env: params.get("env"), picks };
+}
+
+function compareHash(env, picks) {
+  const pick = picks.map((p) => `${p.exp}:${encodeURIComponent(p.variant)}`).join(",");
+  return `#/compare?env=${encodeURIComponent(env ?? "")}&pick=${pick}`;
+}
+
+async function showCompare() {
+  const { env: wanted, picks } = parseCompare(location.hash);
+  const list = (await api("/experiments?limit=200")).items;
+  const envs = [...new Set(list.map((e) => e.env))].sort();
+  const env = wanted || envs[0] || "";
+  const same = list.filter((e) => e.env === env);
+  const details = await Promise.all(same.map((e) => api(`/experiments/${e.id}`)));
+  const labels = picks.map((p) => compareLabel(p.exp, p.variant));
+  const key = `${env}|${labels.join("|")}`;
+  if (!view || view.id !== "compare" || view.key !== key) {
+    view = { id: "compare", key, detail: { variants: labels }, xKey: "iteration", hidden: new Set(),
+             charts: {}, smoothing: 0, curves: null, perSeed: false };
+    regrow.charts = {}; regrow.chartData = {}; regrow.region = null;
+    const picked = new Set(labels);
+    const toggle = (exp, variant, on) => {
+      const rest = picks.filter((p) => compareLabel(p.exp, p.variant) !== compareLabel(exp, variant));
+      location.hash = compareHash(env, on ? [...rest, { exp, variant }] : rest);
+    };
+    main.replaceChildren(
+      el("p", {}, el("a", { href: "#/" }, "← experiments")),
+      el("h1", {}, "Compare variants"),
+      el("div", { class: "controls" },
+         el("label", {}, "environment ",
+            el("select", { id: "compare-env", onchange: (e) => { location.hash = compareHash(e.target.value, []); } },
+               ...envs.map((name) => el("option", name === env ? { value: name, selected: "" } : { value: name }, name))))),
+      el("div", { class: "picker", id: "compare-picker" },
+         ...details.map((d) => el("div", { class: "pick-exp" },
+            el("a", { href: `#/experiments/${d.id}` }, `#${d.id} ${d.name}`),
+            el("span", { class: "muted" }, ` ${d.goal_mode}-goal, ${d.iterations} iterations: `),
+            ...d.variants.map((v) => el("label", { class: "pick" },
+               el("input", { type: "checkbox", "data-pick": compareLabel(d.id, v),
+                             ...(picked.has(compareLabel(d.id, v)) ? { checked: "" } : {}),
+                             onchange: (e) => toggle(d.id, v, e.target.checked) }), ` ${v}`))))),
+      el("div", { class: "controls" },
+         el("div", { class: "legend", id: "legend" }),
+         el("label", {}, "x axis ",
+            el("select", { id: "x-axis", onchange: (e) => { view.xKey = e.target.value; refresh(); } },
+               el("option", { value: "iteration" }, "iteration"), el("option", { value: "env_steps" }, "env steps"))),
+         el("label", {}, "smoothing ",
+            el("input", { type: "range", id: "smoothing", min: 0, max: 0.99, step: 0.01, value: 0,
+                          oninput: (e) => { view.smoothing = Number(e.target.value);
+                                            if (view.curves) updateCharts(view.curves); } }))),
+      picks.length ? "" : el("p", { class: "muted" }, "Pick variants above to draw them together."),
+      el("div", { class: "charts", id: "charts" }));
+    renderLegend();
+    chartHolders();
+    regrow.view = "compare";
+  }
+  const query = METRICS.map((m) => `metric=${encodeURIComponent(m.name)}`).join("&");
+  const byExp = [...new Set(picks.map((p) => p.exp))];
+  const answers = await Promise.all(byExp.map((id) => api(`/experiments/${id}/curves?${query}&max_points=${MAX_POINTS}`)));
+  const merged = { metrics: Object.fromEntries(METRICS.map((m) => [m.name, {}])) };
+  byExp.forEach((id, i) => {
+    for (const m of METRICS) {
+      for (const p of picks.filter((q) => q.exp === id)) {
+        const curve = answers[i].metrics[m.name]?.[p.variant];
+        if (curve) merged.metrics[m.name][compareLabel(id, p.variant)] = curve;
+      }
+    }
+  });
+  updateCharts(merged);
 }
 
 // ---------------------------------------------------------------- routing and polling
@@ -400,6 +587,7 @@ async function refresh() {
   try {
     const m = location.hash.match(/^#\/experiments\/(\d+)/);
     if (m) await showExperiment(Number(m[1]));
+    else if (location.hash.startsWith("#/compare")) await showCompare();
     else { view = null; await showList(); }
     $("#status").textContent = `updated ${new Date().toLocaleTimeString()}`;
     regrow.refreshes += 1;

@@ -17,27 +17,28 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import torch
 
-from worker.client import GaveUp, ServerClient
-from worker.job import JobOptions, Outcome, claim_and_run
+from regrow.worker.client import GaveUp, ServerClient
+from regrow.worker.job import JobOptions, Outcome, claim_and_run
 
 log = logging.getLogger("regrow.worker")
 
 
 @contextlib.contextmanager
-def graceful_signals(stop: threading.Event) -> Iterator[None]:
+def graceful_signals(stop: threading.Event, name: str = "worker") -> Iterator[None]:
     """First SIGTERM/SIGINT sets ``stop``; the second exits the process immediately.
-    The previous handlers are restored on exit."""
+    The previous handlers are restored on exit. Log lines name the worker: with
+    ``--procs`` several share one log."""
     def handler(signum, _frame):
         if stop.is_set():
-            log.warning("second %s: exiting now", signal.Signals(signum).name)
+            log.warning("worker %s: second %s: exiting now", name, signal.Signals(signum).name)
             os._exit(128 + signum)
-        log.warning("%s: finishing the current iteration, then giving the run back "
-                    "(send it again to exit at once)", signal.Signals(signum).name)
+        log.warning("worker %s: %s: finishing the current iteration, then giving the run back "
+                    "(send it again to exit at once)", name, signal.Signals(signum).name)
         stop.set()
 
     previous = {s: signal.signal(s, handler) for s in (signal.SIGTERM, signal.SIGINT)}
@@ -50,11 +51,16 @@ def graceful_signals(stop: threading.Event) -> Iterator[None]:
 
 class Worker:
     """Claims and runs jobs until told to stop, ``max_jobs`` are done, or (``burst``) the
-    queue is empty; waits with backoff while the queue is empty."""
+    queue is empty; waits with backoff while the queue is empty.
+
+    ``wait(seconds)`` is the idle wait (default: ``stop.wait``, which a stop cuts short)
+    and ``rng`` its jitter: tests pass their own, so the loop runs without real time."""
 
     def __init__(self, client: ServerClient, *, name: str, options: JobOptions,
                  max_jobs: int | None = None, burst: bool = False, idle_max: float = 10.0,
-                 stop: threading.Event | None = None):
+                 stop: threading.Event | None = None,
+                 wait: Callable[[float], object] | None = None,
+                 rng: random.Random | None = None):
         self.client = client
         self.name = name
         self.options = options
@@ -62,6 +68,8 @@ class Worker:
         self.burst = burst
         self.idle_max = idle_max
         self.stop = stop or threading.Event()
+        self.wait = wait or self.stop.wait
+        self.rng = rng or random.Random()
         self.outcomes: list[Outcome] = []
 
     def run_once(self) -> Outcome | None:
@@ -83,7 +91,7 @@ class Worker:
                 if self.burst:
                     log.info("queue empty: stopping (--burst)")
                     break
-                self.stop.wait(random.uniform(0.5, 1.0) * idle)
+                self.wait(self.rng.uniform(0.5, 1.0) * idle)
                 idle = min(2 * idle, self.idle_max)
                 continue
             idle = 0.5
@@ -125,7 +133,7 @@ def run_procs(args: argparse.Namespace, argv: list[str]) -> int:
             child_argv[i + 1] = "1"
         elif a.startswith("--procs="):
             child_argv[i] = "--procs=1"
-    children = [subprocess.Popen([sys.executable, "-m", "worker", *child_argv,
+    children = [subprocess.Popen([sys.executable, "-m", "regrow.worker", *child_argv,
                                   "--name", f"{args.name or socket.gethostname()}-{k}"])
                 for k in range(args.procs)]
     signalled = [0]
@@ -158,12 +166,13 @@ def main(argv: list[str] | None = None) -> int:
         return run_procs(args, argv)
     torch.set_num_threads(1)
     name = args.name or f"{socket.gethostname()}:{os.getpid()}"
-    client = ServerClient(args.server, token=args.token, retry_for=args.retry_for)
-    worker = Worker(client, name=name, max_jobs=args.max_jobs, burst=args.burst,
+    stop = threading.Event()
+    client = ServerClient(args.server, token=args.token, retry_for=args.retry_for, stop=stop)
+    worker = Worker(client, name=name, max_jobs=args.max_jobs, burst=args.burst, stop=stop,
                     options=JobOptions(log_dir=args.log_dir,
                                        checkpoint_every=args.checkpoint_every,
                                        post_interval=args.post_interval))
-    with graceful_signals(worker.stop):
+    with graceful_signals(worker.stop, name):
         started = time.monotonic()
         outcomes = worker.loop()
     log.info("worker %s done: %d runs in %.0f s (%s)", name, len(outcomes),

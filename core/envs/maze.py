@@ -20,14 +20,14 @@ Success: the centre within ``epsilon`` of the goal and the cube still.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
-from core.envs.base import BatchedEnv
-from core.envs.mj_batch import MjBatch, MjLanes
+from regrow.core.envs.base import BatchedEnv
+from regrow.core.envs.mj_batch import MjBatch, MjLanes
 
 ASSET = Path(__file__).parent / "assets" / "maze.xml"
 
@@ -182,7 +182,7 @@ class Maze(MjLanes, BatchedEnv):
         self.settle_chunks = max(1, round(settle_cap / (dt * self.settle_chunk)))
         self.settle_speed, self.settle_spin = float(settle_speed), float(settle_spin)
         self.epsilon = float(epsilon)
-        self.engine = MjBatch(self.model, nthread=nthread)
+        self.engine = MjBatch.new(self.model, nthread)
         self.walls = np.array(maze_walls(self.params))
         self.half = self.params.h_cube / 2
         self.action_low, self.action_high = -np.ones(2), np.ones(2)
@@ -262,8 +262,3 @@ class Maze(MjLanes, BatchedEnv):
     def geometry(self) -> dict:
         L = self.params.h_table / 2
         return {**super().geometry(), "bounds": [-L, L, -L, L], "walls": self.walls.tolist()}
-
-    def describe(self) -> dict:
-        return {**asdict(self.params), "force_scale": self.force_scale,
-                "push_steps": self.push_steps, "settle_chunk": self.settle_chunk,
-                "settle_cap_steps": self.settle_chunks * self.settle_chunk}

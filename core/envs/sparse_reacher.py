@@ -25,8 +25,8 @@ import gymnasium
 import mujoco
 import numpy as np
 
-from core.envs.base import BatchedEnv
-from core.envs.mj_batch import MjBatch, MjLanes
+from regrow.core.envs.base import BatchedEnv
+from regrow.core.envs.mj_batch import MjBatch, MjLanes
 
 REACHER_XML = os.path.join(os.path.dirname(gymnasium.__file__), "envs", "mujoco", "assets",
                            "reacher.xml")
@@ -34,8 +34,8 @@ L1, L2 = 0.1, 0.11
 Q1_LIMIT = 3.0
 
 
-def wrap(angle: np.ndarray) -> np.ndarray:
-    return (angle + np.pi) % (2 * np.pi) - np.pi
+def wrap(angle: np.ndarray | float) -> np.ndarray:
+    return np.asarray((angle + np.pi) % (2 * np.pi) - np.pi)
 
 
 class SparseReacher(MjLanes, BatchedEnv):
@@ -65,7 +65,7 @@ class SparseReacher(MjLanes, BatchedEnv):
         self.frame_skip = int(frame_skip)
         self.epsilon = float(epsilon)
         self.success_speed = float(success_speed)
-        self.engine = MjBatch(self.model, nthread=nthread)
+        self.engine = MjBatch.new(self.model, nthread)
         self.action_low = self.model.actuator_ctrlrange[:, 0].copy()
         self.action_high = self.model.actuator_ctrlrange[:, 1].copy()
         self._target_qpos = self.model.qpos0[2:4].copy()

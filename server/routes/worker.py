@@ -7,21 +7,16 @@ did and a retry resumes from there; once the run is retried, that attempt is ref
 
 from __future__ import annotations
 
+import logging
 import time
 from typing import Annotated
 
 from fastapi import APIRouter, Header, Query, Request, Response, status
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import FileResponse
-from sqlalchemy import select
 
-from core.spec import MAX_ITERATIONS
-from server import queue, store
-from server.artifacts import checkpoint_name, log_part_name
-from server.deps import AppState, RunId, State, Writer
-from server.errors import NotFound
-from server.models import Artifact, RunState
-from server.schemas import (
+from regrow.core.spec import MAX_ITERATIONS, ExperimentSpec
+from regrow.core.wire import (
     AttemptIn,
     CheckpointInfo,
     ClaimIn,
@@ -31,10 +26,19 @@ from server.schemas import (
     HeartbeatOut,
     IngestOut,
     IterationBatch,
+    LogPartInfo,
     RunOut,
+    RunState,
 )
+from regrow.server import queue, store
+from regrow.server.artifacts import checkpoint_name, log_part_name
+from regrow.server.deps import AppState, RunId, State, Writer
+from regrow.server.errors import NotFound, documented
+from regrow.server.models import Artifact
 
-router = APIRouter(prefix="/api/v1", tags=["worker"])
+router = APIRouter(prefix="/api/v1", tags=["worker"],
+                   responses=documented(400, 401, 404, 409, 413))
+log = logging.getLogger("regrow.server")
 AttemptQ = Annotated[int, Query(ge=1, le=1_000_000)]
 IterationQ = Annotated[int, Query(ge=0, le=MAX_ITERATIONS)]
 Sha256H = Annotated[str | None, Header(alias="X-Content-SHA256")]
@@ -50,12 +54,19 @@ def claim(body: ClaimIn, state: State) -> ClaimOut | Response:
     with state.db.write() as s:
         if state.sweep_due(now):
             queue.fail_exhausted(s, now=now, max_attempts=cfg.max_attempts)
-        run = queue.claim(s, worker=body.worker, now=now, lease_seconds=cfg.lease_seconds,
-                          max_attempts=cfg.max_attempts)
-        if run is None:
-            queue.fail_exhausted(s, now=now, max_attempts=cfg.max_attempts)
-            return Response(status_code=status.HTTP_204_NO_CONTENT)
-        iterations, spec = state.experiment(s, run.experiment_id)
+        while True:
+            run = queue.claim(s, worker=body.worker, now=now, lease_seconds=cfg.lease_seconds,
+                              max_attempts=cfg.max_attempts)
+            if run is None:
+                queue.fail_exhausted(s, now=now, max_attempts=cfg.max_attempts)
+                return Response(status_code=status.HTTP_204_NO_CONTENT)
+            iterations, spec = state.iterations(s, run.experiment_id), state.spec_or_error(
+                s, run.experiment_id)
+            if isinstance(spec, ExperimentSpec):
+                break
+            # a row no worker could train: fail it and go on, so it blocks nothing behind it
+            log.error("run %d failed at claim: %s", run.id, spec)
+            queue.fail(s, run.id, run.attempt, now=now, error=str(spec))
         ckpt = queue.latest_checkpoint(s, run.id) if run.attempt > 1 else None
         out = store.run_out(s, run, iterations=iterations, checkpoint=ckpt,
                             log_parts=None if run.attempt > 1 else 0)
@@ -78,7 +89,7 @@ def heartbeat(run_id: RunId, body: HeartbeatIn, state: State) -> HeartbeatOut:
 def post_iterations(run_id: RunId, body: IterationBatch, state: State) -> IngestOut:
     with state.db.write() as s:
         run = queue.fence(s, run_id, body.attempt, allow_cancelled=True)
-        limit = state.experiment(s, run.experiment_id)[0]
+        limit = state.iterations(s, run.experiment_id)
         n = store.store_iterations(s, run=run, attempt=body.attempt, iterations_limit=limit,
                                    records=body.records, now=time.time())
         return IngestOut(stored=n, iteration=run.iteration,
@@ -99,14 +110,9 @@ async def _store_artifact(request: Request, state: AppState, *, run_id: int, att
     def record() -> tuple[Artifact, list[str]]:
         with state.db.write() as s:
             queue.fence(s, run_id, attempt, allow_cancelled=True)
-            art = s.execute(select(Artifact).where(
-                Artifact.run_id == run_id, Artifact.kind == kind, Artifact.attempt == attempt,
-                Artifact.iteration == iteration)).scalar_one_or_none()
-            if art is None:
-                art = Artifact(run_id=run_id, kind=kind, attempt=attempt, iteration=iteration)
-                s.add(art)
-            art.path, art.size, art.sha256, art.created_at = relative, size, digest, time.time()
-            s.flush()
+            art = store.put_artifact(s, run_id=run_id, kind=kind, attempt=attempt,
+                                     iteration=iteration, path=relative, size=size,
+                                     sha256=digest, now=time.time())
             state.store.place(tmp, relative)
             stale = queue.drop_older_checkpoints(s, run_id, art) if kind == "checkpoint" else []
             return art, stale
@@ -148,24 +154,24 @@ def get_checkpoint(run_id: RunId, state: State) -> FileResponse:
                                  "X-Regrow-Iteration": str(ckpt.iteration)})
 
 
-@router.put("/runs/{run_id}/log-parts", status_code=201, response_model=CheckpointInfo,
+@router.put("/runs/{run_id}/log-parts", status_code=201, response_model=LogPartInfo,
             dependencies=[Writer],
             openapi_extra={"requestBody": {"content": {"application/octet-stream": {}}}})
 async def put_log_part(run_id: RunId, request: Request, state: State, attempt: AttemptQ,
-                       first_iteration: IterationQ, sha256: Sha256H = None) -> CheckpointInfo:
+                       first_iteration: IterationQ, sha256: Sha256H = None) -> LogPartInfo:
     """Store one finished MCAP part of an attempt's log, starting at ``first_iteration``
     (uploading the same part again replaces it)."""
     art = await _store_artifact(request, state, run_id=run_id, attempt=attempt, kind="mcap",
                                 iteration=first_iteration,
                                 relative=log_part_name(run_id, attempt, first_iteration),
                                 sha256=sha256)
-    return CheckpointInfo(iteration=art.iteration, sha256=art.sha256, size=art.size)
+    return LogPartInfo(first_iteration=art.iteration, sha256=art.sha256, size=art.size)
 
 
 @router.post("/runs/{run_id}/complete", response_model=RunOut, dependencies=[Writer])
 def complete(run_id: RunId, body: AttemptIn, state: State) -> RunOut:
     with state.db.write() as s:
-        iterations = state.experiment(s, queue.get_run(s, run_id).experiment_id)[0]
+        iterations = state.iterations(s, queue.get_run(s, run_id).experiment_id)
         run = queue.complete(s, run_id, body.attempt, now=time.time(), iterations=iterations,
                              stored=store.stored_iterations(s, run_id))
         return store.run_out(s, run, iterations=iterations)

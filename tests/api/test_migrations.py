@@ -5,9 +5,9 @@ from alembic.migration import MigrationContext
 from api_helpers import create
 from sqlalchemy import inspect
 
-from server.db import Database
-from server.migrate import upgrade
-from server.models import Base
+from regrow.server.db import Database
+from regrow.server.migrate import upgrade
+from regrow.server.models import Base
 
 
 def test_migrations_match_the_models(db_url):

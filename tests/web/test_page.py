@@ -111,7 +111,7 @@ def test_mcap_link_downloads_the_runs_log(page, seeded, tmp_path):
     info.value.save_as(path)
     direct = httpx.get(f"{server.url}/api/v1/runs/{run_id}/log.mcap").content
     assert path.read_bytes() == direct
-    from core.mcap_log import load_run
+    from regrow.core.mcap_log import load_run
     assert len(load_run(path).iterations) > 0
 
 
@@ -175,4 +175,150 @@ def test_javascript_unit_tests():
     r = subprocess.run([node, "--test", "web/tests/"], cwd=REPO, capture_output=True, text=True,
                        timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr
-    assert "# fail 0" in r.stdout and "# pass 9" in r.stdout
+    assert "# fail 0" in r.stdout and "# pass 13" in r.stdout
+
+
+def test_charts_export_png_svg_and_csv_that_parse(page, seeded, output_dir):
+    import csv
+    import io
+    import xml.etree.ElementTree as ET
+    server, data = seeded
+    exp_id = data["experiment"]["id"]
+    open_experiment(page, server, exp_id)
+    chart = '.chart[data-metric="train/success_rate"]'
+    files = {}
+    for kind in ("png", "svg", "csv"):
+        with page.expect_download() as d:
+            page.click(f'{chart} button[data-export="{kind}"]')
+        path = output_dir / d.value.suggested_filename
+        d.value.save_as(path)
+        files[kind] = path.read_bytes()
+    assert files["png"].startswith(b"\x89PNG\r\n\x1a\n")
+    svg = ET.fromstring(files["svg"])
+    means = [e for e in svg.iter() if e.get("class") == "mean"]
+    assert {e.get("data-variant") for e in means} == {"uniform", "sigma 0.5", "adaptive"}
+    rows = list(csv.DictReader(io.StringIO(files["csv"].decode())))
+    api = httpx.get(f"{server.url}/api/v1/experiments/{exp_id}/curves",
+                    params={"metric": "train/success_rate", "max_points": 500}).json()
+    curves = api["metrics"]["train/success_rate"]
+    assert len(rows) == sum(len(c["mean"]) for c in curves.values())
+    first = curves["adaptive"]
+    row = next(r for r in rows if r["variant"] == "adaptive" and r["iteration"] == "1")
+    assert float(row["mean"]) == pytest.approx(first["mean"][0])
+    assert int(row["n"]) == first["n"][0]
+
+
+def test_smoothing_is_off_by_default_and_smooths_mean_and_band_alike(page, seeded, output_dir):
+    server, data = seeded
+    open_experiment(page, server, data["experiment"]["id"])
+    plotted = "() => window.regrow.charts['train/success_rate'].data.map(s => Array.from(s))"
+    raw = page.evaluate("window.regrow.chartData['train/success_rate'].data")
+    assert page.evaluate(plotted) == raw
+    assert page.inner_text('.chart[data-metric="train/success_rate"] .smooth-note') == ""
+    page.fill("#smoothing", "0.9")
+    page.dispatch_event("#smoothing", "input")
+    smooth = page.evaluate(plotted)
+    assert smooth[0] == raw[0]
+    for k in range(1, len(raw)):  # every series: s_i = 0.9 s_(i-1) + 0.1 v_i over non-nulls
+        s, expect = None, []
+        for v in raw[k]:
+            if v is None:
+                expect.append(None)
+                continue
+            s = v if s is None else 0.9 * s + 0.1 * v
+            expect.append(s)
+        assert smooth[k] == pytest.approx(expect)
+    assert "EMA 0.90" in page.inner_text('.chart[data-metric="train/success_rate"] .smooth-note')
+    page.screenshot(path=str(output_dir / "smoothing.png"), full_page=True)
+
+
+def test_axes_are_labelled_and_the_readout_shows_every_visible_variant(page, seeded):
+    server, data = seeded
+    open_experiment(page, server, data["experiment"]["id"])
+    labels = page.evaluate(
+        "() => window.regrow.charts['train/success_rate'].axes.map(a => a.label)")
+    assert labels == ["iteration", "success rate"]
+    assert page.evaluate("() => window.regrow.charts['sampler/sigma'].axes[1].label") == "sigma"
+    box = page.locator('.chart[data-metric="train/success_rate"] .plot .u-over').bounding_box()
+    page.mouse.move(box["x"] + box["width"] * 0.5, box["y"] + box["height"] * 0.5)
+    readout = page.inner_text('.chart[data-metric="train/success_rate"] .readout')
+    i = page.evaluate("window.regrow.charts['train/success_rate'].cursor.idx")
+    u = page.evaluate(
+        "() => window.regrow.charts['train/success_rate'].data.map(s => Array.from(s))")
+    for k, v in enumerate(["uniform", "sigma 0.5", "adaptive"]):
+        mean = u[1 + 3 * k][i]
+        if mean is not None:
+            assert f"{v}: {mean:.3f} ± {u[3 + 3 * k][i] - mean:.3f}" in readout, readout
+
+
+def test_the_seeds_toggle_draws_each_run_as_a_thin_line(page, seeded, output_dir):
+    server, data = seeded
+    exp_id = data["experiment"]["id"]
+    open_experiment(page, server, exp_id)
+    count = "() => window.regrow.charts['train/success_rate'].series.length"
+    before = page.evaluate(count)
+    assert before == 1 + 3 * 3  # x and three variants' mean, lower, upper
+    page.check("#per-seed")
+    page.wait_for_function(f"({count})() > {before}", timeout=15000)
+    runs = httpx.get(f"{server.url}/api/v1/experiments/{exp_id}/runs").json()
+    assert page.evaluate(count) == before + len(runs)  # every run has stored iterations
+    labels = page.evaluate(
+        "() => window.regrow.charts['train/success_rate'].series.slice(10).map(s => s.label)")
+    plotted = page.evaluate(
+        "() => window.regrow.charts['train/success_rate'].data.map(s => Array.from(s))")
+    x = plotted[0]
+    run = next(r for r in runs if r["variant"] == "adaptive" and r["seed"] == 1)
+    line = plotted[10 + labels.index("adaptive seed 1")]
+    stored = httpx.get(f"{server.url}/api/v1/runs/{run['id']}/metrics",
+                       params={"metric": "train/success_rate"}).json()
+    for it, v in zip(stored["iteration"], stored["metrics"]["train/success_rate"], strict=True):
+        assert line[x.index(it)] == pytest.approx(v)
+    page.screenshot(path=str(output_dir / "seeds.png"), full_page=True)
+    page.uncheck("#per-seed")
+    page.wait_for_function(f"({count})() === {before}", timeout=15000)
+
+
+def test_compare_draws_variants_of_two_experiments_together(page, seeded, output_dir):
+    """Last in this file: it adds a second experiment to the module's server."""
+    from fabricated import fabricate
+    server, data = seeded
+    first = data["experiment"]["id"]
+    second = fabricate(server.url)["experiment"]["id"]
+    page.goto(f"{server.url}/#/compare?env=PointRoom&pick={first}:adaptive,{second}:uniform")
+    page.wait_for_function("window.regrow && window.regrow.view === 'compare' && "
+                           "window.regrow.chartData['train/success_rate'] && "
+                           "window.regrow.chartData['train/success_rate'].variants.length === 2")
+    chart = page.evaluate("window.regrow.chartData['train/success_rate']")
+    assert chart["variants"] == [f"#{first} adaptive", f"#{second} uniform"]
+    x = chart["data"][0]
+    for k, (exp, variant) in enumerate([(first, "adaptive"), (second, "uniform")]):
+        curve = httpx.get(f"{server.url}/api/v1/experiments/{exp}/curves",
+                          params={"metric": "train/success_rate", "max_points": 500}
+                          ).json()["metrics"]["train/success_rate"][variant]
+        for it, m in zip(curve["iteration"], curve["mean"], strict=True):
+            assert chart["data"][1 + 3 * k][x.index(it)] == pytest.approx(m)
+    page.check(f'input[data-pick="#{second} adaptive"]')
+    page.wait_for_function(
+        "window.regrow.chartData['train/success_rate']?.variants.length === 3")
+    assert f"pick={first}:adaptive,{second}:uniform,{second}:adaptive" in page.url
+    page.screenshot(path=str(output_dir / "compare.png"), full_page=True)
+
+
+def test_a_chart_without_data_survives_refreshes(page, seeded):
+    """An experiment whose runs never record some charted metric (logs from before it
+    existed): the page kept polling into a TypeError on its empty chart (bench/page.py's
+    experiment, with 3 of the 4 charted metrics, stopped refreshing)."""
+    server, _ = seeded
+    http = httpx.Client(base_url=server.url + "/api/v1", timeout=30)
+    exp = http.post("/experiments", json={
+        "name": "train metrics only", "env": "PointRoom", "iterations": 5, "seeds": [0],
+        "variants": [{"name": "u", "sampler": "uniform"}]}).json()
+    job = http.post("/worker/claim", json={"worker": "t"}).json()
+    http.post(f"/runs/{job['run']['id']}/iterations", json={"attempt": job["attempt"], "records": [
+        {"iteration": i, "env_steps": 100 * i, "metrics": {"train/success_rate": 0.1 * i}}
+        for i in (1, 2, 3)]}).raise_for_status()
+    page.goto(f"{server.url}/#/experiments/{exp['id']}")
+    page.wait_for_function("window.regrow && window.regrow.view === 'experiment' && "
+                           "window.regrow.refreshes >= 3", timeout=20000)
+    assert page.inner_text("#banner").strip() == ""
+    assert "No data yet" in page.inner_text('.chart[data-metric="eval/success_rate"]')

@@ -1,16 +1,39 @@
-"""Request and response bodies of the HTTP API (the experiment spec itself is core.spec)."""
+"""The types that cross the wire: every request and response body of the HTTP API, and
+the run states. One module, used by the server's routes and by the worker's client, so
+neither retypes the other's messages (the experiment spec itself is ``regrow.core.spec``).
+
+Data definitions only: no HTTP, no database.
+"""
 
 from __future__ import annotations
 
+import enum
 from typing import Annotated, Any
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from core.spec import MAX_ITERATIONS, ExperimentSpec
+from regrow.core.spec import MAX_ITERATIONS, ExperimentSpec
 
 MetricName = Annotated[str, Field(pattern=r"^[a-z][a-z0-9_]*/[a-z][a-z0-9_]*$", max_length=64)]
 Attempt = Annotated[int, Field(ge=1, le=1_000_000)]
 IterationNo = Annotated[int, Field(ge=1, le=MAX_ITERATIONS)]
+
+
+class RunState(enum.StrEnum):
+    QUEUED = "queued"
+    """Waiting for a worker (new, released by a stopping worker, or retried)."""
+    RUNNING = "running"
+    """Leased by the worker holding (run, attempt); back to the queue if the lease expires."""
+    SUCCEEDED = "succeeded"
+    """Every iteration stored and the worker completed it."""
+    FAILED = "failed"
+    """Training raised (traceback kept), or the attempt limit was reached."""
+    CANCELLED = "cancelled"
+    """Stopped by the user; the worker learns it from its next heartbeat."""
+
+
+ACTIVE_STATES = (RunState.QUEUED, RunState.RUNNING)
+"""States in which a run still has work to do."""
 
 
 class Strict(BaseModel):
@@ -40,7 +63,8 @@ class ExperimentOut(BaseModel):
 
 
 class ExperimentDetail(ExperimentOut):
-    spec: ExperimentSpec
+    spec: ExperimentSpec | None = Field(description="null when the stored spec cannot be read")
+    spec_error: str | None = Field(default=None, description="why the spec cannot be read")
     variants: list[str]
     seeds: list[int]
 
@@ -57,7 +81,7 @@ class RunOut(BaseModel):
     experiment_id: int
     variant: str
     seed: int
-    state: str
+    state: RunState
     attempt: int
     iteration: int
     iterations: int
@@ -81,6 +105,12 @@ class CheckpointInfo(BaseModel):
     size: int
 
 
+class LogPartInfo(BaseModel):
+    first_iteration: int
+    sha256: str
+    size: int
+
+
 class ClaimOut(BaseModel):
     run: RunOut
     spec: ExperimentSpec
@@ -96,7 +126,14 @@ class AttemptIn(Strict):
 
 class HeartbeatIn(Strict):
     attempt: Attempt
-    iteration: Annotated[int, Field(ge=0, le=MAX_ITERATIONS)] | None = None
+
+    @model_validator(mode="before")
+    @classmethod
+    def _drop_retired(cls, data: Any) -> Any:
+        """Workers of earlier versions also send ``iteration``, which nothing used."""
+        if isinstance(data, dict):
+            data = {k: v for k, v in data.items() if k != "iteration"}
+        return data
 
 
 class HeartbeatOut(BaseModel):
