@@ -205,6 +205,25 @@ async function loadSeeds(runs) {
   view.seeds = seeds;
 }
 
+/** The legend, x axis, (seeds,) smoothing and zoom hint above the charts of a view. */
+function chartControls({ seeds }) {
+  return el("div", { class: "controls" },
+    el("div", { class: "legend", id: "legend" }),
+    el("label", {}, "x axis ",
+       el("select", { id: "x-axis", onchange: (e) => { view.xKey = e.target.value; refresh(); } },
+          el("option", { value: "iteration" }, "iteration"), el("option", { value: "env_steps" }, "env steps"))),
+    seeds ? el("label", {}, el("input", { type: "checkbox", id: "per-seed",
+                                          onchange: (e) => { view.perSeed = e.target.checked; refresh(); } }),
+               " seeds") : "",
+    el("label", {}, "smoothing ",
+       el("input", { type: "range", id: "smoothing", min: 0, max: 0.99, step: 0.01, value: 0,
+                     oninput: (e) => { view.smoothing = Number(e.target.value);
+                                       $("#smoothing-value").textContent = view.smoothing ? view.smoothing.toFixed(2) : "off";
+                                       if (view.curves) updateCharts(view.curves); } }),
+       el("span", { id: "smoothing-value", class: "muted" }, "off")),
+    el("span", { class: "muted" }, "drag to zoom, double-click to reset"));
+}
+
 function download(name, blob) {
   const a = el("a", { href: URL.createObjectURL(blob), download: name });
   document.body.append(a);
@@ -444,21 +463,7 @@ async function showExperiment(id) {
       el("h1", {}, detail.name),
       detail.spec_error ? el("p", { class: "error" }, detail.spec_error) : "",
       el("p", { class: "muted", id: "summary" }),
-      el("div", { class: "controls" },
-         el("div", { class: "legend", id: "legend" }),
-         el("label", {}, "x axis ",
-            el("select", { id: "x-axis", onchange: (e) => { view.xKey = e.target.value; refresh(); } },
-               el("option", { value: "iteration" }, "iteration"), el("option", { value: "env_steps" }, "env steps"))),
-         el("label", {}, el("input", { type: "checkbox", id: "per-seed",
-                                       onchange: (e) => { view.perSeed = e.target.checked; refresh(); } }),
-            " seeds"),
-         el("label", {}, "smoothing ",
-            el("input", { type: "range", id: "smoothing", min: 0, max: 0.99, step: 0.01, value: 0,
-                          oninput: (e) => { view.smoothing = Number(e.target.value);
-                                            $("#smoothing-value").textContent = view.smoothing ? view.smoothing.toFixed(2) : "off";
-                                            if (view.curves) updateCharts(view.curves); } }),
-            el("span", { id: "smoothing-value", class: "muted" }, "off")),
-         el("span", { class: "muted" }, "drag to zoom, double-click to reset")),
+      chartControls({ seeds: true }),
       el("div", { class: "charts", id: "charts" }),
       el("h2", {}, "Reachability region"),
       el("div", { class: "region" },
@@ -547,15 +552,7 @@ async function showCompare() {
                el("input", { type: "checkbox", "data-pick": compareLabel(d.id, v),
                              ...(picked.has(compareLabel(d.id, v)) ? { checked: "" } : {}),
                              onchange: (e) => toggle(d.id, v, e.target.checked) }), ` ${v}`))))),
-      el("div", { class: "controls" },
-         el("div", { class: "legend", id: "legend" }),
-         el("label", {}, "x axis ",
-            el("select", { id: "x-axis", onchange: (e) => { view.xKey = e.target.value; refresh(); } },
-               el("option", { value: "iteration" }, "iteration"), el("option", { value: "env_steps" }, "env steps"))),
-         el("label", {}, "smoothing ",
-            el("input", { type: "range", id: "smoothing", min: 0, max: 0.99, step: 0.01, value: 0,
-                          oninput: (e) => { view.smoothing = Number(e.target.value);
-                                            if (view.curves) updateCharts(view.curves); } }))),
+      chartControls({ seeds: false }),
       picks.length ? "" : el("p", { class: "muted" }, "Pick variants above to draw them together."),
       el("div", { class: "charts", id: "charts" }));
     renderLegend();
