@@ -24,6 +24,7 @@ class BodyLimit:
             return await self.app(scope, receive, send)
         is_artifact = scope["method"] == "PUT" and scope["path"].endswith(ARTIFACT_SUFFIXES)
         limit = self.artifact_limit if is_artifact else self.json_limit
+        declared: int | None = None
         for name, value in scope.get("headers", []):
             if name == b"content-length":
                 try:
@@ -32,7 +33,7 @@ class BodyLimit:
                     declared = -1
                 if declared < 0 or declared > limit:
                     return await _reject(send, declared, limit)
-        if not is_artifact and not any(n == b"content-length" for n, _ in scope["headers"]):
+        if declared is None and not is_artifact:
             return await self._buffered(scope, receive, send, limit)
         seen = 0
 
