@@ -63,11 +63,11 @@ class RegrowGoalEnv(gym.Env):
         self.state = b.seed_state
         self.goal = self.seed_goal.copy()
 
-    def _obs(self) -> dict[str, np.ndarray]:
+    def _obs(self, still: bool) -> dict[str, np.ndarray]:
         s = self.state[None]
         achieved = self.batched.goal_of(s)[0].astype(np.float64)
         return {"observation": self.batched.observe(s)[0].astype(np.float64),
-                "achieved_goal": np.append(achieved, float(self._still(self.state))),
+                "achieved_goal": np.append(achieved, float(still)),
                 "desired_goal": np.append(self.goal.astype(np.float64), 1.0)}
 
     def _still(self, state: np.ndarray) -> bool:
@@ -95,16 +95,17 @@ class RegrowGoalEnv(gym.Env):
             self.goal = self.seed_goal.copy()
         else:
             self.goal = b.goal_of(b.sample_uniform_states(1, self.np_random))[0]
-        return self._obs(), {"is_success": False}
+        return self._obs(self._still(self.state)), {"is_success": False}
 
     def step(self, action):
         a = np.asarray(action, dtype=np.float64).reshape(1, -1)
         self.state = self.batched.step(self.state[None], a)[0]
         success = bool(self.batched.is_success(self.state[None], self.goal[None])[0])
-        info = {"is_success": success, "is_still": self._still(self.state),
+        still = self._still(self.state)
+        info = {"is_success": success, "is_still": still,
                 "reward_success": float(success), "reward_time_penalty": -self.step_penalty}
         reward = info["reward_success"] + info["reward_time_penalty"]
-        return self._obs(), reward, success, False, info
+        return self._obs(still), reward, success, False, info
 
     def compute_reward(self, achieved_goal, desired_goal, info=None):
         """The step reward from the two goals alone, vectorised over leading axes (for
