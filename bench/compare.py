@@ -33,6 +33,7 @@ import numpy as np
 
 from regrow.core import records as M
 from regrow.core.config import TrainConfig
+from regrow.core.threads import use_one_thread
 
 
 def _set(tree: dict[str, Any], dotted: str, value: Any) -> None:
@@ -59,10 +60,9 @@ def coverage(trainer, radius: float) -> float:
 
 
 def run_one(config: dict[str, Any], seed: int, radius: float | None) -> dict[str, Any]:
-    import torch
 
     from regrow.core.loop import Trainer
-    torch.set_num_threads(1)
+    use_one_thread()
     trainer = Trainer(TrainConfig.from_dict(config), seed)
     evals, evals_mean = [], []
     resamples = fallbacks = 0

@@ -15,9 +15,12 @@ the ratio is the median of the ratios of adjacent blocks. This shared machine's
 speed drifts by up to 1.5x over seconds (raw ``mj_step`` measured 40k-60k steps/s
 within one run), which unpaired medians taken seconds apart do not cancel.
 
-Targets (issue 3): SparseReacher at batch 64 with the policy >= 0.8x raw and
->= 1.5x Reacher-v5; with 2 threads >= 1.3x raw; Maze >= 3,000 env steps/s per core
-at batch 64.
+Targets (issues 3 and 14): SparseReacher at batch 64 with the policy >= 0.8x raw and
+>= 1.5x Reacher-v5; with 2 threads >= 1.3x raw; batch 256 with the policy at least
+the rate of batch 64, on a quiet machine and with the other core busy; Maze at
+batch 64 with the policy >= 3,000 env steps/s per core and >= 0.8x raw, raw being
+``reference_step`` (plain ``mj_step``, one instance at a time) over the same states
+and actions, so the same pushes and settle steps.
 
     python bench/envs.py [--seconds 1.0] [--repeats 3] [--block 0.25] [--pairs 15]
 """
@@ -26,6 +29,8 @@ from __future__ import annotations
 
 import argparse
 import statistics
+import subprocess
+import sys
 import time
 from functools import partial
 
@@ -36,8 +41,10 @@ import torch
 
 from regrow.core.envs import make_env
 from regrow.core.envs.base import lane_sizes
+from regrow.core.envs.maze import reference_step
 from regrow.core.policy import GaussianPolicy, NumpyActor
 from regrow.core.rollouts import policy_input, run_in_lanes
+from regrow.core.threads import use_one_thread
 
 BATCHES = (1, 16, 64, 256)
 
@@ -67,6 +74,45 @@ def raw_mj_step(model: mujoco.MjModel, mj_steps_per_env_step: float, seconds: fl
         return 50
 
     return rate(run, seconds) * per / mj_steps_per_env_step
+
+
+def maze_pairs(env, policy: GaussianPolicy, n: int = 64, steps: int = 50,
+               seed: int = 0) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The (state, action) of every env step of one batched policy run of ``n`` instances
+    from uniform states, as ``batched`` plays it: the Maze's raw-physics workload."""
+    actor = NumpyActor(policy)
+    rng = np.random.default_rng(seed)
+    gen = torch.Generator().manual_seed(seed)
+    states = env.sample_uniform_states(n, rng)
+    goals = env.goal_of(env.sample_uniform_states(n, rng))
+    pairs = []
+    for _ in range(steps):
+        a = actor.sample(policy_input(env, states, goals), gen)
+        pairs += list(zip(states, a, strict=True))
+        states = env.step(states, a)
+    return pairs
+
+
+def raw_maze(env, pairs: list[tuple[np.ndarray, np.ndarray]], seconds: float) -> float:
+    """Env steps/s of ``reference_step`` over ``pairs``: plain ``mj_step`` on one MjData,
+    one instance at a time, the same MuJoCo steps the batched engine takes for them
+    (the settle loop included: a push of 10 steps, then chunks of 5 until still)."""
+    data = mujoco.MjData(env.model)
+    k = [0]
+
+    def run():
+        for _ in range(50):
+            s, a = pairs[k[0] % len(pairs)]
+            reference_step(env, data, s, a)
+            k[0] += 1
+        return 50
+
+    return rate(run, seconds)
+
+
+def busy_core():
+    """A process spinning on one core, as a second worker would keep it busy."""
+    return subprocess.Popen([sys.executable, "-c", "while True: pass"])
 
 
 def gym_reacher(seconds: float) -> float:
@@ -129,6 +175,61 @@ def paired(reference, candidate, block: float, pairs: int) -> tuple[float, float
     return statistics.median(ratios), statistics.median(refs), statistics.median(cands)
 
 
+def no_cliff(reacher, policy: GaussianPolicy, B: float, P: int, verdicts: list) -> None:
+    """Batch 256 against batch 64 with the policy, paired, on a quiet machine and with
+    the other core busy (as with two workers): NumPy's BLAS at one thread
+    (``core/threads.py``) removes the cliff that the busy core caused."""
+    for busy in (False, True):
+        spinner = busy_core() if busy else None
+        try:
+            ratio, r, c = paired(lambda t: batched(reacher, 64, t, policy),
+                                 lambda t: batched(reacher, 256, t, policy), B, P)
+        finally:
+            if spinner is not None:
+                spinner.kill()
+                spinner.wait()
+        name = ("SparseReacher b256 + policy >= b64 + policy"
+                + (", the other core busy" if busy else ""))
+        print(f"  {name}: {c:,.0f} vs {r:,.0f} env steps/s, ratio {ratio:.2f}")
+        verdicts.append((name, ratio >= 1.0, ratio))
+
+
+def maze_targets(S: float, repeats: int, B: float, P: int, verdicts: list) -> None:
+    """The Maze's table and its targets, against ``reference_step`` over the same states."""
+    maze = make_env("Maze")
+    maze2 = make_env("Maze", nthread=2)
+    mpolicy = GaussianPolicy(maze.obs_dim + maze.goal_dim, 2, (64, 64), -0.5)
+    pairs = maze_pairs(maze, mpolicy)
+    batched(maze, 64, S, None)
+    per_step = maze.mujoco_steps_per_env_step
+    mrows: dict[str, list[float]] = {}
+    mrefs, mforce = [], []
+    for _ in range(repeats):
+        mrefs.append(raw_maze(maze, pairs, S))
+        mforce.append(raw_mj_step(maze.model, per_step, S))
+        for b in BATCHES:
+            mrows.setdefault(f"random b{b}", []).append(batched(maze, b, S, None))
+            mrows.setdefault(f"policy b{b}", []).append(batched(maze, b, S, mpolicy))
+        mrows.setdefault("policy b64 2 threads", []).append(batched(maze2, 64, S, mpolicy))
+    mraw = statistics.median(mrefs)
+    print(f"Maze (env steps/s; {maze.mujoco_steps_per_env_step:.1f} MuJoCo steps per env step "
+          f"on average: push {maze.push_steps}, settle in chunks of {maze.settle_chunk}, "
+          f"cap {maze.settle_chunks * maze.settle_chunk})")
+    print(f"  raw mj_step, 1 thread, the same pushes and settles (reference_step): {mraw:10,.0f}")
+    print(f"  raw mj_step under a constant random force from the reset state:      "
+          f"{statistics.median(mforce):10,.0f}  (the reference until issue 14: the cube leaves "
+          f"the table, so its steps have few contacts; not the Maze's workload)")
+    for name, values in mrows.items():
+        v = statistics.median(values)
+        print(f"  batched, {name:22s} {v:10,.0f}  ({v / mraw:.2f}x raw)")
+    m64 = statistics.median(mrows["policy b64"])
+    verdicts.append(("Maze b64 + policy >= 3,000 env steps/s per core", m64 >= 3000, m64))
+    ratio, r, c = paired(lambda t: raw_maze(maze, pairs, t),
+                         lambda t: batched(maze, 64, t, mpolicy), B, P)
+    print(f"  paired: Maze b64 + policy: {c:,.0f} vs {r:,.0f} env steps/s, ratio {ratio:.2f}")
+    verdicts.append(("Maze b64 + policy >= 0.8x raw", ratio >= 0.8, ratio))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=1.0)
@@ -138,7 +239,7 @@ def main() -> None:
     parser.add_argument("--pairs", type=int, default=15,
                         help="block pairs per target ratio")
     args = parser.parse_args()
-    torch.set_num_threads(1)
+    use_one_thread()
     S = args.seconds
     verdicts = []
 
@@ -176,30 +277,9 @@ def main() -> None:
         ratio, r, c = paired(reference, candidate, B, P)
         print(f"  {name}: {c:,.0f} vs {r:,.0f} env steps/s, ratio {ratio:.2f}")
         verdicts.append((name, ratio >= target, ratio))
+    no_cliff(reacher, policy, B, P, verdicts)
 
-    maze = make_env("Maze")
-    maze2 = make_env("Maze", nthread=2)
-    mpolicy = GaussianPolicy(maze.obs_dim + maze.goal_dim, 2, (64, 64), -0.5)
-    batched(maze, 64, S, None)
-    per_step = maze.mujoco_steps_per_env_step
-    mrows: dict[str, list[float]] = {}
-    mrefs = []
-    for _ in range(args.repeats):
-        mrefs.append(raw_mj_step(maze.model, per_step, S))
-        for b in BATCHES:
-            mrows.setdefault(f"random b{b}", []).append(batched(maze, b, S, None))
-            mrows.setdefault(f"policy b{b}", []).append(batched(maze, b, S, mpolicy))
-        mrows.setdefault("policy b64 2 threads", []).append(batched(maze2, 64, S, mpolicy))
-    mraw = statistics.median(mrefs)
-    print(f"Maze (env steps/s; {maze.mujoco_steps_per_env_step:.1f} MuJoCo steps per env step "
-          f"on average: push {maze.push_steps}, settle in chunks of {maze.settle_chunk}, "
-          f"cap {maze.settle_chunks * maze.settle_chunk})")
-    print(f"  raw mj_step, 1 thread, per env step: {mraw:10,.0f}")
-    for name, values in mrows.items():
-        v = statistics.median(values)
-        print(f"  batched, {name:22s} {v:10,.0f}  ({v / mraw:.2f}x raw)")
-    m64 = statistics.median(mrows["policy b64"])
-    verdicts.append(("Maze b64 + policy >= 3,000 env steps/s per core", m64 >= 3000, m64))
+    maze_targets(S, args.repeats, B, P, verdicts)
     print("Targets:")
     for name, ok, value in verdicts:
         print(f"  {'meets' if ok else 'MISSES'}: {name} (measured {value:,.2f})")

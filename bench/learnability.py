@@ -15,12 +15,12 @@ import argparse
 import json
 import time
 
-import torch
 from compare import arm_config
 
 from regrow.core import records as M
 from regrow.core.config import EvalConfig, RolloutConfig, TrainConfig, Variant
 from regrow.core.loop import Trainer
+from regrow.core.threads import use_one_thread
 
 
 def main() -> None:
@@ -36,7 +36,7 @@ def main() -> None:
     parser.add_argument("--set", action="append", default=[], metavar="KEY=JSON",
                         help="override a config field, e.g. curriculum.P_rest=0.0")
     args = parser.parse_args()
-    torch.set_num_threads(1)
+    use_one_thread()
     cfg = TrainConfig(env=args.env, goal_mode=args.goal_mode, iterations=100_000,
                       variant=Variant.adaptive_sigma(), eval=EvalConfig(period=10, n_pairs=200),
                       rollout=RolloutConfig(horizon=args.horizon))

@@ -19,11 +19,11 @@ import statistics
 import time
 
 import gymnasium as gym
-import torch
 
 from regrow.core import records as M
 from regrow.core.config import TrainConfig, Variant
 from regrow.core.loop import Trainer
+from regrow.core.threads import use_one_thread
 
 
 def regrow_rate(seconds: float, seed: int, nthread: int = 1) -> tuple[float, float]:
@@ -58,7 +58,7 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=20.0)
     parser.add_argument("--nthread", type=int, default=1, help="regrow's thread lanes")
     args = parser.parse_args()
-    torch.set_num_threads(1)
+    use_one_thread()
     ours, sampler, theirs = [], [], []
     for k in range(args.repeats):
         r, s = regrow_rate(args.seconds, seed=k, nthread=args.nthread)

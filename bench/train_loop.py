@@ -20,12 +20,12 @@ import statistics
 import time
 
 import numpy as np
-import torch
 
 from regrow.core import records as M
 from regrow.core.config import EvalConfig, TrainConfig, Variant
 from regrow.core.envs import PointRoom
 from regrow.core.loop import Trainer
+from regrow.core.threads import use_one_thread
 
 
 def raw_step_rate(n_envs: int, seconds: float = 1.0) -> float:
@@ -50,7 +50,7 @@ def main() -> None:
     parser.add_argument("--env", choices=["PointRoom", "SparseReacher", "Maze"],
                         default="PointRoom")
     args = parser.parse_args()
-    torch.set_num_threads(1)
+    use_one_thread()
     variant = {"adaptive": Variant.adaptive_sigma(), "uniform": Variant.uniform(),
                "sigma": Variant.constant(0.5)}[args.variant]
     cfg = TrainConfig(env=args.env, iterations=args.iterations, variant=variant,

@@ -24,7 +24,6 @@ import time
 from pathlib import Path
 
 import httpx
-import torch
 
 # This script's own folder would shadow the package of the same name.
 _HERE = Path(__file__).resolve().parent
@@ -35,6 +34,7 @@ from live_server import LiveServer  # noqa: E402
 from regrow.core.loop import Trainer  # noqa: E402
 from regrow.core.mcap_log import RunLogWriter, load_run  # noqa: E402
 from regrow.core.spec import ExperimentSpec  # noqa: E402
+from regrow.core.threads import use_one_thread  # noqa: E402
 from regrow.worker.client import ServerClient  # noqa: E402
 from regrow.worker.job import JobOptions, Outcome, claim_and_run  # noqa: E402
 
@@ -87,7 +87,7 @@ def main() -> None:
     parser.add_argument("--iterations", type=int, default=30)
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
-    torch.set_num_threads(1)
+    use_one_thread()
     refs, works = [], []
     with tempfile.TemporaryDirectory() as d, LiveServer(Path(d) / "server") as server:
         for k in range(args.repeats):

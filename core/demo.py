@@ -8,11 +8,10 @@ from __future__ import annotations
 
 import argparse
 
-import torch
-
 from regrow.core import records as M
 from regrow.core.config import TrainConfig, Variant
 from regrow.core.loop import Trainer
+from regrow.core.threads import use_one_thread
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -23,7 +22,7 @@ def main(argv: list[str] | None = None) -> None:
                         default="adaptive")
     parser.add_argument("--sigma", type=float, default=0.5, help="for --variant constant")
     args = parser.parse_args(argv)
-    torch.set_num_threads(1)
+    use_one_thread()
     variant = {"adaptive": Variant.adaptive_sigma(), "uniform": Variant.uniform(),
                "constant": Variant.constant(args.sigma)}[args.variant]
     trainer = Trainer(TrainConfig(iterations=args.iterations, variant=variant), seed=args.seed)

@@ -16,7 +16,7 @@ One update, for a batch of (x, a, log pi_old(a|x), A):
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -25,7 +25,14 @@ from torch.nn.utils import parameters_to_vector, vector_to_parameters
 
 from regrow.core import records as M
 from regrow.core.config import TRPOConfig
-from regrow.core.policy import GaussianPolicy, ValueFunction, gaussian_entropy, gaussian_kl
+from regrow.core.policy import (
+    GaussianPolicy,
+    MlpPasses,
+    ValueFunction,
+    gaussian_entropy,
+    gaussian_kl,
+    gaussian_log_prob,
+)
 
 
 @dataclass
@@ -87,11 +94,6 @@ def conjugate_gradient(
     return x
 
 
-def flat_grad(y: torch.Tensor, params: Sequence[torch.Tensor], **kwargs) -> torch.Tensor:
-    grads = torch.autograd.grad(y, params, **kwargs)
-    return torch.cat([g.reshape(-1) for g in grads])
-
-
 def fisher_vector_product(
     policy: GaussianPolicy,
     obs: torch.Tensor,
@@ -99,20 +101,53 @@ def fisher_vector_product(
     log_std_old: torch.Tensor,
     damping: float,
 ) -> Callable[[torch.Tensor], torch.Tensor]:
-    """v -> (F + damping I) v, F the Hessian of mean KL(pi_old || pi_theta) at theta_old.
+    """v -> (F + damping I) v, F the Fisher matrix of pi_old on ``obs``, in closed form.
 
-    At theta = theta_old this Hessian equals the Fisher information matrix of
-    the policy, so no explicit matrix is ever formed.
+    For N(mu_theta(s), diag(std)^2) with a state-independent log std, F is the Hessian
+    of mean_s KL(pi_old || pi_theta) at theta_old, and block-diagonal:
+
+        F = [ mean_s J_s^T diag(1 / std_old^2) J_s    0  ]    (the mean's parameters)
+            [ 0                                      2 I ]    (log std)
+
+    with J_s = d mu_theta(s) / d theta. F v is one forward-mode pass (J v) and one
+    reverse pass (J^T u) through the MLP by hand (``MlpPasses``), where the
+    double-backward Hessian-vector product costs about 7x more (``docs/algorithm.md``).
+    ``mean_old`` is the policy's mean on ``obs``, at which F is taken.
     """
     params = list(policy.parameters())
-    kl = gaussian_kl(mean_old, log_std_old, policy(obs), policy.log_std).mean()
-    grad_kl = flat_grad(kl, params, create_graph=True)
+    if params[0] is not policy.log_std:  # a module's own parameters come before its children's
+        raise ValueError("the flat parameter vector must start with log_std")
+    passes = MlpPasses(policy.mean_net, obs)
+    sizes = [p.numel() for p in params]
+    shapes = [p.shape for p in params]
+    weight = torch.exp(-2.0 * log_std_old) / len(obs)     # diag(1/std^2), and the mean
 
     def fvp(v: torch.Tensor) -> torch.Tensor:
-        hv = flat_grad(grad_kl @ v, params, retain_graph=True)
-        return hv + damping * v
+        pieces = [t.view(shape) for t, shape in zip(v.split(sizes), shapes, strict=True)]
+        grads = passes.vjp(passes.jvp(pieces[1:]) * weight)
+        return torch.cat([2.0 * pieces[0]] + [g.reshape(-1) for g in grads]) + damping * v
 
     return fvp
+
+
+def surrogate_gradient(passes: MlpPasses, log_std: torch.Tensor, batch: Batch,
+                       advantages: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """L(theta) = mean_i[rho_i A_i], rho_i = pi_theta(a_i|x_i) / pi_old(a_i|x_i), and its
+    gradient at theta, in closed form from the policy's forward pass ``passes``:
+
+        dL/dmu_i       = rho_i A_i (a_i - mu_i) / std^2 / n      (then J^T, ``MlpPasses``)
+        dL/dlog std_j  = sum_i rho_i A_i ((a_ij - mu_ij)^2 / std_j^2 - 1) / n
+
+    The flat gradient is laid out as ``policy.parameters()``: log std first.
+    """
+    mean = passes.out
+    diff = batch.actions - mean
+    inv_var = torch.exp(-2.0 * log_std)
+    w = torch.exp(gaussian_log_prob(mean, log_std, batch.actions) - batch.log_prob) * advantages
+    w = w / len(w)
+    grads = passes.vjp(w[:, None] * diff * inv_var)
+    g_log_std = (w[:, None] * (diff * diff * inv_var - 1.0)).sum(0)
+    return w.sum(), torch.cat([g_log_std] + [t.reshape(-1) for t in grads])
 
 
 class TRPO:
@@ -124,7 +159,7 @@ class TRPO:
         self.value = value
         self.config = config
         self.generator = generator
-        self.vf_optimizer = torch.optim.Adam(value.parameters(), lr=config.vf_lr)
+        self.vf_optimizer = torch.optim.Adam(value.parameters(), lr=config.vf_lr, fused=True)
 
     def surrogate(self, batch: Batch, advantages: torch.Tensor) -> torch.Tensor:
         """L(theta) = mean[exp(log pi_theta - log pi_old) * A]."""
@@ -145,13 +180,10 @@ class TRPO:
         adv = batch.advantages
         adv = (adv - adv.mean()) / (adv.std(correction=0) + 1e-8)
         params = list(self.policy.parameters())
-        with torch.no_grad():
-            mean_old = self.policy(batch.obs)
-            log_std_old = self.policy.log_std.detach().clone()
-
-        surrogate_old = self.surrogate(batch, adv)
-        g = flat_grad(surrogate_old, params)
-        surrogate_old = surrogate_old.detach()
+        passes = MlpPasses(self.policy.mean_net, batch.obs)
+        mean_old = passes.out
+        log_std_old = self.policy.log_std.detach().clone()
+        surrogate_old, g = surrogate_gradient(passes, log_std_old, batch, adv)
         sub = slice(None, None, cfg.fvp_stride)
         fvp = fisher_vector_product(self.policy, batch.obs[sub], mean_old[sub], log_std_old,
                                     cfg.cg_damping)
@@ -184,20 +216,27 @@ class TRPO:
         }
 
     def _fit_value(self, batch: Batch) -> float:
-        """Adam on mean (V(x) - R)^2 for ``vf_epochs`` passes; returns the last pass's loss."""
+        """Adam on mean (V(x) - R)^2 for ``vf_epochs`` passes; returns the last pass's loss.
+
+        The loss's gradient is J^T (2 (V - R) / n) with J = dV / dphi, by hand
+        (``MlpPasses``): the gradient autograd gives, with fewer torch calls per step.
+        """
         cfg = self.config
         n = batch.obs.shape[0]
+        params = list(self.value.net.parameters())
         last = 0.0
         for _ in range(cfg.vf_epochs):
             perm = torch.randperm(n, generator=self.generator)
             total = 0.0
             for start in range(0, n, cfg.vf_minibatch):
                 idx = perm[start : start + cfg.vf_minibatch]
-                loss = (self.value(batch.obs[idx]) - batch.returns[idx]).pow(2).mean()
-                self.vf_optimizer.zero_grad()
-                loss.backward()
+                passes = MlpPasses(self.value.net, batch.obs[idx])
+                residual = passes.out[:, 0] - batch.returns[idx]
+                grads = passes.vjp((2.0 / len(idx)) * residual[:, None])
+                for p, g in zip(params, grads, strict=True):
+                    p.grad = g
                 self.vf_optimizer.step()
-                total += loss.item() * len(idx)
+                total += residual.pow(2).sum().item()
             last = total / n
         return last
 

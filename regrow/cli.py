@@ -145,7 +145,8 @@ def cmd_presets(args: argparse.Namespace) -> int:
 
 
 def cmd_up(args: argparse.Namespace) -> int:
-    require_extra("up", "server,worker", "fastapi", "sqlalchemy", "uvicorn", "torch")
+    require_extra("up", "server,worker", "fastapi", "sqlalchemy", "uvicorn", "torch",
+                  "threadpoolctl")
     from regrow.up import up
     return up(args, _load(args.spec))
 
@@ -225,7 +226,7 @@ def main(argv: list[str] | None = None) -> None:
         serve(argv[1:])
         return
     if argv and argv[0] == "worker":
-        require_extra("worker", "worker", "torch")
+        require_extra("worker", "worker", "torch", "threadpoolctl")
         from regrow.worker.main import main as work
         raise SystemExit(work(argv[1:]))
     args = parser().parse_args(argv)

@@ -8,7 +8,7 @@ from gymnasium.utils.env_checker import check_env
 
 from regrow.core.envs import make_env
 from regrow.core.envs.gym_env import ENV_IDS
-from regrow.core.envs.maze import ASSET, MazeParams, maze_xml
+from regrow.core.envs.maze import ASSET, MazeParams, maze_xml, reference_step
 from regrow.core.envs.sparse_reacher import L1, L2, SparseReacher
 
 
@@ -143,6 +143,28 @@ def test_maze_push_moves_the_cube_and_the_settle_loop_ends(maze, rng):
     assert 0 < out[1, 1] - s[1, 1] < out[0, 1] - s[0, 1]  # a weaker push travels less
     np.testing.assert_allclose(out[3, :2], s[3, :2], atol=1e-3)  # no push: stays
     assert maze.settled(out).all() and maze.is_feasible(out).all()
+
+
+@pytest.mark.parametrize("nthread", [1, 2])
+def test_maze_batched_step_is_the_one_instance_mj_step_definition_bit_for_bit(nthread, rng):
+    """Maze.step's chunked, batched settle loop gives exactly the states of
+    reference_step (plain mj_step, one instance), for pushes of every size: none
+    (settled before any chunk), clipped, and in between, so that instances leave the
+    settle loop after different numbers of chunks."""
+    maze = make_env("Maze", nthread=nthread)
+    data = mujoco.MjData(maze.model)
+    s = maze.sample_uniform_states(48, rng)
+    try:
+        for _ in range(4):
+            a = rng.normal(0, 1.0, size=(48, 2))
+            a[:6] = 0.0                                # no push: settled before any chunk
+            a[6:12] *= 5.0                             # beyond the range: clipped
+            out = maze.step(s, a)
+            ref = np.array([reference_step(maze, data, s[i], a[i]) for i in range(48)])
+            np.testing.assert_array_equal(out, ref)
+            s = out
+    finally:
+        maze.close()
 
 
 def test_maze_walls_stop_the_cube(maze):

@@ -6,8 +6,14 @@ import torch
 from torch.nn.utils import parameters_to_vector
 
 from regrow.core.config import TRPOConfig
-from regrow.core.policy import GaussianPolicy, ValueFunction, gaussian_kl
-from regrow.core.trpo import TRPO, Batch, conjugate_gradient, fisher_vector_product
+from regrow.core.policy import GaussianPolicy, MlpPasses, ValueFunction, gaussian_kl
+from regrow.core.trpo import (
+    TRPO,
+    Batch,
+    conjugate_gradient,
+    fisher_vector_product,
+    surrogate_gradient,
+)
 
 
 def test_conjugate_gradient_matches_a_direct_solve():
@@ -159,3 +165,54 @@ def test_value_fit_reduces_the_loss():
         loss_before = (value(batch.obs) - batch.returns).pow(2).mean().item()
     loss_after = learner.update_policy(batch)["trpo/value_loss"]
     assert loss_after < 0.2 * loss_before
+
+
+def double_mlp(seed=0):
+    torch.manual_seed(seed)
+    policy = GaussianPolicy(5, 3, (7, 6), init_log_std=-0.4).double()
+    with torch.no_grad():
+        policy.mean_net[-1].weight.normal_()
+    return policy
+
+
+def test_mlp_passes_give_autograd_s_output_jvp_and_vjp():
+    policy = double_mlp()
+    net = policy.mean_net
+    x = torch.randn(9, 5, dtype=torch.float64)
+    passes = MlpPasses(net, x)
+    params = list(net.parameters())
+    tangents = [torch.randn_like(p) for p in params]
+    u = torch.randn(9, 3, dtype=torch.float64)
+    # J v by the double-backward trick: J v = d/dw [(J^T w) . v], J^T w linear in w
+    w = torch.zeros(9, 3, dtype=torch.float64, requires_grad=True)
+    jtw = torch.autograd.grad((net(x) * w).sum(), params, create_graph=True)
+    jv = torch.autograd.grad(sum((g * t).sum() for g, t in zip(jtw, tangents, strict=True)), w)[0]
+    jtu = torch.autograd.grad((net(x) * u).sum(), params)
+    np.testing.assert_allclose(passes.out.numpy(), net(x).detach().numpy(), rtol=1e-12)
+    np.testing.assert_allclose(passes.jvp(tangents).numpy(), jv.numpy(), rtol=1e-10, atol=1e-12)
+    for mine, ref in zip(passes.vjp(u), jtu, strict=True):
+        np.testing.assert_allclose(mine.numpy(), ref.numpy(), rtol=1e-10, atol=1e-12)
+
+
+def test_mlp_passes_refuse_a_layer_they_do_not_know():
+    with pytest.raises(TypeError, match="ReLU"):
+        MlpPasses(torch.nn.Sequential(torch.nn.Linear(2, 2), torch.nn.ReLU()), torch.zeros(1, 2))
+
+
+def test_surrogate_gradient_equals_autograd_s():
+    policy = double_mlp(seed=3)
+    obs = torch.randn(40, 5, dtype=torch.float64)
+    gen = torch.Generator().manual_seed(0)
+    with torch.no_grad():
+        actions = policy.sample(obs, gen)
+        logp = policy.log_prob(obs, actions) + 0.1 * torch.randn(40, dtype=torch.float64)
+    adv = torch.randn(40, dtype=torch.float64)
+    batch = Batch(obs=obs, actions=actions, log_prob=logp, advantages=adv, returns=adv)
+    learner = TRPO(policy, ValueFunction(5, (4,)).double(), TRPOConfig(), gen)
+    value, grad = surrogate_gradient(MlpPasses(policy.mean_net, obs), policy.log_std.detach(),
+                                     batch, adv)
+    ref = learner.surrogate(batch, adv)
+    ref_grad = torch.autograd.grad(ref, list(policy.parameters()))
+    assert value.item() == pytest.approx(ref.item(), rel=1e-12)
+    np.testing.assert_allclose(grad.numpy(), torch.cat([g.reshape(-1) for g in ref_grad]).numpy(),
+                               rtol=1e-10, atol=1e-12)

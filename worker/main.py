@@ -20,8 +20,7 @@ import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
-import torch
-
+from regrow.core.threads import use_one_thread
 from regrow.worker.client import GaveUp, ServerClient
 from regrow.worker.job import JobOptions, Outcome, claim_and_run
 
@@ -164,7 +163,7 @@ def main(argv: list[str] | None = None) -> int:
     logging.getLogger("httpx").setLevel(logging.WARNING)
     if args.procs > 1:
         return run_procs(args, argv)
-    torch.set_num_threads(1)
+    use_one_thread()
     name = args.name or f"{socket.gethostname()}:{os.getpid()}"
     stop = threading.Event()
     client = ServerClient(args.server, token=args.token, retry_for=args.retry_for, stop=stop)

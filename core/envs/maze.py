@@ -145,6 +145,32 @@ def overlaps_walls(xy: np.ndarray, yaw: np.ndarray, half: float,
     return ~(sep_x | sep_y | sep_u | sep_v).all(axis=1)
 
 
+def reference_step(env: Maze, data: mujoco.MjData, state: np.ndarray,
+                   action: np.ndarray) -> np.ndarray:
+    """One environment step of one instance with plain ``mj_step`` on ``data``: the
+    definition ``Maze.step`` reproduces, bit for bit, in batched ``rollout`` chunks.
+
+    Push with the clipped action for ``push_steps``, then, with no force, up to
+    ``settle_chunks`` chunks of ``settle_chunk`` steps, checking before each whether the
+    cube has settled. Every chunk starts with a cold solver (``qacc_warmstart`` zero),
+    as each ``rollout`` call does. Also the raw-physics reference of ``bench/envs.py``.
+    """
+    m = env.model
+    mujoco.mj_resetData(m, data)
+    data.qpos[:], data.qvel[:] = state[:7], state[7:]
+    data.ctrl[:] = env.clip_actions(action[None])[0]
+    mujoco.mj_step(m, data, env.push_steps)
+    data.ctrl[:] = 0.0
+    for _ in range(env.settle_chunks):
+        if env.settled(np.concatenate([data.qpos, data.qvel])[None])[0]:
+            break
+        data.qacc_warmstart[:] = 0.0
+        mujoco.mj_step(m, data, env.settle_chunk)
+    out = np.concatenate([data.qpos, data.qvel])
+    out[3:7] /= np.linalg.norm(out[3:7])
+    return out
+
+
 class Maze(MjLanes, BatchedEnv):
     name = "Maze"
     state_dim = 13

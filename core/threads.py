@@ -1,0 +1,23 @@
+"""One thread of math per training process.
+
+A worker trains on one core: ``regrow up`` starts one worker per core, and thread
+lanes (``nthread``) give each lane a core of its own. Left alone, torch and NumPy's
+OpenBLAS would each spread a matrix product over every core. NumPy's does so from
+128 rows on (the policy's forward pass at batch 256, say), and when the other cores
+are busy training, its threads wait for them: measured on a 2-core machine, two
+processes each stepping SparseReacher at batch 256 with the policy ran at 27,900 env
+steps/s each with the default pools and at 67,000 with one thread
+(``docs/environments.md``).
+"""
+
+from __future__ import annotations
+
+import torch
+from threadpoolctl import threadpool_limits
+
+
+def use_one_thread() -> None:
+    """torch's intra-op pool and every BLAS library loaded (NumPy's OpenBLAS, torch's
+    MKL) at one thread, for the rest of the process."""
+    torch.set_num_threads(1)
+    threadpool_limits(1, user_api="blas")
