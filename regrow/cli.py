@@ -8,7 +8,8 @@
     regrow cancel EXPERIMENT          cancel an experiment's runs (--run N: one run)
     regrow logs pull EXPERIMENT --out DIR    download every run's MCAP log
     regrow report EXPERIMENT --out DIR       figures, curves (CSV) and a summary (--logs DIR:
-                                             from pulled MCAP logs instead of the server)
+                                             from pulled MCAP logs instead of the server;
+                                             --regions [VARIANT:SEED]: the paper's Fig. 2)
     regrow presets                    the bundled experiment presets
 
 Server URL and token come from --server / --token or REGROW_SERVER / REGROW_TOKEN.
@@ -127,9 +128,27 @@ def cmd_report(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path(f"report-{args.experiment or 'logs'}")
     written = report.write_report(out, title, runs, args.threshold)
     variants = report.variants_of(runs)
+    if args.regions:
+        written += _regions(args, out)
     print(f"{len(runs)} runs of {len(variants)} variants ({', '.join(variants)}): "
           f"{len(written)} files in {out}")
     return 0
+
+
+def _regions(args: argparse.Namespace, out: Path) -> list[Path]:
+    from regrow import regions
+    wanted = None
+    if args.region_iterations:
+        try:
+            wanted = [int(i) for i in args.region_iterations.split(",")]
+        except ValueError:
+            raise CliError(f"--region-iterations {args.region_iterations!r}: give iterations "
+                           "separated by commas, e.g. 5,60,120,240") from None
+    if args.logs:
+        frames = regions.from_logs(Path(args.logs), args.regions, wanted)
+    else:
+        frames = regions.from_api(_client(args), args.experiment, args.regions, wanted)
+    return regions.write_regions(out, frames)
 
 
 def cmd_presets(args: argparse.Namespace) -> int:
@@ -199,6 +218,12 @@ def parser() -> argparse.ArgumentParser:
     sp.add_argument("--logs", help="read pulled MCAP logs from this directory instead")
     sp.add_argument("--threshold", type=float, default=0.5,
                     help="the summary's 'env steps to reach' level (default %(default)s)")
+    sp.add_argument("--regions", nargs="?", const="adaptive:0", metavar="VARIANT:SEED",
+                    help="also draw that run's region at 4 iterations, the paper's Fig. 2 "
+                         "(regions.png/.svg; default adaptive:0)")
+    sp.add_argument("--region-iterations", metavar="I,J,...",
+                    help="the iterations --regions draws (default: the first and last "
+                         "snapshots and two between)")
     remote(sp)
     sp.set_defaults(func=cmd_report)
     sp = sub.add_parser("presets", help="list the bundled experiment presets")

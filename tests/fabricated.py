@@ -10,6 +10,7 @@ import numpy as np
 
 from regrow.core.mcap_log import RunLogWriter
 from regrow.core.records import IterationRecord, RegionSnapshot
+from regrow.core.spec import ExperimentSpec
 from regrow.worker.client import iteration_in
 
 ITERATIONS = 30
@@ -42,14 +43,15 @@ def fabricated_records(rng: np.random.Generator, k: int, region: bool, n_its: in
 
 
 def upload(http: httpx.Client, run_id: int, attempt: int, records: list[IterationRecord],
-           seed: int) -> None:
-    """Post the records and their one-part MCAP log, as a worker does."""
+           seed: int, config: dict | None = None) -> None:
+    """Post the records and their one-part MCAP log, as a worker does (``config``: the
+    run's TrainConfig as a dict, logged as a worker logs it)."""
     bodies = [iteration_in(r).model_dump(mode="json") for r in records]
     http.post(f"/runs/{run_id}/iterations",
               json={"attempt": attempt, "records": bodies}).raise_for_status()
     buf = io.BytesIO()
     with RunLogWriter(buf) as w:
-        w.write_config({"fabricated": True}, seed=seed)
+        w.write_config(config or {"fabricated": True}, seed=seed)
         for rec in records:
             w.write_iteration(rec)
     data = buf.getvalue()
@@ -77,7 +79,8 @@ def fabricate(url: str) -> dict:
         run, attempt = job["run"], job["attempt"]
         n_its = ITERATIONS if k < 2 else 10 + 2 * k
         records = fabricated_records(rng, k, run["variant"] != "uniform", n_its)
-        upload(http, run["id"], attempt, records, run["seed"])
+        config = ExperimentSpec.model_validate(job["spec"]).train_config(run["variant"])
+        upload(http, run["id"], attempt, records, run["seed"], config.to_dict())
         if n_its == ITERATIONS:
             http.post(f"/runs/{run['id']}/complete", json={"attempt": attempt}).raise_for_status()
         elif k == len(jobs) - 1:

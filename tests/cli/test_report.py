@@ -105,3 +105,51 @@ def test_report_without_matplotlib_says_how_to_install_it(tmp_path):
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO,
                        timeout=60)
     assert r.returncode == 1 and "pip install 'regrow[report]'" in r.stderr
+
+
+def test_spread_picks_the_first_last_and_evenly_between():
+    from regrow.regions import spread
+    assert spread([5, 10, 15, 20, 25, 30, 35], None) == [5, 15, 25, 35]
+    assert spread([3, 1, 2], None) == [1, 2, 3]           # fewer than 4: all of them
+    assert spread([1, 2, 3, 4], [4, 2]) == [4, 2]
+    with pytest.raises(Exception, match="no region snapshot at iteration 7"):
+        spread([1, 2, 3], [7])
+    with pytest.raises(Exception, match="no region snapshot yet"):
+        spread([], None)
+
+
+def test_report_regions_draws_the_run_s_snapshots_from_the_api_and_from_logs(seeded, tmp_path):
+    server, data = seeded
+    exp = data["experiment"]["id"]
+    r = run_cli("report", str(exp), "--server", server.url, "--out", str(tmp_path / "api"),
+                "--regions", "--region-iterations", "1,5,10,14")
+    assert r.returncode == 0, r.stderr
+    png, svg = tmp_path / "api" / "regions.png", tmp_path / "api" / "regions.svg"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    text = svg.read_text()
+    for i in (1, 5, 10, 14):   # adaptive seed 0 stopped at 14 (fabricated)
+        assert f"iteration {i} (40 states)" in text
+    assert "adaptive, seed 0" in text and "average reward" in text
+    assert run_cli("logs", "pull", str(exp), "--server", server.url, "--out",
+                   str(tmp_path / "logs")).returncode == 0
+    r = run_cli("report", "--logs", str(tmp_path / "logs"), "--out", str(tmp_path / "logs_out"),
+                "--regions", "sigma 0.5:1")
+    assert r.returncode == 0, r.stderr
+    text = (tmp_path / "logs_out" / "regions.svg").read_text()
+    assert "sigma 0.5, seed 1" in text and "iteration" in text
+
+
+def test_report_regions_fails_clearly(seeded, tmp_path):
+    server, data = seeded
+    exp = str(data["experiment"]["id"])
+    for args, message in [
+        (["--regions", "adaptive"], "give VARIANT:SEED"),
+        (["--regions", "nope:0"], "has no run 'nope' seed 0 (variants: adaptive, sigma 0.5, "
+                                  "uniform)"),
+        (["--regions", "uniform:0"], "has no region snapshot yet"),
+        (["--regions", "--region-iterations", "1,x"], "separated by commas"),
+        (["--regions", "--region-iterations", "999"], "no region snapshot at iteration 999"),
+    ]:
+        r = run_cli("report", exp, "--server", server.url, "--out", str(tmp_path), *args)
+        assert r.returncode == 1 and message in r.stderr and "Traceback" not in r.stderr, (
+            args, r.stderr)
