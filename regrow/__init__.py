@@ -4,8 +4,19 @@ experiment server, ``regrow.worker`` the workers; this package holds the command
 
 Importing it registers the environments' Gymnasium ids (``regrow/SparseReacher-v0``, ...):
 ``import regrow; gym.make("regrow/Maze-v0")``, or ``gym.register_envs(regrow)``.
+
+On a Linux machine without a display it also makes EGL MuJoCo's default renderer
+(``MUJOCO_GL=egl``, unless the variable is set or MuJoCo is already loaded, when it is too
+late): rendering then works headless, as on servers and CI (``core/envs/render.py``).
 """
 
-from regrow.core.envs.gym_ids import register_envs as _register_envs
+import os as _os
+import sys as _sys
+
+if (_sys.platform.startswith("linux") and "mujoco" not in _sys.modules
+        and not _os.environ.get("DISPLAY") and not _os.environ.get("WAYLAND_DISPLAY")):
+    _os.environ.setdefault("MUJOCO_GL", "egl")
+
+from regrow.core.envs.gym_ids import register_envs as _register_envs  # noqa: E402
 
 _register_envs()

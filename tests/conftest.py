@@ -2,6 +2,8 @@ import numpy as np
 import pytest
 import torch
 
+import regrow  # noqa: F401  before any test module loads MuJoCo: EGL renders headless
+
 
 @pytest.fixture(autouse=True)
 def _one_torch_thread():

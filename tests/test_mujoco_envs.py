@@ -1,5 +1,9 @@
 """SparseReacher and Maze against their definitions, the MuJoCo model, and Gymnasium."""
 
+import os
+import subprocess
+import sys
+
 import gymnasium as gym
 import mujoco
 import numpy as np
@@ -194,10 +198,42 @@ def test_maze_success_needs_near_and_still(maze):
 # --- Gymnasium wrappers -------------------------------------------------------------------
 
 @pytest.mark.parametrize("env_id", sorted(ENV_IDS))
-def test_check_env_passes(env_id):
-    env = gym.make(env_id)
-    check_env(env.unwrapped, skip_render_check=True)
+def test_check_env_passes_with_the_render_check(env_id):
+    env = gym.make(env_id, render_mode="rgb_array")
+    check_env(env.unwrapped)
     assert env.spec.max_episode_steps == 50
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", sorted(ENV_IDS))
+def test_rgb_array_frames_show_the_scene_and_follow_the_state(env_id):
+    env = gym.make(env_id, render_mode="rgb_array", render_size=(64, 48))
+    env.reset(seed=0)
+    first = env.render()
+    assert first.shape == (48, 64, 3) and first.dtype == np.uint8
+    assert first.std() > 5                         # a scene, not a blank frame
+    for _ in range(5):
+        env.step(np.ones(2, dtype=np.float32))
+    assert np.abs(env.render().astype(int) - first).sum() > 0   # the frame follows the state
+    plain = gym.make(env_id)
+    plain.reset(seed=0)
+    assert plain.render() is None                   # no render mode: nothing, as Gymnasium says
+    env.close()
+
+
+def test_render_without_opengl_names_mujoco_gl():
+    """A process whose MuJoCo has no usable OpenGL (GLFW without a display) says which
+    MUJOCO_GL to set, instead of MuJoCo's FatalError."""
+    code = ("import numpy as np; from regrow.core.envs import make_env\n"
+            "e = make_env('Maze')\n"
+            "e.render_frames(e.seed_state[None], np.zeros((1, 2)))")
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    env["MUJOCO_GL"] = "glfw"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                       timeout=120)
+    assert r.returncode != 0
+    assert "MuJoCo cannot render here (MUJOCO_GL='glfw')" in r.stderr
+    assert "set MUJOCO_GL=egl" in r.stderr
 
 
 @pytest.mark.parametrize("env_id", ["regrow/SparseReacher-v0", "regrow/Maze-v0"])

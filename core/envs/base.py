@@ -92,6 +92,12 @@ class BatchedEnv(ABC):
         """The policy's observation of each state; the full state by default."""
         return states
 
+    def render_frames(self, states: np.ndarray, goals: np.ndarray,
+                      size: tuple[int, int] = (96, 96)) -> np.ndarray:
+        """RGB frames of ``states`` with their ``goals``, seen from above: uint8 array
+        (n, height, width, 3), ``size`` = (width, height); ``core/envs/render.py``."""
+        raise NotImplementedError(f"{self.name} does not render")
+
     def geometry(self) -> dict:
         """A top-down drawing of goal space for plots: ``bounds`` [xmin, xmax, ymin,
         ymax], ``walls`` as [x0, y0, x1, y1] rectangles, ``circles`` as {x, y, r, label},

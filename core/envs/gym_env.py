@@ -24,6 +24,9 @@ episode terminates on success. ``info`` carries every reward term (``reward_succ
 ``reward_time_penalty``), ``is_success`` and ``is_still``. ``reset(options={"start":
 state, "goal": goal})`` sets both (``goal``: a position, f_g's length); without options
 the start is a uniform feasible state and the goal uniform (or the seed's).
+``render_mode="rgb_array"``: ``render()`` gives the scene from above, the goal as a green
+disc of the success radius (``core/envs/render.py``; MuJoCo renders with EGL on a machine
+without a display).
 """
 
 from __future__ import annotations
@@ -42,14 +45,31 @@ DEFAULT_PENALTY = RolloutConfig().step_penalty
 DEFAULT_HORIZON = RolloutConfig().horizon
 
 
+RENDER_SIZE = (96, 96)
+"""(width, height) of a rendered frame, unless ``render_size`` says otherwise."""
+
+
+def render_fps(env) -> float:
+    """Frames per second that play an episode at its own pace: 1 / dt where the environment
+    has a fixed step; 10 for the Maze, whose step (a push and a settle) varies."""
+    dt = getattr(env, "dt", None)
+    return round(1.0 / dt, 3) if dt else 10.0
+
+
 class RegrowGoalEnv(gym.Env):
-    metadata: dict[str, Any] = {"render_modes": []}
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 10}
 
     def __init__(self, env_name: str, goal_mode: str = "multi",
-                 step_penalty: float = DEFAULT_PENALTY, **env_kwargs: Any):
+                 step_penalty: float = DEFAULT_PENALTY, render_mode: str | None = None,
+                 render_size: tuple[int, int] = RENDER_SIZE, **env_kwargs: Any):
         if goal_mode not in ("multi", "single"):
             raise ValueError("goal_mode must be 'multi' or 'single'")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', not {render_mode!r}")
+        self.render_mode = render_mode
+        self.render_size = (int(render_size[0]), int(render_size[1]))
         self.batched = make_env(env_name, **env_kwargs)
+        self.metadata = {**self.metadata, "render_fps": render_fps(self.batched)}
         self.goal_mode = goal_mode
         self.step_penalty = float(step_penalty)
         b = self.batched
@@ -106,6 +126,17 @@ class RegrowGoalEnv(gym.Env):
                 "reward_success": float(success), "reward_time_penalty": -self.step_penalty}
         reward = info["reward_success"] + info["reward_time_penalty"]
         return self._obs(still), reward, success, False, info
+
+    def render(self):
+        """The current state and goal from above, (height, width, 3) uint8, with
+        ``render_mode="rgb_array"``; None without a render mode (Gymnasium's rule)."""
+        if self.render_mode is None:
+            return None
+        return self.batched.render_frames(self.state[None], self.goal[None],
+                                          self.render_size)[0]
+
+    def close(self):
+        self.batched.close()
 
     def compute_reward(self, achieved_goal, desired_goal, info=None):
         """The step reward from the two goals alone, vectorised over leading axes (for

@@ -28,6 +28,7 @@ import numpy as np
 
 from regrow.core.envs.base import BatchedEnv
 from regrow.core.envs.mj_batch import MjBatch, MjLanes
+from regrow.core.envs.render import TopDown
 
 ASSET = Path(__file__).parent / "assets" / "maze.xml"
 
@@ -178,6 +179,8 @@ class Maze(MjLanes, BatchedEnv):
     action_dim = 2
     obs_dim = 7
     velocity_dims = slice(7, 13)  # the free joint's qvel
+    camera = TopDown(lookat=(0.0, 0.0, 0.0), distance=1.38)
+    goal_height = 0.001
 
     def __init__(self, *, force_scale: float = 2.0, push_time: float = 0.1,
                  settle_speed: float = 0.01, settle_spin: float = 0.1,
@@ -283,6 +286,9 @@ class Maze(MjLanes, BatchedEnv):
         return on_table & ~inside & np.all(np.isfinite(states), axis=1)
 
     def observe(self, states: np.ndarray) -> np.ndarray:
+        return states[:, :7]
+
+    def render_qpos(self, states: np.ndarray, goals: np.ndarray) -> np.ndarray:
         return states[:, :7]
 
     def geometry(self) -> dict:

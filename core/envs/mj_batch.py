@@ -34,6 +34,7 @@ import numpy as np
 from mujoco import rollout
 
 from regrow.core.envs.base import lane_sizes
+from regrow.core.envs.render import MjFrames, TopDown
 
 FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
 CTRL = int(mujoco.mjtState.mjSTATE_CTRL)
@@ -160,15 +161,36 @@ class MjLanes:
     """
 
     engine: MjBatch
+    model: mujoco.MjModel
+    epsilon: float
     _lane_envs: dict[int, MjLanes]
+    camera: TopDown
+    """Where ``render_frames`` looks from."""
+    goal_height: float = 0.0
+    """Height of the goal disc ``render_frames`` draws."""
 
     @property
     def threads(self) -> int:
         return self.engine.nthread
 
+    def render_qpos(self, states: np.ndarray, goals: np.ndarray) -> np.ndarray:
+        """The model's qpos that shows each state (with its goal, where the model has one)."""
+        raise NotImplementedError
+
+    def render_frames(self, states: np.ndarray, goals: np.ndarray,
+                      size: tuple[int, int] = (96, 96)) -> np.ndarray:
+        renderers = self.__dict__.setdefault("_renderers", {})
+        if size not in renderers:
+            renderers[size] = MjFrames(self.model, size, self.camera, self.goal_height,
+                                       self.epsilon)
+        return renderers[size](self.render_qpos(states, goals), goals)
+
     def close(self) -> None:
-        """Stop the engine's helper threads (a lane's copy frees nothing of its parent)."""
+        """Stop the engine's helper threads (a lane's copy frees nothing of its parent)
+        and free the renderers."""
         self.engine.close()
+        for r in self.__dict__.pop("_renderers", {}).values():
+            r.close()
 
     def lane(self, k: int):
         if not 0 <= k < self.threads:
@@ -177,6 +199,7 @@ class MjLanes:
         if k not in cache:
             env = copy.copy(self)
             env._lane_envs = {}
+            env.__dict__.pop("_renderers", None)
             env.engine = self.engine.lane(k)
             cache[k] = env
         return cache[k]

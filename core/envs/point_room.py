@@ -24,6 +24,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from regrow.core.envs.base import BatchedEnv
+from regrow.core.envs.render import room_frames
 
 
 class PointRoom(BatchedEnv):
@@ -116,6 +117,10 @@ class PointRoom(BatchedEnv):
         new_y = np.where(blocked, y, new_y)
         vy[out | blocked] = 0.0
         return np.stack([new_x, new_y, vx, vy], axis=1)
+
+    def render_frames(self, states: np.ndarray, goals: np.ndarray,
+                      size: tuple[int, int] = (96, 96)) -> np.ndarray:
+        return room_frames(states, goals, size, self.half_size, self.walls, self.epsilon)
 
     def geometry(self) -> dict:
         h = self.half_size

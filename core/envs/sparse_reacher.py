@@ -27,6 +27,7 @@ import numpy as np
 
 from regrow.core.envs.base import BatchedEnv
 from regrow.core.envs.mj_batch import MjBatch, MjLanes
+from regrow.core.envs.render import TopDown
 
 REACHER_XML = os.path.join(os.path.dirname(gymnasium.__file__), "envs", "mujoco", "assets",
                            "reacher.xml")
@@ -45,6 +46,8 @@ class SparseReacher(MjLanes, BatchedEnv):
     action_dim = 2
     obs_dim = 8
     velocity_dims = slice(2, 4)  # (qd0, qd1)
+    camera = TopDown(lookat=(0.0, 0.0, 0.0), distance=0.55)
+    goal_height = 0.011
 
     def __init__(self, *, frame_skip: int = 2, epsilon: float = 0.02,
                  success_speed: float = 0.2, seed_angles: tuple[float, float] = (0.0, 0.0),
@@ -123,6 +126,10 @@ class SparseReacher(MjLanes, BatchedEnv):
 
     def is_feasible(self, states: np.ndarray) -> np.ndarray:
         return (np.abs(states[:, 1]) <= Q1_LIMIT + 1e-6) & np.all(np.isfinite(states), axis=1)
+
+    def render_qpos(self, states: np.ndarray, goals: np.ndarray) -> np.ndarray:
+        """The arm's two joints, and the model's target (two slides) put on the goal."""
+        return np.concatenate([states[:, :2], goals], axis=1)
 
     def observe(self, states: np.ndarray) -> np.ndarray:
         c0, s0 = np.cos(states[:, 0]), np.sin(states[:, 0])
