@@ -20,7 +20,9 @@ Targets (issues 3 and 14): SparseReacher at batch 64 with the policy >= 0.8x raw
 the rate of batch 64, on a quiet machine and with the other core busy; Maze at
 batch 64 with the policy >= 3,000 env steps/s per core and >= 0.8x raw, raw being
 ``reference_step`` (plain ``mj_step``, one instance at a time) over the same states
-and actions, so the same pushes and settle steps.
+and actions, so the same pushes and settle steps; ``gym.make_vec`` of SparseReacher with
+64 environments (regrow's native VectorEnv, autoreset included) >= 0.8x raw, printed
+beside Gymnasium's ``sync`` vectorisation.
 
     python bench/envs.py [--seconds 1.0] [--repeats 3] [--block 0.25] [--pairs 15]
 """
@@ -108,6 +110,22 @@ def raw_maze(env, pairs: list[tuple[np.ndarray, np.ndarray]], seconds: float) ->
         return 50
 
     return rate(run, seconds)
+
+
+def gym_vector(mode: str, num_envs: int = 64):
+    """Env steps/s of ``gym.make_vec("regrow/SparseReacher-v0", num_envs)``, random actions,
+    autoreset included: ``vector_entry_point`` (regrow's batched VectorEnv) or ``sync``."""
+    env = gym.make_vec("regrow/SparseReacher-v0", num_envs=num_envs, vectorization_mode=mode)
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    actions = [env.action_space.sample() for _ in range(50)]
+
+    def run():
+        for a in actions:
+            env.step(a)
+        return 50 * num_envs
+
+    return lambda seconds: rate(run, seconds)
 
 
 def busy_core():
@@ -249,6 +267,7 @@ def main() -> None:
     policy = GaussianPolicy(reacher.obs_dim + reacher.goal_dim, 2, (64, 64), -0.5)
     rows: dict[str, list[float]] = {}
     refs, gyms = [], []
+    vector, sync = gym_vector("vector_entry_point"), gym_vector("sync")
     for _ in range(args.repeats):  # interleaved, medians: the machine's speed drifts
         refs.append(raw_mj_step(reacher.model, 2, S))
         gyms.append(gym_reacher(S))
@@ -256,6 +275,8 @@ def main() -> None:
             rows.setdefault(f"random b{b}", []).append(batched(reacher, b, S, None))
             rows.setdefault(f"policy b{b}", []).append(batched(reacher, b, S, policy))
         rows.setdefault("policy b64 2 threads", []).append(batched(reacher2, 64, S, policy))
+        rows.setdefault("gym.make_vec(64), vector", []).append(vector(S))
+        rows.setdefault("gym.make_vec(64), sync", []).append(sync(S))
     raw, ref_gym = statistics.median(refs), statistics.median(gyms)
     print("SparseReacher (env steps/s; ratios to the single-thread raw mj_step rate, frame skip 2)")
     print(f"  raw mj_step x2, 1 thread: {raw:10,.0f}")
@@ -272,6 +293,8 @@ def main() -> None:
          gym_reacher, lambda t: batched(reacher, 64, t, policy)),
         ("SparseReacher b64 + policy, 2 threads >= 1.3x raw", 1.3,
          lambda t: raw_mj_step(reacher.model, 2, t), lambda t: batched(reacher2, 64, t, policy)),
+        ("SparseReacher gym.make_vec(num_envs=64), vector_entry_point >= 0.8x raw", 0.8,
+         lambda t: raw_mj_step(reacher.model, 2, t), vector),
     ]
     for name, target, reference, candidate in targets:
         ratio, r, c = paired(reference, candidate, B, P)

@@ -3,7 +3,9 @@
 ``import regrow`` registers them (Gymnasium 1.x has no plugin entry points, so importing
 the package is the convention, as with ``gymnasium_robotics``); so do ``import
 regrow.core.envs.gym_env`` and ``gym.register_envs(regrow)``. Registering imports only
-Gymnasium's registry: the environment modules load when an id is made.
+Gymnasium's registry: the environment modules load when an id is made. Each id has a
+``vector_entry_point``: ``gym.make_vec(id, num_envs)`` steps the instances in one batch
+(``regrow.core.envs.gym_vector``).
 """
 
 from __future__ import annotations
@@ -26,5 +28,6 @@ def register_envs() -> None:
     for env_id, (name, mode) in ENV_IDS.items():
         if env_id not in registry:
             register(id=env_id, entry_point="regrow.core.envs.gym_env:RegrowGoalEnv",
+                     vector_entry_point="regrow.core.envs.gym_vector:RegrowGoalVectorEnv",
                      kwargs={"env_name": name, "goal_mode": mode},
                      max_episode_steps=MAX_EPISODE_STEPS)
