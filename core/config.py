@@ -64,6 +64,9 @@ States = Annotated[int, Field(ge=1, le=MAX_STATES), _NUMBER]
 StatesOrZero = Annotated[int, Field(ge=0, le=MAX_STATES), _NUMBER]
 Steps = Annotated[int, Field(ge=1, le=MAX_STEPS), _NUMBER]
 Width = Annotated[int, Field(ge=1, le=MAX_WIDTH), _NUMBER]
+VideoEpisodes = Annotated[int, Field(ge=0, le=16), _NUMBER]
+Pixels = Annotated[int, Field(ge=16, le=512), _NUMBER]
+EveryOrZero = Annotated[int, Field(ge=0, le=MAX_ITERATIONS), _NUMBER]
 
 
 def drop_retired(cls: type, data: dict[str, Any]) -> dict[str, Any]:
@@ -265,6 +268,13 @@ class EvalConfig:
     """Evaluate every this many iterations (E), and at the last iteration."""
     n_pairs: Count = 100
     """Start-goal pairs, drawn once per run uniformly over feasible states."""
+    video_episodes: VideoEpisodes = 3
+    """Evaluation pairs (the first ones) played again with sampled actions and rendered
+    side by side as a video at the run's last evaluation (``core/video.py``); 0: none."""
+    video_every: EveryOrZero = 0
+    """Also render every this many evaluations (0: the last evaluation only)."""
+    video_size: Pixels = 96
+    """Width and height of one episode's frame, in pixels."""
 
     @model_validator(mode="before")
     @classmethod

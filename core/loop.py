@@ -35,6 +35,7 @@ import torch
 from regrow.core import records as M
 from regrow.core.config import TrainConfig
 from regrow.core.envs import BatchedEnv, make_env
+from regrow.core.envs.render import render_fps
 from regrow.core.policy import GaussianPolicy, ValueFunction
 from regrow.core.records import IterationRecord, RegionSnapshot
 from regrow.core.rollouts import collect_rollouts, evaluate_policy, input_dim
@@ -49,6 +50,8 @@ from regrow.core.sampler import (
     update_variance,
 )
 from regrow.core.trpo import TRPO
+from regrow.core.video import EvalVideo
+from regrow.core.video import record as record_video
 
 CHECKPOINT_FORMAT = 2
 """2 added the Brownian depths of s and s_old; a format-1 checkpoint loads with depth 0."""
@@ -227,9 +230,12 @@ class Trainer:
         t3 = time.perf_counter()
 
         metrics: dict[str, float] = {}
-        if i % cfg.eval.period == 0 or i == cfg.iterations:
+        evaluated = i % cfg.eval.period == 0 or i == cfg.iterations
+        if evaluated:
             metrics.update(self.evaluate())
         t4 = time.perf_counter()
+        video = self.video(i) if evaluated and self.video_due(i) else None
+        t5 = time.perf_counter()
 
         self.iteration = i
         self.env_steps += n_train
@@ -246,7 +252,8 @@ class Trainer:
             M.TIME_ROLLOUTS: t2 - t1,
             M.TIME_UPDATE: t3 - t2,
             M.TIME_EVAL: t4 - t3,
-            M.STEPS_PER_SECOND: iteration_steps / max(t4 - t0, 1e-9),
+            M.TIME_VIDEO: t5 - t4,
+            M.STEPS_PER_SECOND: iteration_steps / max(t5 - t0, 1e-9),
         })
         snapshot = None
         if self.region:
@@ -264,7 +271,7 @@ class Trainer:
                 avg_reward=self.r_mean().astype(np.float32),
             )
         return IterationRecord(iteration=i, env_steps=self.env_steps, metrics=metrics,
-                               snapshot=snapshot)
+                               snapshot=snapshot, video=video)
 
     def evaluate(self) -> dict[str, float]:
         """Success on the fixed evaluation pairs, sampled actions and mean action."""
@@ -277,6 +284,27 @@ class Trainer:
                 relative_goal=self.config.trpo.relative_goal)
             out[name] = float(reached.mean())
         return out
+
+    def video_due(self, i: int) -> bool:
+        """Whether evaluation iteration i renders a video: the last one, and every
+        ``video_every``-th evaluation if set (``EvalConfig``)."""
+        e = self.config.eval
+        if not e.video_episodes:
+            return False
+        if i == self.config.iterations:
+            return True
+        return bool(e.video_every) and i % e.period == 0 and (i // e.period) % e.video_every == 0
+
+    def video(self, i: int) -> EvalVideo:
+        """The first ``video_episodes`` evaluation pairs, played with sampled actions and
+        rendered (``core/video.py``); the same pairs and action seed at every video."""
+        e = self.config.eval
+        k = min(e.video_episodes, len(self.eval_starts))
+        return record_video(self.env, self.learner.policy, self.eval_starts[:k],
+                            self.eval_goals[:k], iteration=i,
+                            horizon=self.config.rollout.horizon, seed=self.eval_action_seed,
+                            size=e.video_size, fps=render_fps(self.env),
+                            relative_goal=self.config.trpo.relative_goal)
 
     def _check_finite(self, i: int, stats: dict[str, float]) -> None:
         """Stop a diverged run loudly: with a NaN value net TRPO would refuse every step

@@ -10,13 +10,17 @@ Topics, each with its own schema:
 | ``/eval``    | every evaluation   | ``iteration``, ``success_rate`` (sampled actions),    |
 |            |                    | ``success_rate_mean_action`` (absent in older logs)   |
 | ``/region``  | every snapshot     | ``iteration``, region states, goals, average rewards  |
+| ``/eval/video`` | every evaluation video | one ``foxglove.CompressedImage`` per frame (JPEG) |
 
 A metric named ``group/name`` (``regrow.core.records``) is the nested field
 ``group.name`` of ``/metrics``, so Foxglove's Plot panel reads it as
 ``/metrics.train.success_rate``. Log time is ``iteration * 1 s``: derived from
 the iteration, never the wall clock, so segments written by different attempts
 of a resumed run line up, and merging them is a matter of choosing, per
-iteration, the newest attempt that has it.
+iteration, the newest attempt that has it. A video's frames share their
+iteration's second (frame k at ``iteration + k / frames`` s), so Foxglove's Image
+panel plays one video per second of log time; each message's ``timestamp`` is the
+frame's time in the episode (k / fps) and its ``frame_id`` says which episodes it shows.
 
 The writer flushes a chunk after every iteration; a file whose writer was
 killed is readable up to its last flush by ``read_messages``, which reads
@@ -25,13 +29,14 @@ records linearly and stops quietly at a truncated tail.
 
 from __future__ import annotations
 
+import base64
 import json
 import math
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, TYPE_CHECKING, Any
 
 import numpy as np
 from mcap.records import Channel, Footer, Message, Schema
@@ -41,10 +46,13 @@ from mcap.writer import CompressionType, Writer
 from regrow.core import records as M
 from regrow.core.records import IterationRecord, RegionSnapshot
 
+if TYPE_CHECKING:
+    from regrow.core.video import EvalVideo
+
 ITERATION_NS = 1_000_000_000
 """Log time of iteration i is i * ITERATION_NS nanoseconds."""
-CONFIG, METRICS, EVAL, REGION = "/config", "/metrics", "/eval", "/region"
-TOPICS = (CONFIG, METRICS, EVAL, REGION)
+CONFIG, METRICS, EVAL, REGION, VIDEO = "/config", "/metrics", "/eval", "/region", "/eval/video"
+TOPICS = (CONFIG, METRICS, EVAL, REGION, VIDEO)
 PROFILE = "regrow"
 
 _NUMBER_OR_NULL = {"type": ["number", "null"]}
@@ -78,6 +86,21 @@ SCHEMAS: dict[str, dict[str, Any]] = {
             "states": {"type": "array", "items": {"type": "array", "items": {"type": "number"}}},
             "goals": {"type": "array", "items": {"type": "array", "items": {"type": "number"}}},
             "avg_reward": {"type": "array", "items": _NUMBER_OR_NULL},
+        },
+    },
+    VIDEO: {  # as Foxglove publishes it (github.com/foxglove/schemas), so its panels know it
+        "title": "foxglove.CompressedImage",
+        "description": "A compressed image",
+        "type": "object",
+        "properties": {
+            "timestamp": {"type": "object", "title": "time", "properties": {
+                "sec": {"type": "integer", "minimum": 0},
+                "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}},
+                "description": "Timestamp of image"},
+            "frame_id": {"type": "string", "description": "Frame of reference for the image"},
+            "data": {"type": "string", "contentEncoding": "base64",
+                     "description": "Compressed image data"},
+            "format": {"type": "string", "description": "Image format"},
         },
     },
 }
@@ -134,8 +157,9 @@ class RunLogWriter:
                 topic=topic, message_encoding="json", schema_id=schema_id)
         self._finished = False
 
-    def _add(self, topic: str, iteration: int, payload: dict[str, Any]) -> None:
-        t = iteration * ITERATION_NS
+    def _add(self, topic: str, iteration: int, payload: dict[str, Any],
+             offset_ns: int = 0) -> None:
+        t = iteration * ITERATION_NS + offset_ns
         self._writer.add_message(self._channels[topic], log_time=t, publish_time=t,
                                  data=json.dumps(payload, allow_nan=False).encode())
 
@@ -160,7 +184,20 @@ class RunLogWriter:
                 "iteration": record.iteration, "states": _rows(snap.states),
                 "goals": _rows(snap.goals),
                 "avg_reward": [M.finite_or_none(x) for x in snap.avg_reward.tolist()]})
+        if record.video is not None:
+            self._write_video(record.iteration, record.video)
         self.flush()
+
+    def _write_video(self, iteration: int, video: EvalVideo) -> None:
+        jpegs = video.jpegs()
+        step = (ITERATION_NS - 1) // len(jpegs)
+        frame_id = f"eval: {video.episodes} episodes, iteration {iteration}"
+        for k, jpeg in enumerate(jpegs):
+            ns = round(k / video.fps * 1e9)
+            self._add(VIDEO, iteration, {
+                "timestamp": {"sec": ns // ITERATION_NS, "nsec": ns % ITERATION_NS},
+                "frame_id": frame_id, "data": base64.b64encode(jpeg).decode("ascii"),
+                "format": "jpeg"}, offset_ns=k * step)
 
     def flush(self) -> None:
         """Close the open chunk and hand it to the OS: a kill loses nothing written so far."""
@@ -312,6 +349,8 @@ class RunLog:
     """Every metric by name, aligned with ``iterations``; NaN where an iteration lacks it."""
     snapshots: dict[int, RegionSnapshot] = field(default_factory=dict)
     """Region snapshots by iteration."""
+    videos: dict[int, list[bytes]] = field(default_factory=dict)
+    """Evaluation videos by iteration: each frame's JPEG bytes, in order."""
     complete: bool = True
     """False when the file has no footer: the run was still being written, or the file
     was cut short (a killed writer, a truncated download). It then holds the whole
@@ -336,6 +375,7 @@ def load_run(path: str | Path | IO[bytes]) -> RunLog:
     config = None
     rows: dict[int, tuple[int, dict[str, float]]] = {}
     snapshots: dict[int, RegionSnapshot] = {}
+    videos: dict[int, list[bytes]] = {}
     status = ReadStatus()
     for msg in read_messages(path, status):
         if msg.topic == CONFIG:
@@ -352,10 +392,12 @@ def load_run(path: str | Path | IO[bytes]) -> RunLog:
                 goals=np.array(body["goals"], dtype=np.float32),
                 avg_reward=M.none_to_nan(body["avg_reward"]).astype(np.float32),
             )
+        elif msg.topic == VIDEO:
+            videos.setdefault(msg.iteration, []).append(base64.b64decode(msg.decode()["data"]))
     iterations = np.array(sorted(rows), dtype=np.int64)
     names = sorted({name for _, m in rows.values() for name in m})
     metrics = {name: np.array([rows[i][1].get(name, np.nan) for i in iterations.tolist()])
                for name in names}
     env_steps = np.array([rows[i][0] for i in iterations.tolist()], dtype=np.int64)
     return RunLog(config=config, iterations=iterations, env_steps=env_steps, metrics=metrics,
-                  snapshots=snapshots, complete=status.complete)
+                  snapshots=snapshots, videos=videos, complete=status.complete)

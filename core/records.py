@@ -10,8 +10,12 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:  # the server reads records without torch, which the video module needs
+    from regrow.core.video import EvalVideo
 
 # Sampler (Algorithm 1, lines 4-10).
 SIGMA = "sampler/sigma"
@@ -44,9 +48,11 @@ TIME_SAMPLING = "time/sampling"
 TIME_ROLLOUTS = "time/rollouts"
 TIME_UPDATE = "time/update"
 TIME_EVAL = "time/eval"
+TIME_VIDEO = "time/video"
+"""Seconds spent playing and rendering the evaluation video (0 on other iterations)."""
 STEPS_PER_SECOND = "perf/env_steps_per_s"
 
-TIMING_METRICS = frozenset({TIME_SAMPLING, TIME_ROLLOUTS, TIME_UPDATE, TIME_EVAL,
+TIMING_METRICS = frozenset({TIME_SAMPLING, TIME_ROLLOUTS, TIME_UPDATE, TIME_EVAL, TIME_VIDEO,
                             STEPS_PER_SECOND})
 
 
@@ -114,6 +120,10 @@ class IterationRecord:
     """Fixed names (this module's constants); ``eval/...`` only on evaluation iterations."""
     snapshot: RegionSnapshot | None = None
     """The region s; None for the uniform variant, which has none."""
+    video: EvalVideo | None = None
+    """The evaluation video (``regrow.core.video.EvalVideo``) on the iterations that
+    render one, else None. Rendered pixels depend on the machine's OpenGL: not part of
+    ``deterministic_part``."""
 
     def deterministic_part(self) -> tuple:
         """Everything but timings: equal for equal (config, seed, machine)."""

@@ -214,6 +214,28 @@ class SnapshotList(BaseModel):
     iterations: list[int]
 
 
+class VideoInfo(BaseModel):
+    """A stored evaluation video: an animated WebP (``regrow.core.video``)."""
+
+    iteration: int
+    size: int
+    sha256: str
+
+
+class VideoList(BaseModel):
+    run_id: int
+    iterations: list[int] = Field(description="iterations with a video, ascending")
+
+
+class ExperimentVideo(BaseModel):
+    """A run's latest evaluation video."""
+
+    run_id: int
+    variant: str
+    seed: int
+    iteration: int
+
+
 class Health(BaseModel):
     status: str
     database: str

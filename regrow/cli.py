@@ -165,7 +165,7 @@ def cmd_presets(args: argparse.Namespace) -> int:
 
 def cmd_up(args: argparse.Namespace) -> int:
     require_extra("up", "server,worker", "fastapi", "sqlalchemy", "uvicorn", "torch",
-                  "threadpoolctl")
+                  "threadpoolctl", "PIL")
     from regrow.up import up
     return up(args, _load(args.spec))
 
@@ -251,7 +251,7 @@ def main(argv: list[str] | None = None) -> None:
         serve(argv[1:])
         return
     if argv and argv[0] == "worker":
-        require_extra("worker", "worker", "torch", "threadpoolctl")
+        require_extra("worker", "worker", "torch", "threadpoolctl", "PIL")
         from regrow.worker.main import main as work
         raise SystemExit(work(argv[1:]))
     args = parser().parse_args(argv)

@@ -75,5 +75,16 @@ def log_part_name(run_id: int, attempt: int, first_iteration: int) -> str:
     return f"runs/{run_id}/log-a{attempt}-i{first_iteration}.mcap"
 
 
+def video_name(run_id: int, attempt: int, iteration: int) -> str:
+    return f"runs/{run_id}/video-i{iteration}-a{attempt}.webp"
+
+
+def is_webp(path: Path) -> bool:
+    """Whether the file starts as a WebP does: ``RIFF``, a size, ``WEBP``."""
+    with open(path, "rb") as f:
+        head = f.read(12)
+    return len(head) == 12 and head[:4] == b"RIFF" and head[8:] == b"WEBP"
+
+
 def merged_log_name(run_id: int, key: str) -> str:
     return f"runs/{run_id}/merged-{key}.mcap"

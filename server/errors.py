@@ -44,9 +44,9 @@ class ErrorOut(BaseModel):
 
 
 _MEANING = {
-    400: "a malformed artifact, snapshot or header, or an environment that cannot be built",
+    400: "a malformed artifact, snapshot, video or header, or an environment that cannot be built",
     401: "a write without the server's bearer token, or with a wrong one",
-    404: "no such experiment, run, snapshot, checkpoint or log",
+    404: "no such experiment, run, snapshot, checkpoint, log or video",
     409: "a stale attempt, or a transition the run's state does not allow",
     413: "a body over the server's limit",
     500: "a stored row this server cannot read",

@@ -96,7 +96,8 @@ class SnapshotRow(Base):
 
 
 class Artifact(Base):
-    """A stored file: the run's latest checkpoint, or one part of an attempt's MCAP log.
+    """A stored file: the run's latest checkpoint, one part of an attempt's MCAP log, or
+    an evaluation video (an animated WebP, per attempt and iteration).
 
     A worker closes a part of its log and uploads it with every checkpoint, so a
     run whose worker died still has its log up to that checkpoint.
@@ -107,7 +108,7 @@ class Artifact(Base):
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
     run_id: Mapped[int] = mapped_column(ForeignKey("runs.id"), index=True)
-    kind: Mapped[str] = mapped_column(String(16), doc="'checkpoint' or 'mcap'")
+    kind: Mapped[str] = mapped_column(String(16), doc="'checkpoint', 'mcap' or 'video'")
     attempt: Mapped[int] = mapped_column(Integer)
     iteration: Mapped[int] = mapped_column(
         Integer, doc="checkpoint: the iteration it holds; log part: its first iteration")

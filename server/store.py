@@ -256,6 +256,24 @@ def log_parts(session: Session, run_id: int) -> list[Artifact]:
                                 ).scalars().all())
 
 
+def videos(session: Session, run_id: int) -> dict[int, Artifact]:
+    """A run's evaluation videos by iteration; where attempts rendered the same
+    iteration, the newest attempt's."""
+    rows = session.execute(select(Artifact).where(Artifact.run_id == run_id,
+                                                  Artifact.kind == "video")
+                           .order_by(Artifact.attempt)).scalars().all()
+    return {a.iteration: a for a in rows}
+
+
+def experiment_videos(session: Session, experiment_id: int) -> list[tuple[Run, int]]:
+    """(run, iteration of its latest video) for every run of the experiment with one."""
+    rows = session.execute(
+        select(Run, func.max(Artifact.iteration)).join(Artifact, Artifact.run_id == Run.id)
+        .where(Run.experiment_id == experiment_id, Artifact.kind == "video")
+        .group_by(Run.id).order_by(Run.id)).all()
+    return [(run, int(it)) for run, it in rows]
+
+
 def put_artifact(session: Session, *, run_id: int, kind: str, attempt: int, iteration: int,
                  path: str, size: int, sha256: str, now: float) -> Artifact:
     """Record an uploaded file; uploading the same (kind, attempt, iteration) again

@@ -2,15 +2,22 @@
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import io
 
 import httpx
 import numpy as np
+import torch
 
+from regrow.core.config import TrainConfig
+from regrow.core.envs import make_env
+from regrow.core.envs.render import render_fps
 from regrow.core.mcap_log import RunLogWriter
+from regrow.core.policy import GaussianPolicy
 from regrow.core.records import IterationRecord, RegionSnapshot
 from regrow.core.spec import ExperimentSpec
+from regrow.core.video import EvalVideo, record
 from regrow.worker.client import iteration_in
 
 ITERATIONS = 30
@@ -40,6 +47,18 @@ def fabricated_records(rng: np.random.Generator, k: int, region: bool, n_its: in
         records.append(IterationRecord(iteration=i, env_steps=1000 * i + 10 * k,
                                        metrics=metrics, snapshot=snap))
     return records
+
+
+def rendered_video(config: TrainConfig, iteration: int) -> EvalVideo:
+    """A real evaluation video of the run's environment: an untrained policy on 3 pairs."""
+    env = make_env(config.env, **config.env_kwargs)
+    torch.manual_seed(0)
+    policy = GaussianPolicy(env.obs_dim + env.goal_dim, env.action_dim, (16,), -0.5)
+    rng = np.random.default_rng(0)
+    starts = env.sample_uniform_states(3, rng)
+    goals = env.goal_of(env.sample_uniform_states(3, rng))
+    return record(env, policy, starts, goals, iteration=iteration, horizon=20, seed=0,
+                  size=96, fps=render_fps(env))
 
 
 def upload(http: httpx.Client, run_id: int, attempt: int, records: list[IterationRecord],
@@ -80,7 +99,14 @@ def fabricate(url: str) -> dict:
         n_its = ITERATIONS if k < 2 else 10 + 2 * k
         records = fabricated_records(rng, k, run["variant"] != "uniform", n_its)
         config = ExperimentSpec.model_validate(job["spec"]).train_config(run["variant"])
+        if n_its == ITERATIONS:  # a finished run has its last evaluation's video
+            records[-1] = dataclasses.replace(records[-1], video=rendered_video(config,
+                                                                                ITERATIONS))
         upload(http, run["id"], attempt, records, run["seed"], config.to_dict())
+        if records[-1].video is not None:
+            webp = records[-1].video.webp()
+            http.put(f"/runs/{run['id']}/videos", content=webp,
+                     params={"attempt": attempt, "iteration": ITERATIONS}).raise_for_status()
         if n_its == ITERATIONS:
             http.post(f"/runs/{run['id']}/complete", json={"attempt": attempt}).raise_for_status()
         elif k == len(jobs) - 1:

@@ -472,7 +472,12 @@ async function showExperiment(id) {
             el("label", {}, "run ", el("select", { id: "region-run", onchange: () => { view.region.followRun = null; refresh(); } })),
             el("input", { type: "range", id: "region-slider", min: 0, max: 0, value: 0, step: 1, oninput: () => showSnapshot() }),
             el("div", { id: "region-label", class: "muted" }),
-            el("div", {}, el("div", { class: "colorbar" }), el("div", { class: "muted" }, "average reward as a start state: 0 (blue) → 1 (red); grey: no finished episode")))),
+            el("div", {}, el("div", { class: "colorbar" }), el("div", { class: "muted" }, "average reward as a start state: 0 (blue) → 1 (red); grey: no finished episode"))),
+         el("div", { class: "video" },
+            el("h3", {}, "Evaluation video"),
+            el("label", {}, "run ", el("select", { id: "video-run", onchange: () => refresh() })),
+            el("img", { id: "eval-video", alt: "evaluation episodes of the selected run", hidden: true }),
+            el("div", { id: "video-label", class: "muted" }))),
       el("h2", {}, "Runs"),
       el("table", { id: "runs" },
          el("thead", {}, el("tr", {}, ...["variant", "seed", "state", "attempt", "iteration", "heartbeat", "error", "log", ""].map((h) => el("th", {}, h)))),
@@ -495,6 +500,35 @@ async function showExperiment(id) {
   updateCharts(curves);
   renderRuns(runs);
   await updateRegion(runs);
+  await updateVideo();
+}
+
+// Evaluation video ----------------------------------------------------------------
+
+async function updateVideo() {
+  const videos = await api(`/experiments/${view.id}/videos`);
+  const select = $("#video-run");
+  const img = $("#eval-video");
+  const options = videos.map((v) => `${v.run_id}:${v.iteration}`).join(",");
+  if (select.dataset.options !== options) {
+    const keep = select.value || String(view.region.runId ?? "");
+    select.replaceChildren(...videos.map((v) => el("option", { value: v.run_id }, `${v.variant} · seed ${v.seed}`)));
+    select.dataset.options = options;
+    if (videos.some((v) => String(v.run_id) === keep)) select.value = keep;
+  }
+  if (!videos.length) {
+    img.hidden = true;
+    $("#video-label").textContent = "No evaluation video yet: each run renders one at its last evaluation.";
+    regrow.video = null;
+    return;
+  }
+  const v = videos.find((x) => String(x.run_id) === select.value) ?? videos[0];
+  const src = `${API}/runs/${v.run_id}/videos/${v.iteration}`;
+  if (img.getAttribute("src") !== src) img.src = src;
+  img.hidden = false;
+  $("#video-label").textContent = `iteration ${v.iteration} · evaluation episodes side by side, ` +
+    "sampled actions; a green border: the goal reached";
+  regrow.video = { runId: v.run_id, iteration: v.iteration, src };
 }
 
 // ---------------------------------------------------------------- compare view

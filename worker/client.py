@@ -136,6 +136,12 @@ class ServerClient(ApiClient):
                       params={"attempt": attempt, "first_iteration": first_iteration},
                       headers={"X-Content-SHA256": hashlib.sha256(data).hexdigest()})
 
+    def put_video(self, run_id: int, attempt: int, iteration: int, webp: bytes) -> None:
+        self._request("PUT", f"/runs/{run_id}/videos", content=webp,
+                      params={"attempt": attempt, "iteration": iteration},
+                      headers={"X-Content-SHA256": hashlib.sha256(webp).hexdigest(),
+                               "Content-Type": "image/webp"})
+
     def complete(self, run_id: int, attempt: int) -> None:
         self._request("POST", f"/runs/{run_id}/complete",
                       json=AttemptIn(attempt=attempt).model_dump())

@@ -37,7 +37,7 @@ from regrow.core import records as M
 from regrow.core.loop import Trainer
 from regrow.core.records import IterationRecord
 from regrow.core.wire import ClaimOut
-from regrow.worker.client import GaveUp, LeaseLost, ServerClient
+from regrow.worker.client import GaveUp, LeaseLost, ServerClient, ServerError
 from regrow.worker.log_part import LogPart
 from regrow.worker.reporting import Heartbeat, PostsLost, Sender
 
@@ -133,6 +133,7 @@ class Job:
             record = trainer.step()
             self.part.write(record)
             sender.put(record)
+            self._upload_video(record)
             self._log(record, trainer)
             if record.iteration % self.options.checkpoint_every == 0 and not trainer.done:
                 self._checkpoint(trainer, sender)
@@ -238,6 +239,18 @@ class Job:
         self._upload_part()
         self.client.put_checkpoint(self.run_id, self.attempt, trainer.iteration,
                                    trainer.checkpoint())
+
+    def _upload_video(self, record: IterationRecord) -> None:
+        """The evaluation video, as an animated WebP for the page; a refusal (a 4xx but
+        409) costs the video, not the run, which goes on (the MCAP log has its frames)."""
+        if record.video is None:
+            return
+        try:
+            self.client.put_video(self.run_id, self.attempt, record.iteration,
+                                  record.video.webp())
+        except ServerError as e:
+            log.warning("%s: the server refused the video of iteration %d: %s", self.name,
+                        record.iteration, e)
 
     def _log(self, record: IterationRecord, trainer: Trainer) -> None:
         m = record.metrics

@@ -40,6 +40,7 @@ from gymnasium import spaces
 from regrow.core.config import RolloutConfig
 from regrow.core.envs import make_env
 from regrow.core.envs.gym_ids import ENV_IDS, register_envs
+from regrow.core.envs.render import render_fps
 
 DEFAULT_PENALTY = RolloutConfig().step_penalty
 DEFAULT_HORIZON = RolloutConfig().horizon
@@ -47,13 +48,6 @@ DEFAULT_HORIZON = RolloutConfig().horizon
 
 RENDER_SIZE = (96, 96)
 """(width, height) of a rendered frame, unless ``render_size`` says otherwise."""
-
-
-def render_fps(env) -> float:
-    """Frames per second that play an episode at its own pace: 1 / dt where the environment
-    has a fixed step; 10 for the Maze, whose step (a push and a settle) varies."""
-    dt = getattr(env, "dt", None)
-    return round(1.0 / dt, 3) if dt else 10.0
 
 
 class RegrowGoalEnv(gym.Env):

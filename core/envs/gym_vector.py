@@ -33,8 +33,9 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from regrow.core.envs.gym_env import RENDER_SIZE, RegrowGoalEnv, render_fps
+from regrow.core.envs.gym_env import RENDER_SIZE, RegrowGoalEnv
 from regrow.core.envs.gym_ids import MAX_EPISODE_STEPS
+from regrow.core.envs.render import render_fps
 
 
 class RegrowGoalVectorEnv(VectorEnv):
@@ -131,7 +132,7 @@ class RegrowGoalVectorEnv(VectorEnv):
         a = np.asarray(actions, dtype=np.float64).reshape(n, b.action_dim)
         if stepping.any():
             self.states[stepping] = b.step(self.states[stepping], a[stepping])
-        for i in np.flatnonzero(resetting):
+        for i in np.flatnonzero(resetting).tolist():
             self._draw(i)
         self.elapsed[stepping] += 1
         success = b.is_success(self.states, self.goals) & stepping

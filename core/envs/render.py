@@ -30,6 +30,13 @@ class TopDown:
     distance: float
 
 
+def render_fps(env) -> float:
+    """Frames per second that play an episode at its own pace: 1 / dt where the environment
+    has a fixed step; 10 for the Maze, whose step (a push and a settle) varies."""
+    dt = getattr(env, "dt", None)
+    return round(1.0 / dt, 3) if dt else 10.0
+
+
 def no_gl_error(e: Exception) -> RuntimeError:
     gl = os.environ.get("MUJOCO_GL", "")
     return RuntimeError(

@@ -11,7 +11,14 @@ from fastapi.exceptions import RequestValidationError
 
 from regrow.core import records as M
 from regrow.core.spec import ExperimentSpec
-from regrow.core.wire import CurvesOut, ExperimentDetail, ExperimentPage, MetricName, RunOut
+from regrow.core.wire import (
+    CurvesOut,
+    ExperimentDetail,
+    ExperimentPage,
+    ExperimentVideo,
+    MetricName,
+    RunOut,
+)
 from regrow.server import curves, queue, store
 from regrow.server.deps import ExperimentId, State, Writer
 from regrow.server.errors import BadRequest, documented
@@ -70,6 +77,16 @@ def get_geometry(experiment_id: ExperimentId, state: State) -> dict:
             return state.geometry(s, experiment_id)
         except ValueError as e:  # a spec whose environment cannot be built: say so
             raise BadRequest(str(e)) from None
+
+
+@router.get("/{experiment_id}/videos", response_model=list[ExperimentVideo])
+def list_videos(experiment_id: ExperimentId, state: State) -> list[ExperimentVideo]:
+    """Every run's latest evaluation video (runs without one are left out)."""
+    with state.db.read() as s:
+        store.get_experiment(s, experiment_id)
+        return [ExperimentVideo(run_id=run.id, variant=run.variant, seed=run.seed,
+                                iteration=it) for run, it in store.experiment_videos(s,
+                                                                                     experiment_id)]
 
 
 @router.get("/{experiment_id}/runs", response_model=list[RunOut])

@@ -14,7 +14,14 @@ from fastapi.responses import FileResponse
 
 from regrow.core.mcap_log import merge_segments
 from regrow.core.records import RegionSnapshot, finite_or_none
-from regrow.core.wire import MetricName, RunMetricsOut, RunOut, SnapshotList, SnapshotOut
+from regrow.core.wire import (
+    MetricName,
+    RunMetricsOut,
+    RunOut,
+    SnapshotList,
+    SnapshotOut,
+    VideoList,
+)
 from regrow.server import queue, store
 from regrow.server.artifacts import merged_log_name
 from regrow.server.deps import RunId, State, Writer
@@ -84,6 +91,31 @@ def get_snapshot(run_id: RunId, iteration: Annotated[int, Path(ge=0, le=10**9)],
         goal_dim=row.goal_dim, goals=_columns(snap.goals),
         avg_reward=[finite_or_none(round(float(x), 6)) for x in snap.avg_reward],
         states=_columns(snap.states) if states else None)
+
+
+@router.get("/{run_id}/videos", response_model=VideoList)
+def list_videos(run_id: RunId, state: State) -> VideoList:
+    with state.db.read() as s:
+        queue.get_run(s, run_id)
+        return VideoList(run_id=run_id, iterations=sorted(store.videos(s, run_id)))
+
+
+@router.get("/{run_id}/videos/{iteration}", response_class=FileResponse,
+            responses={200: {"content": {"image/webp": {}}}})
+def get_video(run_id: RunId, iteration: Annotated[int, Path(ge=0, le=10**9)],
+              state: State) -> FileResponse:
+    """The evaluation video rendered at ``iteration`` (0: the latest), an animated WebP
+    that an ``<img>`` plays; ``X-Regrow-Iteration`` names its iteration."""
+    with state.db.read() as s:
+        queue.get_run(s, run_id)
+        found = store.videos(s, run_id)
+    if not found or (iteration and iteration not in found):
+        raise NotFound(f"run {run_id} has no evaluation video"
+                       + (f" at iteration {iteration}" if iteration else ""))
+    art = found[iteration or max(found)]
+    return FileResponse(state.store.path(art.path), media_type="image/webp",
+                        headers={"X-Regrow-Iteration": str(art.iteration),
+                                 "Cache-Control": "no-cache"})
 
 
 @router.get("/{run_id}/log.mcap", response_class=FileResponse,

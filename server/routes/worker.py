@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Callable
+from pathlib import Path
 from typing import Annotated
 
 from fastapi import APIRouter, Header, Query, Request, Response, status
@@ -29,11 +31,12 @@ from regrow.core.wire import (
     LogPartInfo,
     RunOut,
     RunState,
+    VideoInfo,
 )
 from regrow.server import queue, store
-from regrow.server.artifacts import checkpoint_name, log_part_name
+from regrow.server.artifacts import checkpoint_name, is_webp, log_part_name, video_name
 from regrow.server.deps import AppState, RunId, State, Writer
-from regrow.server.errors import NotFound, documented
+from regrow.server.errors import BadRequest, NotFound, documented
 from regrow.server.models import Artifact
 
 router = APIRouter(prefix="/api/v1", tags=["worker"],
@@ -97,15 +100,19 @@ def post_iterations(run_id: RunId, body: IterationBatch, state: State) -> Ingest
 
 
 async def _store_artifact(request: Request, state: AppState, *, run_id: int, attempt: int,
-                          kind: str, iteration: int, relative: str, sha256: str | None
-                          ) -> Artifact:
-    """Fence, stream the body to disk, fence again and record the file."""
+                          kind: str, iteration: int, relative: str, sha256: str | None,
+                          is_valid: Callable[[Path], bool] | None = None) -> Artifact:
+    """Fence, stream the body to disk, fence again and record the file (``is_valid``:
+    a check of the received file; 400 when it fails)."""
     def check() -> None:
         with state.db.read() as s:
             queue.fence(s, run_id, attempt, allow_cancelled=True)
 
     await run_in_threadpool(check)
     tmp, size, digest = await state.store.receive(request.stream(), sha256=sha256)
+    if is_valid is not None and not is_valid(tmp):
+        tmp.unlink(missing_ok=True)
+        raise BadRequest(f"not a valid {kind} file")
 
     def record() -> tuple[Artifact, list[str]]:
         with state.db.write() as s:
@@ -166,6 +173,20 @@ async def put_log_part(run_id: RunId, request: Request, state: State, attempt: A
                                 relative=log_part_name(run_id, attempt, first_iteration),
                                 sha256=sha256)
     return LogPartInfo(first_iteration=art.iteration, sha256=art.sha256, size=art.size)
+
+
+@router.put("/runs/{run_id}/videos", status_code=201, response_model=VideoInfo,
+            dependencies=[Writer],
+            openapi_extra={"requestBody": {"content": {"image/webp": {}}}})
+async def put_video(run_id: RunId, request: Request, state: State, attempt: AttemptQ,
+                    iteration: IterationQ, sha256: Sha256H = None) -> VideoInfo:
+    """Store the evaluation video rendered at ``iteration``: an animated WebP (400 if the
+    body is not one); the same attempt and iteration again replaces it."""
+    art = await _store_artifact(request, state, run_id=run_id, attempt=attempt, kind="video",
+                                iteration=iteration,
+                                relative=video_name(run_id, attempt, iteration),
+                                sha256=sha256, is_valid=is_webp)
+    return VideoInfo(iteration=art.iteration, size=art.size, sha256=art.sha256)
 
 
 @router.post("/runs/{run_id}/complete", response_model=RunOut, dependencies=[Writer])

@@ -257,3 +257,45 @@ def test_record_upsert_replaces_a_resumed_attempts_values(make_client, sqlite_ur
     u = c.get(f"/api/v1/experiments/{exp['id']}/curves",
               params={"metric": "train/success_rate"}).json()["metrics"]["train/success_rate"]["u"]
     assert u["mean"] == [0.1, 0.7]
+
+
+def _webp(frames: int = 3, color=(200, 30, 30)) -> bytes:
+    from PIL import Image
+    images = [Image.new("RGB", (24, 12), tuple(c // (k + 1) for c in color)) for k in range(frames)]
+    out = io.BytesIO()
+    images[0].save(out, format="WEBP", save_all=True, append_images=images[1:], duration=100,
+                   lossless=True)
+    return out.getvalue()
+
+
+def test_evaluation_videos_are_stored_listed_and_served_as_webp(client):
+    rid, attempt = _job(client)
+    exp = client.get(f"/api/v1/runs/{rid}").json()["experiment_id"]
+
+    def put(data, iteration, a=attempt):
+        return client.put(f"/api/v1/runs/{rid}/videos", params={"attempt": a,
+                                                                "iteration": iteration},
+                          content=data, headers={"X-Content-SHA256": sha(data)})
+
+    assert client.get(f"/api/v1/runs/{rid}/videos").json() == {"run_id": rid, "iterations": []}
+    none = client.get(f"/api/v1/runs/{rid}/videos/0")
+    assert none.status_code == 404 and "no evaluation video" in none.json()["detail"]
+    assert client.get(f"/api/v1/experiments/{exp}/videos").json() == []
+    bad = put(b"GIF89a not a webp at all", 5)
+    assert bad.status_code == 400 and "not a valid video file" in bad.json()["detail"]
+    first, second = _webp(), _webp(color=(30, 200, 30))
+    ok = put(first, 5)
+    assert ok.status_code == 201 and ok.json() == {"iteration": 5, "size": len(first),
+                                                   "sha256": sha(first)}
+    assert put(second, 10).status_code == 201
+    assert client.get(f"/api/v1/runs/{rid}/videos").json()["iterations"] == [5, 10]
+    latest = client.get(f"/api/v1/runs/{rid}/videos/0")
+    assert latest.status_code == 200 and latest.headers["content-type"] == "image/webp"
+    assert latest.content == second and latest.headers["x-regrow-iteration"] == "10"
+    assert client.get(f"/api/v1/runs/{rid}/videos/5").content == first
+    assert client.get(f"/api/v1/runs/{rid}/videos/7").status_code == 404
+    assert client.get(f"/api/v1/experiments/{exp}/videos").json() == [
+        {"run_id": rid, "variant": "u", "seed": 0, "iteration": 10}]
+    assert put(first, 12, a=attempt + 1).status_code == 409     # not the holder
+    data = client.app.state.regrow.store.root
+    assert not list((data / "tmp").iterdir())                   # the refused body is gone

@@ -77,6 +77,11 @@ def test_two_variants_two_seeds_complete_with_logs_matching_the_database(server_
                                        [np.nan if v is None else v for v in values])
         assert run.config["config"]["variant"]["name"] == r["variant"]
         assert (len(run.snapshots) == 8) == (r["variant"] == "adaptive")
+        # the last evaluation's video: frames in the log, the WebP on the server
+        assert list(run.videos) == [8] and len(run.videos[8]) > 1
+        video = api.http.get(f"/runs/{r['id']}/videos/0")
+        assert video.status_code == 200 and video.headers["content-type"] == "image/webp"
+        assert video.headers["x-regrow-iteration"] == "8" and video.content[8:12] == b"WEBP"
         if r["variant"] == "adaptive":
             snap = api.http.get(f"/runs/{r['id']}/snapshots/8").json()
             np.testing.assert_allclose(snap["goals"][0], run.snapshots[8].goals[:, 0],

@@ -322,3 +322,31 @@ def test_a_chart_without_data_survives_refreshes(page, seeded):
                            "window.regrow.refreshes >= 3", timeout=20000)
     assert page.inner_text("#banner").strip() == ""
     assert "No data yet" in page.inner_text('.chart[data-metric="eval/success_rate"]')
+
+
+def test_the_selected_run_s_evaluation_video_plays_beside_the_region(page, seeded, output_dir):
+    server, data = seeded
+    open_experiment(page, server, data["experiment"]["id"])
+    page.wait_for_function("window.regrow.video !== null && document.querySelector('#eval-video')"
+                           ".complete && document.querySelector('#eval-video').naturalWidth > 0")
+    img = page.locator("#eval-video")
+    assert img.is_visible()
+    size = page.evaluate("(() => { const i = document.querySelector('#eval-video');"
+                         " return [i.naturalWidth, i.naturalHeight]; })()")
+    assert size == [3 * 96, 96]                    # three episodes side by side, 96 px each
+    videos = httpx.get(f"{server.url}/api/v1/experiments/{data['experiment']['id']}/videos").json()
+    options = page.locator("#video-run option")
+    assert options.count() == len(videos) == 2
+    shown = page.evaluate("window.regrow.video")
+    region_run = page.evaluate("window.regrow.region.runId")
+    if any(v["run_id"] == region_run for v in videos):
+        assert shown["runId"] == region_run        # it starts on the region viewer's run
+    pick = next(v for v in videos if v["run_id"] != shown["runId"])
+    page.select_option("#video-run", value=str(pick["run_id"]))
+    page.wait_for_function(f"window.regrow.video && window.regrow.video.runId === {pick['run_id']}")
+    other = page.evaluate("window.regrow.video")
+    assert other["src"].endswith(f"/runs/{pick['run_id']}/videos/30")
+    assert "iteration 30" in page.inner_text("#video-label")
+    served = httpx.get(server.url + other["src"])
+    assert served.headers["content-type"] == "image/webp"
+    page.locator(".region").screenshot(path=str(output_dir / "page-video.png"))

@@ -1,0 +1,102 @@
+"""Evaluation videos: a few fixed evaluation episodes of the current policy, rendered.
+
+At the run's last evaluation (and every ``eval.video_every``-th, if set) the first
+``eval.video_episodes`` evaluation pairs are played again with sampled actions (the
+headline policy) and a seed of their own, and rendered from above
+(``BatchedEnv.render_frames``) side by side: frame t shows every episode at step t; an
+episode that has ended holds its last frame, with a green border once it succeeded.
+
+Two encodings, both with Pillow (the ``worker`` extra):
+
+- ``webp``: one animated WebP of the whole video (lossless, looping), which the
+  worker uploads and the page shows in an ``<img>``;
+- ``jpeg``: each frame, for the MCAP log's ``/eval/video`` topic of
+  ``foxglove.CompressedImage`` messages (Foxglove's Image panel plays them).
+"""
+
+from __future__ import annotations
+
+import io
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from regrow.core.envs.base import BatchedEnv
+from regrow.core.policy import GaussianPolicy, NumpyActor
+from regrow.core.rollouts import policy_input
+
+BORDER = 3
+"""Pixels of the green frame around an episode that reached its goal."""
+
+
+@dataclass(frozen=True)
+class EvalVideo:
+    iteration: int
+    frames: np.ndarray
+    """uint8 (T, height, episodes * width, 3): step t of every episode, side by side."""
+    fps: float
+    """Playback rate: the environment's own pace (``gym_env.render_fps``)."""
+    episodes: int
+    reached: np.ndarray
+    """bool (episodes,): which episodes reached their goal."""
+
+    def webp(self) -> bytes:
+        """The animated WebP: lossless, looping, each frame 1/fps seconds."""
+        from PIL import Image
+        images = [Image.fromarray(f) for f in self.frames]
+        out = io.BytesIO()
+        images[0].save(out, format="WEBP", save_all=True, append_images=images[1:],
+                       duration=max(1, round(1000 / self.fps)), loop=0, lossless=True)
+        return out.getvalue()
+
+    def jpegs(self, quality: int = 85) -> list[bytes]:
+        """Each frame as a JPEG."""
+        from PIL import Image
+        out = []
+        for f in self.frames:
+            buf = io.BytesIO()
+            Image.fromarray(f).save(buf, format="JPEG", quality=quality)
+            out.append(buf.getvalue())
+        return out
+
+
+def play(env: BatchedEnv, policy: GaussianPolicy, starts: np.ndarray, goals: np.ndarray, *,
+         horizon: int, generator: torch.Generator, relative_goal: bool = False
+         ) -> tuple[np.ndarray, np.ndarray]:
+    """The episodes' states, (T + 1, n, state_dim) with T <= horizon the last step any
+    episode took (an ended episode repeats its last state), and the step at which each
+    reached its goal (-1: never)."""
+    actor = NumpyActor(policy)
+    states = starts.copy()
+    reached_at = np.full(len(starts), -1, dtype=np.int64)
+    trace = [states.copy()]
+    for t in range(1, horizon + 1):
+        idx = np.flatnonzero(reached_at < 0)
+        if not len(idx):
+            break
+        a = actor.sample(policy_input(env, states[idx], goals[idx], relative_goal), generator)
+        states[idx] = env.step(states[idx], a)
+        reached_at[idx[env.is_success(states[idx], goals[idx])]] = t
+        trace.append(states.copy())
+    return np.stack(trace), reached_at
+
+
+def record(env: BatchedEnv, policy: GaussianPolicy, starts: np.ndarray, goals: np.ndarray, *,
+           iteration: int, horizon: int, seed: int, size: int, fps: float,
+           relative_goal: bool = False) -> EvalVideo:
+    """Play and render the episodes from ``starts`` to ``goals`` (one per pair)."""
+    trace, reached_at = play(env, policy, starts, goals, horizon=horizon,
+                             generator=torch.Generator().manual_seed(seed),
+                             relative_goal=relative_goal)
+    steps, n = trace.shape[:2]
+    frames = env.render_frames(trace.reshape(steps * n, -1), np.tile(goals, (steps, 1)),
+                               (size, size)).reshape(steps, n, size, size, 3)
+    green = (40, 190, 60)
+    for k in np.flatnonzero(reached_at >= 0):
+        ended = frames[reached_at[k]:, k]
+        ended[:, :BORDER], ended[:, -BORDER:] = green, green
+        ended[:, :, :BORDER], ended[:, :, -BORDER:] = green, green
+    tiled = frames.transpose(0, 2, 1, 3, 4).reshape(steps, size, n * size, 3)
+    return EvalVideo(iteration=iteration, frames=np.ascontiguousarray(tiled), fps=fps,
+                     episodes=n, reached=reached_at >= 0)
