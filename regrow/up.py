@@ -81,13 +81,16 @@ def _signal_group(proc: subprocess.Popen, sig: int) -> None:
         os.killpg(proc.pid, sig)
 
 
-def _stop(proc: subprocess.Popen | None, sig=signal.SIGTERM, timeout: float = 60) -> None:
-    """Stop a child we started in its own session: ``sig`` to it, then, after ``timeout``,
-    SIGKILL to its whole group, so no grandchild (a worker of ``--procs``) outlives it."""
+def _stop(proc: subprocess.Popen | None, sig: int | None = signal.SIGTERM,
+          timeout: float = 60) -> None:
+    """Stop a child we started in its own session: ``sig`` to it (None: it has been sent
+    already), then, after ``timeout``, SIGKILL to its whole group, so no grandchild (a
+    worker of ``--procs``) outlives it."""
     if proc is None:
         return
     if proc.poll() is None:
-        proc.send_signal(sig)
+        if sig is not None:
+            proc.send_signal(sig)
         with contextlib.suppress(subprocess.TimeoutExpired):
             proc.wait(timeout=timeout)
     _signal_group(proc, signal.SIGKILL)
@@ -107,12 +110,18 @@ def _start_workers(directory: Path, url: str, procs: int) -> subprocess.Popen:
 
 
 class _Interrupts:
-    """SIGINT and SIGTERM while ``up`` runs: the first sets ``seen`` (stop gracefully), a
-    second kills the children's groups and exits 130 at once."""
+    """SIGINT and SIGTERM while ``up`` runs: the first sets ``seen`` (stop gracefully) and
+    passes SIGTERM on to the workers at once (they may be mid-upload: they finish it,
+    their iteration and their checkpoint, then give the run back), the server staying up
+    for them; a second kills the children's groups and exits 130 at once."""
 
     def __init__(self) -> None:
         self.seen = False
         self.children: list[subprocess.Popen] = []
+        self.workers: subprocess.Popen | None = None
+        self.told_workers = False
+        """SIGTERM has been passed on to the workers: stopping them must not send another
+        (a second signal makes a worker exit at once)."""
         self._previous: dict[int, Any] = {}
 
     def _handle(self, signum, frame) -> None:
@@ -121,6 +130,9 @@ class _Interrupts:
                 _signal_group(p, signal.SIGKILL)
             raise SystemExit(130)
         self.seen = True
+        if self.workers is not None and self.workers.poll() is None:
+            self.workers.send_signal(signal.SIGTERM)
+            self.told_workers = True
 
     def __enter__(self) -> _Interrupts:
         self._previous = {s: signal.signal(s, self._handle)
@@ -192,12 +204,13 @@ def up(args: argparse.Namespace, spec: ExperimentSpec) -> int:
             if left:
                 workers = _start_workers(directory, url, args.workers)
                 interrupts.children.insert(0, workers)
+                interrupts.workers = workers
             view = _ProgressView([v.name for v in spec.variants])
             runs = _watch(client, exp["id"], view, workers, interrupts)
             if interrupts.seen:
                 print("\nregrow: stopping: workers finish their iteration and give their runs "
                       "back")
-                _stop(workers)
+                _stop(workers, None if interrupts.told_workers else signal.SIGTERM)
                 _stop(server)
                 print("regrow: stopped; run `regrow up` again in this directory to resume")
                 return 130
@@ -213,5 +226,5 @@ def up(args: argparse.Namespace, spec: ExperimentSpec) -> int:
                     time.sleep(0.5)
             return 0 if counts.get(RunState.SUCCEEDED, 0) == len(runs) else 1
         finally:
-            _stop(workers)
+            _stop(workers, None if interrupts.told_workers else signal.SIGTERM)
             _stop(server)

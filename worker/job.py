@@ -81,6 +81,8 @@ class Job:
         self.name = f"run {self.run_id} ({self.run.variant}, seed {self.run.seed})"
         self.part: LogPart | None = None
         """The log part being written; None once uploaded or discarded."""
+        self.checkpointed = -1
+        """The iteration of the last checkpoint this attempt stored."""
 
     def _trainer(self) -> Trainer:
         ckpt = self.claim.checkpoint
@@ -126,7 +128,8 @@ class Job:
             if beat.lost.is_set() or lost.is_set():
                 return self._refused()
             if self.stop.is_set():
-                self._checkpoint(trainer, sender)
+                if self.checkpointed != trainer.iteration:  # a stop during an upload: done
+                    self._checkpoint(trainer, sender)
                 self.client.release(self.run_id, self.attempt)
                 log.info("%s released after iteration %d", self.name, trainer.iteration)
                 return Outcome.RELEASED
@@ -237,8 +240,12 @@ class Job:
         ahead of the records and log it resumes after."""
         sender.drain()
         self._upload_part()
-        self.client.put_checkpoint(self.run_id, self.attempt, trainer.iteration,
-                                   trainer.checkpoint())
+        blob = trainer.checkpoint()
+        log.info("%s: uploading the checkpoint after iteration %d (%.1f MB)", self.name,
+                 trainer.iteration, len(blob) / 1e6)
+        self.client.put_checkpoint(self.run_id, self.attempt, trainer.iteration, blob)
+        self.checkpointed = trainer.iteration
+        log.info("%s: checkpoint after iteration %d stored", self.name, trainer.iteration)
 
     def _upload_video(self, record: IterationRecord) -> None:
         """The evaluation video, as an animated WebP for the page; a refusal (a 4xx but

@@ -180,6 +180,55 @@ def test_ctrl_c_when_done_and_serving_the_page_exits_0(tmp_path):
     assert processes_mentioning(str(tmp_path)) == []
 
 
+def test_ctrl_c_during_a_checkpoint_upload_stops_cleanly_and_up_resumes(tmp_path):
+    """SIGINT while the worker uploads a checkpoint (networks of 1024 x 1024 make it some
+    megabytes, so the upload lasts long enough to be caught between the worker's
+    'uploading' and 'stored' log lines): the upload completes, the run is given back,
+    nothing is left running, and `regrow up` again resumes after it."""
+    spec = json.loads((REPO / "core/presets/demo.json").read_text())
+    spec.update(name="upload", iterations=12, seeds=[0], variants=spec["variants"][2:],
+                trpo={"hidden": [1024, 1024]})
+    path = tmp_path / "spec.json"
+    path.write_text(json.dumps(spec))
+    port = free_port()
+    proc = subprocess.Popen([*REGROW, "up", str(path), "--port", str(port), "--dir",
+                             str(tmp_path), "--exit-when-done", "--workers", "1"], cwd=REPO,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            start_new_session=True)
+    log = tmp_path / "regrow-worker.log"
+    deadline = time.monotonic() + 300
+    while "uploading the checkpoint after iteration 10" not in (
+            log.read_text() if log.exists() else ""):
+        assert time.monotonic() < deadline and proc.poll() is None
+        time.sleep(0.005)
+    os.killpg(proc.pid, signal.SIGINT)
+    sent_at = len(log.read_text())
+    out, _ = proc.communicate(timeout=180)
+    assert proc.returncode == 130, out
+    text = log.read_text()
+    stored = text.index("checkpoint after iteration 10 stored")
+    assert stored > sent_at             # the signal came while the upload was under way
+    told = text.index("SIGTERM: finishing the current iteration")    # `up` passes it on
+    assert text.index("uploading the checkpoint after iteration 10") < told < stored
+    assert text.count("uploading the checkpoint after iteration 10") == 1    # not again
+    assert processes_mentioning(str(tmp_path)) == []
+    c = sqlite3.connect(tmp_path / "regrow.db")
+    assert c.execute("SELECT state, attempt FROM runs").fetchall() == [("queued", 1)]
+    kept = c.execute("SELECT max(iteration) FROM artifacts WHERE kind = 'checkpoint'"
+                     ).fetchone()[0]
+    c.close()
+    assert kept >= 10
+    again = run_cli("up", str(path), "--port", str(port), "--dir", str(tmp_path),
+                    "--exit-when-done", "--workers", "1", timeout=600)
+    assert again.returncode == 0, again.stdout + again.stderr
+    assert "resuming" in again.stdout
+    assert f"attempt 2 resumes after iteration {kept}" in log.read_text()
+    c = sqlite3.connect(tmp_path / "regrow.db")
+    assert c.execute("SELECT state FROM runs").fetchall() == [("succeeded",)]
+    assert c.execute("SELECT count(*) FROM iterations").fetchone()[0] == 12
+    c.close()
+
+
 def test_a_second_ctrl_c_forces_the_stop_within_seconds(tmp_path):
     proc, _ = start_up(tmp_path, 400, "--exit-when-done")
     read_until(proc, "1 running")  # training
