@@ -73,6 +73,7 @@ class Trainer:
     def __init__(self, config: TrainConfig, seed: int, env: BatchedEnv | None = None):
         self.config = config
         self.seed = int(seed)
+        self._owns_env = env is None
         self.env = env if env is not None else make_env(config.env, **config.env_kwargs)
         env = self.env
         streams = np.random.SeedSequence(self.seed).spawn(4)
@@ -88,7 +89,8 @@ class Trainer:
                                     config.trpo.init_log_std)
             value = ValueFunction(in_dim, config.trpo.hidden)
         self.learner = TRPO(policy, value, config.trpo,
-                            torch.Generator().manual_seed(torch_seeds[1] + 1))
+                            torch.Generator().manual_seed(torch_seeds[1] + 1),
+                            threads=env.threads)
 
         seed_state = env.seed_state
         single = config.goal_mode == "single"
@@ -324,6 +326,14 @@ class Trainer:
     @property
     def done(self) -> bool:
         return self.iteration >= self.config.iterations
+
+    def close(self) -> None:
+        """Free the learner's thread, and the environment's threads and renderers if the
+        trainer made the environment (a worker closes each run's trainer; the trainer is
+        unusable after)."""
+        if self._owns_env:
+            self.env.close()
+        self.learner.close()
 
     # -- checkpoint ------------------------------------------------------------------
 

@@ -17,6 +17,7 @@ One update, for a batch of (x, a, log pi_old(a|x), A):
 from __future__ import annotations
 
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -64,6 +65,10 @@ class Learner(Protocol):
     def state_dict(self) -> dict: ...
 
     def load_state_dict(self, state: dict) -> None: ...
+
+    def close(self) -> None:
+        """Free what the learner holds (threads); it is unusable after."""
+        ...
 
 
 def conjugate_gradient(
@@ -154,11 +159,17 @@ class TRPO:
     """TRPO actor update plus a separately fitted value network."""
 
     def __init__(self, policy: GaussianPolicy, value: ValueFunction, config: TRPOConfig,
-                 generator: torch.Generator):
+                 generator: torch.Generator, threads: int = 1):
+        """``threads`` > 1 (an environment with thread lanes): the value fit runs on a
+        second thread while the policy step runs on this one. The two touch disjoint
+        networks and only the value fit draws from ``generator``, so the results are
+        those of one thread exactly."""
         self.policy = policy
         self.value = value
         self.config = config
         self.generator = generator
+        self._pool = (ThreadPoolExecutor(1, thread_name_prefix="value-fit")
+                      if threads > 1 else None)
         self.vf_optimizer = torch.optim.Adam(value.parameters(), lr=config.vf_lr, fused=True)
 
     def surrogate(self, batch: Batch, advantages: torch.Tensor) -> torch.Tensor:
@@ -171,8 +182,13 @@ class TRPO:
         return gaussian_kl(mean_old, log_std_old, new_mean, self.policy.log_std).mean()
 
     def update_policy(self, batch: Batch) -> dict[str, float]:
+        if self._pool is None:
+            stats = self._policy_step(batch)
+            stats[M.VALUE_LOSS] = self._fit_value(batch)
+            return stats
+        value_loss = self._pool.submit(self._fit_value, batch)
         stats = self._policy_step(batch)
-        stats[M.VALUE_LOSS] = self._fit_value(batch)
+        stats[M.VALUE_LOSS] = value_loss.result()
         return stats
 
     def _policy_step(self, batch: Batch) -> dict[str, float]:
@@ -239,6 +255,11 @@ class TRPO:
                 total += residual.pow(2).sum().item()
             last = total / n
         return last
+
+    def close(self) -> None:
+        """Stop the value fit's thread, if any."""
+        if self._pool is not None:
+            self._pool.shutdown()
 
     def state_dict(self) -> dict:
         return {

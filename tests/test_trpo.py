@@ -216,3 +216,18 @@ def test_surrogate_gradient_equals_autograd_s():
     assert value.item() == pytest.approx(ref.item(), rel=1e-12)
     np.testing.assert_allclose(grad.numpy(), torch.cat([g.reshape(-1) for g in ref_grad]).numpy(),
                                rtol=1e-10, atol=1e-12)
+
+
+def test_the_value_fit_on_a_second_thread_changes_nothing():
+    results = []
+    for threads in (1, 2):
+        policy, value, batch = fixed_batch(seed=4)
+        learner = TRPO(policy, value, TRPOConfig(), torch.Generator().manual_seed(0),
+                       threads=threads)
+        stats = [learner.update_policy(batch) for _ in range(2)]
+        results.append((stats, parameters_to_vector(policy.parameters()),
+                        parameters_to_vector(value.parameters())))
+        learner.close()
+    (s1, p1, v1), (s2, p2, v2) = results
+    assert s1 == s2
+    assert torch.equal(p1, p2) and torch.equal(v1, v2)

@@ -118,7 +118,11 @@ class Job:
     def _train(self, beat: Heartbeat, lost: threading.Event, sender: Sender) -> Outcome:
         """The loop: one iteration at a time, checking at each boundary for a cancel, a
         lost lease and a stop request."""
-        trainer = self._trainer()
+        with contextlib.closing(self._trainer()) as trainer:
+            return self._iterate(trainer, beat, lost, sender)
+
+    def _iterate(self, trainer: Trainer, beat: Heartbeat, lost: threading.Event,
+                 sender: Sender) -> Outcome:
         self.part = self._new_part(trainer)
         while not trainer.done:
             if beat.cancelled.is_set():
