@@ -47,7 +47,8 @@ class EvalVideo:
         images = [Image.fromarray(f) for f in self.frames]
         out = io.BytesIO()
         images[0].save(out, format="WEBP", save_all=True, append_images=images[1:],
-                       duration=max(1, round(1000 / self.fps)), loop=0, lossless=True)
+                       duration=max(1, round(1000 / self.fps)), loop=0, lossless=True,
+                       method=2)  # as small as the default method 4, and faster
         return out.getvalue()
 
     def jpegs(self, quality: int = 85) -> list[bytes]:
