@@ -92,3 +92,44 @@ def test_c8_speedup_counts_a_seed_that_never_reaches_as_the_whole_budget():
     assert f"{100 * speedup:+.0f}%" in numbers
     assert v == ("holds" if speedup >= 0.2 else "partly" if speedup > 0 else "does not hold")
     assert not math.isnan(speedup)
+
+
+def maze_runs(levels, sigma_adaptive=None, uniform_start=0.0):
+    """Two seeds per variant, each at its level +/- 0.01 over the whole run (uniform rising
+    from ``uniform_start`` over the first half)."""
+    runs = []
+    for variant, level in levels.items():
+        for seed, jitter in ((0, -0.01), (1, 0.01)):
+            curve = flat(level + jitter)
+            if variant == "uniform":
+                curve = np.r_[np.linspace(uniform_start, level + jitter, 50),
+                              np.full(50, level + jitter)]
+            sigma = None
+            if variant == "adaptive":
+                sigma = sigma_adaptive if sigma_adaptive is not None else flat(0.9)
+            elif variant.startswith("sigma"):
+                sigma = flat(float(variant.split()[1]))
+            runs.append(run(variant, seed, curve, sigma))
+    return runs
+
+
+def test_maze_claims_by_hand():
+    runs = maze_runs({"uniform": 0.2, "sigma 0.1": 0.05, "sigma 0.25": 0.3, "sigma 1.0": 0.5,
+                      "adaptive": 0.49})
+    rows = {c: v for c, _, v in judge.judge_maze(runs, M.EVAL_SUCCESS)}
+    # 1.0 beats 0.25 by 0.2 (SE 0.01 each); 0.1 is 0.1 of the best; adaptive within 2 SE_ab
+    # (0.01 < 2 x 0.0141); uniform rose from 0 to 0.2, below 1.0's 0.5
+    assert rows == {"C4a": "holds", "C4b": "holds", "C5": "holds", "C6": "holds"}
+    assert judge.judge_c7_maze(runs)[2] == "holds"
+
+
+def test_maze_claims_that_fail():
+    runs = maze_runs({"uniform": 0.6, "sigma 0.1": 0.3, "sigma 0.25": 0.55, "sigma 1.0": 0.4,
+                      "adaptive": 0.3}, sigma_adaptive=np.r_[np.full(25, 0.3), np.full(75, 0.9)],
+                     uniform_start=0.6)
+    rows = {c: v for c, _, v in judge.judge_maze(runs, M.EVAL_SUCCESS)}
+    assert rows["C4a"] == "does not hold"      # 1.0 below 0.25
+    assert rows["C4b"] == "partly"             # 0.1 below the best, but above half of it
+    assert rows["C5"] == "does not hold"       # adaptive far below the best constant
+    assert rows["C6"] == "does not hold"       # uniform never rose, and it is the best
+    assert judge.judge_c7_maze(runs)[2] == "partly"   # near the maximum late, not early

@@ -2,12 +2,14 @@
 
     python docs/reproduction/judge.py multi  EXPERIMENT --server URL   # C1, C2, C3, C7
     python docs/reproduction/judge.py single EXPERIMENT --server URL   # C8
+    python docs/reproduction/judge.py maze   EXPERIMENT --server URL   # C4a, C4b, C5, C6, C7
     (--logs DIR instead of EXPERIMENT --server: from pulled MCAP logs)
 
 Prints a Markdown table per metric judged: training reward (``train/success_rate``, the
-verdict) and evaluation success (``eval/success_rate``, beside it). Written with the criteria,
-before any of the runs it judges had finished; the numbers (F, SE, S(T), sigma_early,
-sigma_late) are the ones the criteria define, the variant names those of the presets.
+verdict) and evaluation success (``eval/success_rate``, beside it); for the Maze the other
+way round. Written with the criteria, before any of the runs it judges had finished; the
+numbers (F, SE, S(T), sigma_early, sigma_late) are the ones the criteria define, the
+variant names those of the presets.
 """
 
 from __future__ import annotations
@@ -134,6 +136,75 @@ def judge_single(runs: list[RunSeries], metric: str) -> tuple[str, str, str]:
             verdict(speedup >= 0.2, speedup > 0.0))
 
 
+MAZE_CONSTANTS = ("sigma 0.1", "sigma 0.25", "sigma 1.0")
+SIGMA_MAX = 1.0
+"""The sampler's default sigma_max, which ``repro_maze_multi`` keeps."""
+
+
+def initial(runs: list[RunSeries], metric: str) -> dict[str, Estimate]:
+    """I per variant: per seed the mean over the first 10% of the iterations, then over
+    seeds (SE as for F)."""
+    per: dict[str, list[float]] = {}
+    for r in runs:
+        its, _, values = r.metric(metric)
+        first = values[its <= 0.1 * int(r.iterations[-1])]
+        per.setdefault(r.variant, []).append(float(first.mean()))
+    return {v: Estimate.of(x) for v, x in per.items()}
+
+
+def _best(F: dict[str, Estimate], names) -> str:
+    return max((v for v in names if v in F), key=lambda v: F[v].mean)
+
+
+def judge_maze(runs: list[RunSeries], metric: str) -> list[tuple[str, str, str]]:
+    """(claim, numbers, verdict) for C4a, C4b, C5, C6 on ``metric``."""
+    F = final(runs, metric)
+    rows = []
+    one = F["sigma 1.0"]
+    other = _best(F, [v for v in MAZE_CONSTANTS if v != "sigma 1.0"])
+    d, s = one.mean - F[other].mean, se_ab(one, F[other])
+    rows.append(("C4a", f"F(1.0) = {one}, best other constant ({other}) {F[other]}; "
+                 f"difference {d:+.3f}, 2 SE_ab = {2 * s:.3f}",
+                 "holds" if d > 2 * s + EPS else "partly" if abs(d) <= 2 * s + EPS
+                 else "does not hold"))
+    best = _best(F, MAZE_CONSTANTS)
+    lo = F["sigma 0.1"]
+    d, s = F[best].mean - lo.mean, se_ab(F[best], lo)
+    ratio = lo.mean / F[best].mean if F[best].mean > 0 else math.nan
+    rows.append(("C4b", f"F(0.1) = {lo}, best constant ({best}) {F[best]}; difference "
+                 f"{d:+.3f}, 2 SE_ab = {2 * s:.3f}; F(0.1) / F(best) = {ratio:.2f}",
+                 verdict(d > 2 * s + EPS and lo.mean <= 0.5 * F[best].mean, d > 2 * s + EPS)))
+    ada = F[ADAPTIVE]
+    d, s = ada.mean - F[best].mean, se_ab(ada, F[best])
+    rows.append(("C5", f"F(adaptive) = {ada}, best constant ({best}) {F[best]}; difference "
+                 f"{d:+.3f}, 2 SE_ab = {2 * s:.3f}",
+                 "does not hold" if d < -2 * s - EPS else "holds"))
+    uni, start = F[UNIFORM], initial(runs, metric)[UNIFORM]
+    d1, s1 = uni.mean - start.mean, se_ab(uni, start)
+    region = _best(F, [*MAZE_CONSTANTS, ADAPTIVE])
+    d2, s2 = F[region].mean - uni.mean, se_ab(F[region], uni)
+    learns, below = d1 > 2 * s1 + EPS, d2 > 2 * s2 + EPS
+    rows.append(("C6", f"F(uniform) = {uni}, I(uniform) = {start}: learnt {d1:+.3f} (2 SE_ab "
+                 f"{2 * s1:.3f}); best region variant ({region}) {F[region]}, above uniform "
+                 f"by {d2:+.3f} (2 SE_ab {2 * s2:.3f})",
+                 verdict(learns and below, learns or below)))
+    return rows
+
+
+def judge_c7_maze(runs: list[RunSeries]) -> tuple[str, str, str]:
+    """sigma_early' (first 25% of the iterations) and sigma_late (last 25%)."""
+    early, late = [], []
+    for r in (r for r in runs if r.variant == ADAPTIVE):
+        its, _, sigma = r.metric(M.SIGMA)
+        budget = int(r.iterations[-1])
+        early.append(float(sigma[its <= 0.25 * budget].mean()))
+        late.append(float(sigma[its > 0.75 * budget].mean()))
+    e, lt = Estimate.of(early), Estimate.of(late)
+    near = 0.8 * SIGMA_MAX
+    return ("C7 (Maze)", f"sigma_early' = {e}, sigma_late = {lt}; near the maximum: >= "
+            f"{near:.2f}", verdict(e.mean >= near - EPS, lt.mean >= near - EPS))
+
+
 def table(rows: list[tuple[str, str, str]]) -> str:
     return "\n".join(["| claim | numbers | verdict |", "|---|---|---|",
                       *(f"| {c} | {n} | {v} |" for c, n, v in rows)])
@@ -141,7 +212,7 @@ def table(rows: list[tuple[str, str, str]]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("which", choices=["multi", "single"])
+    p.add_argument("which", choices=["multi", "single", "maze"])
     p.add_argument("experiment", nargs="?", type=int)
     p.add_argument("--server", default="http://127.0.0.1:8000")
     p.add_argument("--logs", type=Path)
@@ -152,6 +223,14 @@ def main(argv: list[str] | None = None) -> int:
         _, runs = from_api(UserClient(args.server), args.experiment)
     else:
         p.error("give EXPERIMENT (with --server) or --logs DIR")
+    if args.which == "maze":  # judged on evaluation success (REPRODUCTION.md says why)
+        for metric in (M.EVAL_SUCCESS, M.SUCCESS_RATE):
+            rows = judge_maze(runs, metric)
+            if metric == M.EVAL_SUCCESS:
+                rows.append(judge_c7_maze(runs))
+            role = "the verdict" if metric == M.EVAL_SUCCESS else "beside it"
+            print(f"\n### On `{metric}` ({role})\n\n{table(rows)}")
+        return 0
     for metric in METRICS:
         rows = (judge_multi(runs, metric) if args.which == "multi"
                 else [judge_single(runs, metric)])
