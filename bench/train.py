@@ -1,15 +1,24 @@
 """End-to-end training throughput: regrow's loop on SparseReacher beside sb3-contrib's
-TRPO learning ``gym.make("Reacher-v5")``, measured in the same run on this machine.
+TRPO learning ``gym.make("Reacher-v5")``, measured in the same run on this machine; the
+TRPO update's share of an iteration; and regrow on 2 thread lanes against 1.
 
-Both count environment steps per second of wall time *including* the policy and value
+All count environment steps per second of wall time *including* the policy and value
 updates. regrow: the adaptive-sigma variant with its defaults (5,000 steps per
 iteration, 100 environments stepped together); the Brownian sampler's steps are
 reported separately and not counted. sb3-contrib: ``TRPO("MlpPolicy", env)`` with
-its defaults (2,048 steps per update). The two are timed alternately, ``--repeats``
-times each; medians are compared. Target (issue 7): at least 10x. One torch thread.
-``--nthread 2`` runs regrow's SparseReacher on 2 thread lanes (``docs/environments.md``).
+its defaults (2,048 steps per update). One torch thread (one BLAS thread) throughout.
 
-    python bench/train.py [--repeats 3] [--seconds 20] [--nthread 1]
+Three targets (issue 14), each printed with "meets" or "MISSES":
+
+1. regrow (1 lane) >= 20x sb3-contrib TRPO: the two are timed alternately,
+   ``--repeats`` times each, for ``--seconds`` each; medians are compared;
+2. the update under a quarter of an iteration: ``time/update`` over the iteration's
+   wall time (sampling, rollouts, update, evaluation), the median over the 1-lane
+   iterations of (1);
+3. 2 thread lanes (``env_kwargs.nthread = 2``) >= 1.3x the 1-lane rate, paired: 1 and 2
+   lanes alternate, ``--repeats`` pairs, the median of the pairs' ratios.
+
+    python bench/train.py [--repeats 3] [--seconds 20] [--skip-sb3] [--skip-lanes]
 """
 
 from __future__ import annotations
@@ -25,18 +34,27 @@ from regrow.core.config import TrainConfig, Variant
 from regrow.core.loop import Trainer
 from regrow.core.threads import use_one_thread
 
+PARTS = (M.TIME_SAMPLING, M.TIME_ROLLOUTS, M.TIME_UPDATE, M.TIME_EVAL)
 
-def regrow_rate(seconds: float, seed: int, nthread: int = 1) -> tuple[float, float]:
+
+def regrow_rate(seconds: float, seed: int, nthread: int = 1
+                ) -> tuple[float, float, list[float]]:
+    """(learner env steps/s, sampler env steps/s, each iteration's update share)."""
     trainer = Trainer(TrainConfig(env="SparseReacher", env_kwargs={"nthread": nthread},
                                   iterations=100_000, variant=Variant.adaptive_sigma()),
                       seed=seed)
     trainer.step()  # warm-up: first iteration includes the initial resampling
     steps0, sampler0 = trainer.env_steps, trainer.sampler_env_steps
+    shares = []
     t0 = time.perf_counter()
     while time.perf_counter() - t0 < seconds:
         rec = trainer.step()
+        m = rec.metrics
+        shares.append(m[M.TIME_UPDATE] / sum(m[k] for k in PARTS))
     dt = time.perf_counter() - t0
-    return (trainer.env_steps - steps0) / dt, (rec.metrics[M.SAMPLER_ENV_STEPS] - sampler0) / dt
+    trainer.close()
+    return ((trainer.env_steps - steps0) / dt,
+            (rec.metrics[M.SAMPLER_ENV_STEPS] - sampler0) / dt, shares)
 
 
 def sb3_rate(seconds: float, seed: int) -> float:
@@ -52,28 +70,57 @@ def sb3_rate(seconds: float, seed: int) -> float:
     return steps / (time.perf_counter() - t0)
 
 
+def against_sb3(repeats: int, seconds: float) -> list[tuple[str, bool]]:
+    ours, sampler, theirs, shares = [], [], [], []
+    for k in range(repeats):
+        r, s, share = regrow_rate(seconds, seed=k)
+        ours.append(r)
+        sampler.append(s)
+        shares += share
+        theirs.append(sb3_rate(seconds, seed=k))
+        print(f"  repeat {k}: regrow {r:,.0f} steps/s (+{s:,.0f} sampler steps/s), "
+              f"sb3-contrib TRPO {theirs[-1]:,.0f} steps/s", flush=True)
+    a, b = statistics.median(ours), statistics.median(theirs)
+    print(f"regrow, SparseReacher (1 lane), adaptive sigma, batch 5,000 x 100 envs: median "
+          f"{a:,.0f} env steps/s incl. updates (sampler: {statistics.median(sampler):,.0f} more)")
+    print(f"sb3-contrib TRPO, gym.make('Reacher-v5'), defaults: median {b:,.0f} env steps/s")
+    share = statistics.median(shares)
+    print(f"TRPO update: median {100 * share:.1f}% of an iteration's wall time "
+          f"({len(shares)} iterations; 10th-90th percentile "
+          f"{100 * statistics.quantiles(shares, n=10)[0]:.1f}-"
+          f"{100 * statistics.quantiles(shares, n=10)[-1]:.1f}%)")
+    return [(f"regrow / sb3-contrib >= 20x (measured {a / b:.1f}x)", a / b >= 20),
+            (f"update < 25% of an iteration (measured {100 * share:.1f}%)", share < 0.25)]
+
+
+def lanes(repeats: int, seconds: float) -> list[tuple[str, bool]]:
+    ratios = []
+    for k in range(repeats):
+        order = (1, 2) if k % 2 == 0 else (2, 1)
+        rate = {n: regrow_rate(seconds, seed=k, nthread=n)[0] for n in order}
+        ratios.append(rate[2] / rate[1])
+        print(f"  pair {k}: 1 lane {rate[1]:,.0f}, 2 lanes {rate[2]:,.0f} env steps/s "
+              f"({ratios[-1]:.2f}x)", flush=True)
+    ratio = statistics.median(ratios)
+    return [(f"2 lanes >= 1.3x 1 lane, paired (measured {ratio:.2f}x)", ratio >= 1.3)]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--seconds", type=float, default=20.0)
-    parser.add_argument("--nthread", type=int, default=1, help="regrow's thread lanes")
+    parser.add_argument("--skip-sb3", action="store_true")
+    parser.add_argument("--skip-lanes", action="store_true")
     args = parser.parse_args()
     use_one_thread()
-    ours, sampler, theirs = [], [], []
-    for k in range(args.repeats):
-        r, s = regrow_rate(args.seconds, seed=k, nthread=args.nthread)
-        ours.append(r)
-        sampler.append(s)
-        theirs.append(sb3_rate(args.seconds, seed=k))
-        print(f"  repeat {k}: regrow {r:,.0f} steps/s (+{s:,.0f} sampler steps/s), "
-              f"sb3-contrib TRPO {theirs[-1]:,.0f} steps/s", flush=True)
-    a, b = statistics.median(ours), statistics.median(theirs)
-    print(f"regrow, SparseReacher (nthread={args.nthread}), adaptive sigma, batch 5,000 x 100 "
-          f"envs: median {a:,.0f} "
-          f"env steps/s incl. updates (sampler: {statistics.median(sampler):,.0f} more)")
-    print(f"sb3-contrib TRPO, gym.make('Reacher-v5'), defaults: median {b:,.0f} env steps/s")
-    print(f"ratio regrow / sb3-contrib: {a / b:.1f}x (target >= 10x) -> "
-          f"{'meets' if a / b >= 10 else 'MISSES'} the target")
+    verdicts = []
+    if not args.skip_sb3:
+        verdicts += against_sb3(args.repeats, args.seconds)
+    if not args.skip_lanes:
+        verdicts += lanes(args.repeats, args.seconds)
+    print("Targets:")
+    for name, ok in verdicts:
+        print(f"  {'meets' if ok else 'MISSES'}: {name}")
 
 
 if __name__ == "__main__":
