@@ -107,7 +107,7 @@ def from_logs(directory: Path, pick: str, iterations: list[int] | None = None) -
 
 def write_regions(out: Path, regions: Regions) -> list[Path]:
     """``regions.png`` and ``regions.svg`` in ``out``; returns their paths."""
-    from regrow.report import _pyplot
+    from regrow.report import _pyplot, save_figure
     plt = _pyplot()
     from matplotlib.patches import Rectangle
     n = len(regions.frames)
@@ -139,10 +139,4 @@ def write_regions(out: Path, regions: Regions) -> list[Path]:
     if points is not None:
         fig.colorbar(points, ax=axes[0].tolist(), shrink=0.8, label="average reward")
     fig.suptitle(f"reachability region (states at f_g(s)); {regions.title}", fontsize=9)
-    written = []
-    for ext in ("png", "svg"):
-        path = out / f"regions.{ext}"
-        fig.savefig(path, dpi=100)
-        written.append(path)
-    plt.close(fig)
-    return written
+    return save_figure(plt, fig, out, "regions")

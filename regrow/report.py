@@ -288,12 +288,17 @@ def write_figures(out: Path, runs: list[RunSeries], title: str) -> list[Path]:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
         fig.tight_layout()
-        for ext in ("png", "svg"):
-            path = out / f"{fig_spec.stem}.{ext}"
-            fig.savefig(path, dpi=100)
-            written.append(path)
-        plt.close(fig)
+        written += save_figure(plt, fig, out, fig_spec.stem)
     return written
+
+
+def save_figure(plt, fig, out: Path, stem: str) -> list[Path]:
+    """``stem.png`` and ``stem.svg`` in ``out``, then the figure closed; their paths."""
+    paths = [out / f"{stem}.{ext}" for ext in ("png", "svg")]
+    for path in paths:
+        fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return paths
 
 
 def write_report(out: Path, title: str, runs: list[RunSeries], threshold: float) -> list[Path]:

@@ -99,15 +99,8 @@ def test_ctrl_c_stops_cleanly_and_up_resumes(tmp_path):
     """Ctrl-C as a terminal sends it: SIGINT to the whole foreground process group,
     mid-training. The workers give their runs back, then the server stops, and no
     process of the command survives it."""
-    spec = json.loads((REPO / "core/presets/demo.json").read_text())
-    spec.update(name="interrupted", iterations=150, seeds=[0], variants=spec["variants"][1:])
-    path = tmp_path / "spec.json"
-    path.write_text(json.dumps(spec))
-    port = free_port()
-    proc = subprocess.Popen([*REGROW, "up", str(path), "--port", str(port), "--dir",
-                             str(tmp_path), "--exit-when-done", "--workers", "2"], cwd=REPO,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            start_new_session=True)  # its own group, as a terminal job
+    proc, path, port = start_up(tmp_path, 150, "--exit-when-done", workers=2,
+                                variants=slice(1, None))
     api = f"http://127.0.0.1:{port}/api/v1"
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline:
@@ -138,17 +131,23 @@ def test_ctrl_c_stops_cleanly_and_up_resumes(tmp_path):
     c.close()
 
 
-def start_up(tmp_path: Path, iterations: int, *extra: str) -> tuple[subprocess.Popen, Path]:
-    """``regrow up`` of a one-run demo spec in its own process group, as a terminal job."""
-    spec = json.loads((REPO / "core/presets/demo.json").read_text())
-    spec.update(name="moments", iterations=iterations, seeds=[0], variants=spec["variants"][2:])
+def start_up(tmp_path: Path, iterations: int, *extra: str, workers: int = 1,
+             variants: slice = slice(2, None), **spec: object
+             ) -> tuple[subprocess.Popen, Path, int]:
+    """``regrow up`` of a demo spec of seed 0 (the demo's variants[2:], one run, unless
+    ``variants`` says otherwise; ``spec`` overrides more) in its own process group, as a
+    terminal job; returns the process, the spec's path and the port."""
+    body = json.loads((REPO / "core/presets/demo.json").read_text())
+    body.update(name="moments", iterations=iterations, seeds=[0],
+                variants=body["variants"][variants], **spec)
     path = tmp_path / "spec.json"
-    path.write_text(json.dumps(spec))
-    proc = subprocess.Popen([*REGROW, "up", str(path), "--port", str(free_port()), "--dir",
-                             str(tmp_path), "--workers", "1", *extra], cwd=REPO,
+    path.write_text(json.dumps(body))
+    port = free_port()
+    proc = subprocess.Popen([*REGROW, "up", str(path), "--port", str(port), "--dir",
+                             str(tmp_path), "--workers", str(workers), *extra], cwd=REPO,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                             start_new_session=True)
-    return proc, path
+    return proc, path, port
 
 
 def read_until(proc: subprocess.Popen, marker: str, timeout: float = 120) -> str:
@@ -160,7 +159,7 @@ def read_until(proc: subprocess.Popen, marker: str, timeout: float = 120) -> str
 
 
 def test_ctrl_c_before_the_first_claim_stops_cleanly(tmp_path):
-    proc, _ = start_up(tmp_path, 40, "--exit-when-done")
+    proc, _, _ = start_up(tmp_path, 40, "--exit-when-done")
     read_until(proc, "local worker process")  # workers started, nothing claimed yet
     os.killpg(proc.pid, signal.SIGINT)
     out, _ = proc.communicate(timeout=120)
@@ -172,7 +171,7 @@ def test_ctrl_c_before_the_first_claim_stops_cleanly(tmp_path):
 
 
 def test_ctrl_c_when_done_and_serving_the_page_exits_0(tmp_path):
-    proc, _ = start_up(tmp_path, 3)
+    proc, _, _ = start_up(tmp_path, 3)
     read_until(proc, "the page stays up")
     os.killpg(proc.pid, signal.SIGINT)
     out, _ = proc.communicate(timeout=60)
@@ -185,16 +184,7 @@ def test_ctrl_c_during_a_checkpoint_upload_stops_cleanly_and_up_resumes(tmp_path
     megabytes, so the upload lasts long enough to be caught between the worker's
     'uploading' and 'stored' log lines): the upload completes, the run is given back,
     nothing is left running, and `regrow up` again resumes after it."""
-    spec = json.loads((REPO / "core/presets/demo.json").read_text())
-    spec.update(name="upload", iterations=12, seeds=[0], variants=spec["variants"][2:],
-                trpo={"hidden": [1024, 1024]})
-    path = tmp_path / "spec.json"
-    path.write_text(json.dumps(spec))
-    port = free_port()
-    proc = subprocess.Popen([*REGROW, "up", str(path), "--port", str(port), "--dir",
-                             str(tmp_path), "--exit-when-done", "--workers", "1"], cwd=REPO,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            start_new_session=True)
+    proc, path, port = start_up(tmp_path, 12, "--exit-when-done", trpo={"hidden": [1024, 1024]})
     log = tmp_path / "regrow-worker.log"
     deadline = time.monotonic() + 300
     while "uploading the checkpoint after iteration 10" not in (
@@ -230,7 +220,7 @@ def test_ctrl_c_during_a_checkpoint_upload_stops_cleanly_and_up_resumes(tmp_path
 
 
 def test_a_second_ctrl_c_forces_the_stop_within_seconds(tmp_path):
-    proc, _ = start_up(tmp_path, 400, "--exit-when-done")
+    proc, _, _ = start_up(tmp_path, 400, "--exit-when-done")
     read_until(proc, "1 running")  # training
     os.killpg(proc.pid, signal.SIGINT)
     time.sleep(0.3)
