@@ -1,4 +1,4 @@
-"""The README's HTTP walk-through and its Python block, run as written: the README cannot
+"""The README's HTTP walk-through and its Python blocks, run as written: the README cannot
 drift from what works. Substituted, and only these: the server's port (a free one, through
 REGROW_PORT / REGROW_SERVER and the curl URLs), "iterations": 300 -> 2 and the six seeds
 -> [0, 1] (24 runs of 300 Maze iterations are hours; 8 runs of 2 are a minute); and a trap
@@ -48,3 +48,11 @@ def test_the_http_walkthrough_and_the_python_block_run_as_written(tmp_path):
                         text=True, timeout=300)
     assert py.returncode == 0, py.stdout + py.stderr
     assert py.stdout.splitlines()[0].startswith("2 ")  # the last iteration of the run
+
+
+def test_the_environments_block_runs_as_written(tmp_path):
+    code = block("## The environments in your own training code", "python")
+    r = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert r.stdout.split("\n")[0] == "(96, 96, 3) (64, 8) (64,)"
