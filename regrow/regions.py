@@ -122,10 +122,11 @@ def write_regions(out: Path, regions: Regions) -> list[Path]:
             ax.add_patch(plt.Circle((c["x"], c["y"]), c["r"], fill=False, color="0.35"))
         known = ~np.isnan(frame.avg_reward)
         xy = frame.goals[:, :2]
+        # points rasterized inside the SVG too: thousands of states stay a small file
         ax.scatter(xy[~known, 0], xy[~known, 1], s=8, facecolors="none",
-                   edgecolors="0.6", lw=0.6)
+                   edgecolors="0.6", lw=0.6, rasterized=True)
         points = ax.scatter(xy[known, 0], xy[known, 1], c=frame.avg_reward[known], s=8,
-                            cmap="viridis", vmin=0.0, vmax=1.0, lw=0)
+                            cmap="viridis", vmin=0.0, vmax=1.0, lw=0, rasterized=True)
         for p in g.get("points", []):
             ax.plot(p["x"], p["y"], marker="*", color="crimson", ms=9)
         if g.get("bounds"):
