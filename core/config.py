@@ -220,8 +220,10 @@ class TRPOConfig:
     """GAE lambda."""
     vf_lr: Positive = 1e-3
     """Value-network learning rate (Adam)."""
-    vf_epochs: Small = 5
-    """Passes over the batch when fitting the value network."""
+    vf_epochs: Small = 3
+    """Passes over the batch when fitting the value network (3, as OpenAI Baselines' TRPO;
+    5 until 2026-12-12, when 3 learnt as well in 40% less of the value fit's time:
+    ``docs/algorithm.md``, "The update's cost")."""
     vf_minibatch: Steps = 512
     """Minibatch size when fitting the value network."""
     hidden: Annotated[tuple[Width, ...],
