@@ -79,10 +79,13 @@ def test_finished_file_is_indexed_with_json_schemas(records):
     cfg, recs = records
     reader = make_reader(io.BytesIO(write(cfg, recs)))
     summary = reader.get_summary()
-    assert summary.statistics.message_count == 1 + 6 + 6 + 1  # config, metrics, region, eval
+    frames = len(recs[-1].video.frames)   # the last evaluation's video, a message per frame
+    # config, metrics, region, eval, video
+    assert summary.statistics.message_count == 1 + 6 + 6 + 1 + frames
     assert summary.chunk_indexes
     schemas = {s.name: s for s in summary.schemas.values()}
-    assert set(schemas) == {"regrow.Config", "regrow.Metrics", "regrow.Eval", "regrow.Region"}
+    assert set(schemas) == {"regrow.Config", "regrow.Metrics", "regrow.Eval", "regrow.Region",
+                            "foxglove.CompressedImage"}
     assert all(s.encoding == "jsonschema" for s in schemas.values())
     assert all(c.message_encoding == "json" for c in summary.channels.values())
     msgs = list(reader.iter_messages(topics=["/metrics"]))
@@ -106,7 +109,7 @@ def test_merge_takes_each_iteration_from_the_newest_attempt(records):
     new = write(cfg, recs[3:])            # attempt 2 resumed after a checkpoint at 3
     out = io.BytesIO()
     counts = merge_segments([(2, io.BytesIO(new)), (1, io.BytesIO(old))], out)
-    assert counts == {"iterations": 6, "messages": 1 + 6 + 6 + 1}
+    assert counts == {"iterations": 6, "messages": 1 + 6 + 6 + 1 + len(recs[-1].video.frames)}
     msgs = list(read_messages(io.BytesIO(out.getvalue())))
     assert [m.iteration for m in msgs if m.topic == "/metrics"] == [1, 2, 3, 4, 5, 6]
     assert [m.topic for m in msgs].count("/config") == 1
