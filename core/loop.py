@@ -232,11 +232,10 @@ class Trainer:
         t3 = time.perf_counter()
 
         metrics: dict[str, float] = {}
-        evaluated = i % cfg.eval.period == 0 or i == cfg.iterations
-        if evaluated:
+        if i % cfg.eval.period == 0 or i == cfg.iterations:
             metrics.update(self.evaluate())
         t4 = time.perf_counter()
-        video = self.video(i) if evaluated and self.video_due(i) else None
+        video = self.video(i) if self.video_due(i) else None   # due only when evaluated
         t5 = time.perf_counter()
 
         self.iteration = i

@@ -61,8 +61,8 @@ class MlpPasses:
                   u_{k-1} = (u_k W_k) (1 - h_{k-1}^2)   (u_last = u)
 
     Gradients and tangents are lists in the order of ``net.parameters()`` (weight, then
-    bias, per layer). The products cost a few matrix products each, a fraction of a
-    double-backward pass through autograd (``docs/algorithm.md``).
+    bias, per layer). The products cost a few matrix products each and no autograd graph
+    (``docs/algorithm.md``, "The update's cost").
     """
 
     def __init__(self, net: nn.Sequential, x: torch.Tensor):
