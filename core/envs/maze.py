@@ -146,6 +146,16 @@ def overlaps_walls(xy: np.ndarray, yaw: np.ndarray, half: float,
     return ~(sep_x | sep_y | sep_u | sep_v).all(axis=1)
 
 
+def normalize_quaternions(states: np.ndarray) -> None:
+    """Scale each row's quaternion ``states[:, 3:7]`` to unit length, in place.
+
+    One formula for the batched step and its reference: ``np.linalg.norm`` of a 1-D
+    vector goes through BLAS ``dot``, whose summation order depends on the CPU, and can
+    differ in the last bit from the row-wise sum used here."""
+    q = states[:, 3:7]
+    q /= np.sqrt(np.sum(q * q, axis=1, keepdims=True))
+
+
 def reference_step(env: Maze, data: mujoco.MjData, state: np.ndarray,
                    action: np.ndarray) -> np.ndarray:
     """One environment step of one instance with plain ``mj_step`` on ``data``: the
@@ -167,9 +177,9 @@ def reference_step(env: Maze, data: mujoco.MjData, state: np.ndarray,
             break
         data.qacc_warmstart[:] = 0.0
         mujoco.mj_step(m, data, env.settle_chunk)
-    out = np.concatenate([data.qpos, data.qvel])
-    out[3:7] /= np.linalg.norm(out[3:7])
-    return out
+    out = np.concatenate([data.qpos, data.qvel])[None]
+    normalize_quaternions(out)
+    return out[0]
 
 
 class Maze(MjLanes, BatchedEnv):
@@ -247,7 +257,7 @@ class Maze(MjLanes, BatchedEnv):
                 break
             full[moving] = e.run(full[moving], np.broadcast_to(still, (len(moving),) + still.shape))
         out = np.concatenate([full[:, e.qpos], full[:, e.qvel]], axis=1)
-        out[:, 3:7] /= np.linalg.norm(out[:, 3:7], axis=1, keepdims=True)
+        normalize_quaternions(out)
         return out
 
     def goal_of(self, states: np.ndarray) -> np.ndarray:
