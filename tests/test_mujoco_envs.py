@@ -13,7 +13,7 @@ from gymnasium.utils.env_checker import check_env
 from regrow.core.envs import make_env
 from regrow.core.envs.gym_env import ENV_IDS
 from regrow.core.envs.maze import ASSET, MazeParams, maze_xml, reference_step
-from regrow.core.envs.sparse_reacher import L1, L2, SparseReacher
+from regrow.core.envs.sparse_reacher import L1, L2, REACHER_XML, SparseReacher
 
 
 @pytest.fixture(scope="module")
@@ -68,20 +68,30 @@ def test_reacher_success_boundaries(reacher):
     assert reacher.is_success(under, g)[0] and not reacher.is_success(over, g)[0]
 
 
-def test_reacher_step_matches_plain_mj_step(reacher, rng):
-    m = reacher.model
+def test_reacher_step_equals_plain_mj_step_on_the_unchanged_reacher_xml(reacher, rng):
+    """The simulated model (no target body, no collision detection) moves the arm exactly
+    as gymnasium's reacher.xml does, bit for bit, over many steps from fast states that
+    drive joint 1 into its limit."""
+    m = mujoco.MjModel.from_xml_path(REACHER_XML)
+    assert (m.nq, reacher.model.nq) == (4, 2)
+    assert reacher.model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONTACT
     d = mujoco.MjData(m)
-    states = reacher.sample_uniform_states(8, rng)
-    states[:, 2:] = rng.normal(size=(8, 2))
-    actions = rng.uniform(-1.5, 1.5, size=(8, 2))
-    got = reacher.step(states, actions)
-    for s, a, g in zip(states, actions, got, strict=True):
-        mujoco.mj_resetData(m, d)
-        d.qpos[:2], d.qvel[:2] = s[:2], s[2:]
-        d.ctrl[:] = np.clip(a, -1, 1)
-        mujoco.mj_step(m, d, nstep=2)
-        want = np.array([(d.qpos[0] + np.pi) % (2 * np.pi) - np.pi, d.qpos[1], *d.qvel[:2]])
-        np.testing.assert_allclose(g, want, atol=1e-10)
+    states = reacher.sample_uniform_states(16, rng)
+    states[:, 2:] = rng.normal(scale=5.0, size=(16, 2))
+    at_limit = 0
+    for _ in range(40):
+        actions = rng.uniform(-1.5, 1.5, size=(16, 2))
+        got = reacher.step(states, actions)
+        for s, a, g in zip(states, actions, got, strict=True):
+            mujoco.mj_resetData(m, d)
+            d.qpos[:2], d.qvel[:2] = s[:2], s[2:]
+            d.ctrl[:] = np.clip(a, -1, 1)
+            mujoco.mj_step(m, d, nstep=2)
+            want = np.array([(d.qpos[0] + np.pi) % (2 * np.pi) - np.pi, d.qpos[1], *d.qvel[:2]])
+            np.testing.assert_array_equal(g, want)
+            at_limit += d.nefc > 0
+        states = got
+    assert at_limit > 20   # the limit's constraint was active in many of the steps
 
 
 def test_reacher_uniform_states(reacher, rng):

@@ -170,6 +170,11 @@ class MjLanes:
     """Height of the goal disc ``render_frames`` draws."""
 
     @property
+    def render_model(self) -> mujoco.MjModel:
+        """The model ``render_frames`` draws (the simulated one unless a subclass says)."""
+        return self.model
+
+    @property
     def threads(self) -> int:
         return self.engine.nthread
 
@@ -181,7 +186,7 @@ class MjLanes:
                       size: tuple[int, int] = (96, 96)) -> np.ndarray:
         renderers = self.__dict__.setdefault("_renderers", {})
         if size not in renderers:
-            renderers[size] = MjFrames(self.model, size, self.camera, self.goal_height,
+            renderers[size] = MjFrames(self.render_model, size, self.camera, self.goal_height,
                                        self.epsilon)
         return renderers[size](self.render_qpos(states, goals), goals)
 

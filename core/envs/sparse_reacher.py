@@ -1,9 +1,18 @@
 """SparseReacher: Gymnasium's two-link Reacher with the paper's sparse reward.
 
-Model: gymnasium's ``reacher.xml`` unchanged (links 0.1 m, fingertip 0.11 m past
-the second joint, reach 0.21 m, timestep 0.01 s, RK4, motors with gear 200,
-control in [-1, 1]); one environment step is ``frame_skip`` = 2 MuJoCo steps
-(dt 0.02 s). The model's target is not used: goals are given by the loop.
+Model: gymnasium's ``reacher.xml`` (links 0.1 m, fingertip 0.11 m past the second
+joint, reach 0.21 m, timestep 0.01 s, RK4, motors with gear 200, control in [-1, 1]);
+one environment step is ``frame_skip`` = 2 MuJoCo steps (dt 0.02 s).
+
+``physics_model`` simulates it at about half the cost with the arm's motion unchanged
+bit for bit (tested against ``reacher.xml`` itself):
+
+- the model's target body and its two slide joints are removed: goals are given by the
+  loop, and the target, a separate tree, never acts on the arm;
+- collision detection is off (``mjDSBL_CONTACT``): every geom has ``contype`` 0 or
+  ``conaffinity`` 0 on both sides of any pair, so the model can have no contact.
+
+Rendering uses the unchanged model, its target put on the goal.
 
 State ``s = (q0, q1, qd0, qd1)``: joint angles (q0 wrapped to [-pi, pi); q1 limited
 to +/-3 rad) and velocities. Goal ``g = f_g(s)``: the fingertip position (x, y),
@@ -35,6 +44,14 @@ L1, L2 = 0.1, 0.11
 Q1_LIMIT = 3.0
 
 
+def physics_model() -> mujoco.MjModel:
+    """``reacher.xml`` without its target body, collision detection off (module docstring)."""
+    spec = mujoco.MjSpec.from_file(REACHER_XML)
+    spec.delete(spec.body("target"))
+    spec.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    return spec.compile()
+
+
 def wrap(angle: np.ndarray | float) -> np.ndarray:
     return np.asarray((angle + np.pi) % (2 * np.pi) - np.pi)
 
@@ -64,14 +81,14 @@ class SparseReacher(MjLanes, BatchedEnv):
             raise ValueError("frame_skip, epsilon and success_speed must be positive")
         if abs(seed_angles[1]) > Q1_LIMIT:
             raise ValueError(f"seed angle q1 must lie within +/-{Q1_LIMIT}")
-        self.model = mujoco.MjModel.from_xml_path(REACHER_XML)
+        self.model = physics_model()
+        self._render_model = mujoco.MjModel.from_xml_path(REACHER_XML)
         self.frame_skip = int(frame_skip)
         self.epsilon = float(epsilon)
         self.success_speed = float(success_speed)
         self.engine = MjBatch.new(self.model, nthread)
         self.action_low = self.model.actuator_ctrlrange[:, 0].copy()
         self.action_high = self.model.actuator_ctrlrange[:, 1].copy()
-        self._target_qpos = self.model.qpos0[2:4].copy()
         self._seed = np.array([wrap(np.float64(seed_angles[0])), seed_angles[1], 0.0, 0.0])
 
     @property
@@ -79,24 +96,26 @@ class SparseReacher(MjLanes, BatchedEnv):
         return self._seed.copy()
 
     @property
+    def render_model(self) -> mujoco.MjModel:
+        return self._render_model
+
+    @property
     def dt(self) -> float:
         return self.frame_skip * self.model.opt.timestep
 
     def step(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
         # Few, whole-array numpy operations: at batch 64 their overhead is a fair part
-        # of a step. Full state layout: time, qpos (2 joints, 2 target slides), qvel (4).
+        # of a step. Full state layout: time, qpos (2 joints), qvel (2).
         n = len(states)
         full = np.zeros((n, self.engine.nstate))
-        full[:, 1:3] = states[:, :2]
-        full[:, 3:5] = self._target_qpos
-        full[:, 5:7] = states[:, 2:4]
+        full[:, 1:5] = states
         controls = np.empty((n, self.frame_skip, 2))
         controls[:] = actions[:, None, :]  # MuJoCo clamps to ctrlrange (ctrllimited)
         full = self.engine.run(full, controls)
         out = np.empty((n, 4))
         out[:, 0] = wrap(full[:, 1])
         out[:, 1] = full[:, 2]
-        out[:, 2:4] = full[:, 5:7]
+        out[:, 2:4] = full[:, 3:5]
         return out
 
     def goal_of(self, states: np.ndarray) -> np.ndarray:
@@ -128,7 +147,8 @@ class SparseReacher(MjLanes, BatchedEnv):
         return (np.abs(states[:, 1]) <= Q1_LIMIT + 1e-6) & np.all(np.isfinite(states), axis=1)
 
     def render_qpos(self, states: np.ndarray, goals: np.ndarray) -> np.ndarray:
-        """The arm's two joints, and the model's target (two slides) put on the goal."""
+        """The arm's two joints, and the model's target (two slides) put on the goal
+        (``render_model`` is the unchanged ``reacher.xml``)."""
         return np.concatenate([states[:, :2], goals], axis=1)
 
     def observe(self, states: np.ndarray) -> np.ndarray:
