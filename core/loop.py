@@ -276,15 +276,15 @@ class Trainer:
 
     def evaluate(self) -> dict[str, float]:
         """Success on the fixed evaluation pairs, sampled actions and mean action."""
-        out = {}
-        for name, deterministic in ((M.EVAL_SUCCESS, False), (M.EVAL_SUCCESS_MEAN_ACTION, True)):
-            reached = evaluate_policy(
-                self.env, self.learner.policy, self.eval_starts, self.eval_goals,
-                horizon=self.config.rollout.horizon, deterministic=deterministic,
-                generator=torch.Generator().manual_seed(self.eval_action_seed),
-                relative_goal=self.config.trpo.relative_goal)
-            out[name] = float(reached.mean())
-        return out
+        n = len(self.eval_starts)
+        reached = evaluate_policy(   # both in one batch: sampled actions, then the mean
+            self.env, self.learner.policy, np.concatenate([self.eval_starts] * 2),
+            np.concatenate([self.eval_goals] * 2), horizon=self.config.rollout.horizon,
+            deterministic=np.repeat([False, True], n),
+            generator=torch.Generator().manual_seed(self.eval_action_seed),
+            relative_goal=self.config.trpo.relative_goal)
+        return {M.EVAL_SUCCESS: float(reached[:n].mean()),
+                M.EVAL_SUCCESS_MEAN_ACTION: float(reached[n:].mean())}
 
     def video_due(self, i: int) -> bool:
         """Whether evaluation iteration i renders a video: the last one, and every

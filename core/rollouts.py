@@ -279,20 +279,31 @@ def evaluate_policy(
     goals: np.ndarray,
     *,
     horizon: int,
-    deterministic: bool,
+    deterministic: bool | np.ndarray,
     generator: torch.Generator,
     relative_goal: bool = False,
 ) -> np.ndarray:
-    """Whether the policy reaches each goal from its start within ``horizon`` steps."""
+    """Whether the policy reaches each goal from its start within ``horizon`` steps.
+
+    ``deterministic`` may be one flag per row: the rows with the mean action and the
+    rows with sampled actions then step as one batch. The sampled rows draw their noise
+    from ``generator`` exactly as they would alone (one draw per step for those still
+    running), so each row's outcome is the one it has in a call of its own kind.
+    """
     states = starts.copy()
     reached = np.zeros(len(starts), dtype=bool)
+    mean_action = np.broadcast_to(np.asarray(deterministic, dtype=bool), (len(starts),))
     actor = NumpyActor(policy)
     for _ in range(horizon):
         idx = np.flatnonzero(~reached)
         if not len(idx):
             break
-        a = actor.sample(policy_input(env, states[idx], goals[idx], relative_goal), generator,
-                         deterministic=deterministic)
+        a = actor.mean(policy_input(env, states[idx], goals[idx], relative_goal))
+        sampled = ~mean_action[idx]
+        if sampled.any():
+            noise = torch.randn((int(sampled.sum()), a.shape[1]), generator=generator,
+                                dtype=torch.float32).numpy()
+            a[sampled] += actor.std * noise
         states[idx] = env.step(states[idx], a)
         reached[idx] = env.is_success(states[idx], goals[idx])
     return reached

@@ -95,6 +95,32 @@ def test_evaluate_policy_counts_reached_goals():
     assert reached.tolist() == [True, False]
 
 
+def test_evaluate_policy_with_both_kinds_in_one_batch_equals_two_calls():
+    """Rows with the mean action and rows with sampled actions, stepped together, reach
+    exactly the goals they reach in a call of their own kind (same generator seed)."""
+    from regrow.core.envs.sparse_reacher import SparseReacher
+    env = SparseReacher()
+    rng = np.random.default_rng(4)
+    starts = env.sample_uniform_states(60, rng)
+    goals = env.goal_of(env.sample_uniform_states(60, rng))
+    goals[:30] = env.goal_of(starts[:30]) + rng.normal(scale=0.03, size=(30, 2))  # near
+    torch.manual_seed(2)
+    policy = GaussianPolicy(env.obs_dim + env.goal_dim, 2, (16, 16), init_log_std=0.0)
+
+    def alone(deterministic: bool) -> np.ndarray:
+        return evaluate_policy(env, policy, starts, goals, horizon=30,
+                               deterministic=deterministic,
+                               generator=torch.Generator().manual_seed(7))
+
+    sampled, mean = alone(False), alone(True)
+    both = evaluate_policy(env, policy, np.concatenate([starts, starts]),
+                           np.concatenate([goals, goals]), horizon=30,
+                           deterministic=np.repeat([False, True], 60),
+                           generator=torch.Generator().manual_seed(7))
+    assert both[:60].tolist() == sampled.tolist() and both[60:].tolist() == mean.tolist()
+    assert 0 < sampled.sum() < 60 and sampled.tolist() != mean.tolist()  # a real check
+
+
 def test_numpy_actor_acts_as_the_torch_policy():
     from regrow.core.policy import NumpyActor
     torch.manual_seed(3)
