@@ -17,19 +17,22 @@ LOG_2PI = math.log(2.0 * math.pi)
 
 
 def tanh(x: torch.Tensor) -> torch.Tensor:
-    """tanh(x) = 2 sigmoid(2x) - 1: the same function, written through the sigmoid
-    (see ``Tanh``)."""
-    return torch.sigmoid(2.0 * x) * 2.0 - 1.0
+    """tanh(x), by NumPy's tanh when no gradient is asked for (see ``Tanh``)."""
+    if x.requires_grad and torch.is_grad_enabled():
+        return torch.tanh(x)
+    return torch.from_numpy(np.tanh(x.detach().numpy()))
 
 
 class Tanh(nn.Module):
-    """The tanh layer of the MLPs: tanh(x) = 2 sigmoid(2x) - 1.
+    """The tanh layer of the MLPs.
 
-    torch 2.13's CPU tanh kernel runs about 10x slower than its sigmoid on the
-    project's machines (float32, 5,121 x 64: 692 us against 70 us; this form, four
-    element-wise operations, 154 us), and the MLPs' tanh layers were a third of
-    the TRPO update (``docs/algorithm.md``). The two forms differ by at most 2e-7
-    in float32. No parameters: state dicts are those of ``nn.Tanh`` MLPs.
+    Without autograd (acting, the line search, ``MlpPasses``: every pass of the TRPO
+    update) it is NumPy's float32 tanh. torch 2.13's CPU tanh is fast on some of the
+    project's machines and about 10x slower than its sigmoid on others; NumPy's was the
+    fastest of the three forms on both (float32, 5,121 x 64: 53 us against 692 us for
+    ``torch.tanh`` and 154 us for 2 sigmoid(2x) - 1 on one; 113 us against 119 us and
+    508 us on the other: ``docs/algorithm.md``). The two agree to 6e-8. With autograd it
+    is ``torch.tanh``. No parameters: state dicts are those of ``nn.Tanh`` MLPs.
     """
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -79,7 +82,7 @@ class MlpPasses:
         for k, m in enumerate(linears):
             h = torch.addmm(m.bias.detach(), h, self.weights[k].T)
             if k < len(linears) - 1:
-                h = tanh(h)
+                np.tanh(h.numpy(), out=h.numpy())   # h is addmm's fresh output
                 self.slopes.append(1.0 - h * h)
                 self.inputs.append(h)
         self.out = h

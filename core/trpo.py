@@ -173,15 +173,22 @@ class TRPO:
         self._pool = (ThreadPoolExecutor(1, thread_name_prefix="value-fit")
                       if threads > 1 else None)
         self.vf_optimizer = torch.optim.Adam(value.parameters(), lr=config.vf_lr, fused=True)
+        self.last_mean: torch.Tensor | None = None
 
-    def surrogate(self, batch: Batch, advantages: torch.Tensor) -> torch.Tensor:
-        """L(theta) = mean[exp(log pi_theta - log pi_old) * A]."""
-        ratio = torch.exp(self.policy.log_prob(batch.obs, batch.actions) - batch.log_prob)
-        return (ratio * advantages).mean()
+    def surrogate(self, batch: Batch, advantages: torch.Tensor,
+                  mean: torch.Tensor | None = None) -> torch.Tensor:
+        """L(theta) = mean[exp(log pi_theta - log pi_old) * A]; ``mean`` = mu_theta(obs) if
+        already computed."""
+        if mean is None:
+            mean = self.policy(batch.obs)
+        log_prob = gaussian_log_prob(mean, self.policy.log_std, batch.actions)
+        return (torch.exp(log_prob - batch.log_prob) * advantages).mean()
 
     def mean_kl(self, batch: Batch, mean_old: torch.Tensor, log_std_old: torch.Tensor):
-        new_mean = self.policy(batch.obs)
-        return gaussian_kl(mean_old, log_std_old, new_mean, self.policy.log_std).mean()
+        """mean_s KL(pi_old || pi_theta); keeps mu_theta(obs) as ``last_mean``, so the
+        line search's surrogate of the same try needs no second forward pass."""
+        self.last_mean = self.policy(batch.obs)
+        return gaussian_kl(mean_old, log_std_old, self.last_mean, self.policy.log_std).mean()
 
     def update_policy(self, batch: Batch) -> dict[str, float]:
         if self._pool is None:
@@ -214,9 +221,11 @@ class TRPO:
             step = torch.sqrt(2.0 * cfg.max_kl / xFx) * x
             for k in range(cfg.ls_tries):
                 vector_to_parameters(old_params + cfg.ls_shrink**k * step, params)
+                self.last_mean = None
                 with torch.no_grad():
                     kl_k = self.mean_kl(batch, mean_old, log_std_old).item()
-                    gain_k = (self.surrogate(batch, adv) - surrogate_old).item()
+                    gain_k = ((self.surrogate(batch, adv, self.last_mean) - surrogate_old).item()
+                              if kl_k <= cfg.max_kl else 0.0)   # the gain only counts then
                 if kl_k <= cfg.max_kl and gain_k > 0.0:
                     accepted, kl, gain = True, kl_k, gain_k
                     break
