@@ -231,3 +231,28 @@ def test_the_value_fit_on_a_second_thread_changes_nothing():
     (s1, p1, v1), (s2, p2, v2) = results
     assert s1 == s2
     assert torch.equal(p1, p2) and torch.equal(v1, v2)
+
+
+def test_the_lean_adam_step_equals_adam_step_bit_for_bit():
+    """TRPO._adam_step calls Adam's fused kernel on the optimizer's own state: the value
+    network's parameters and the optimizer's state end exactly as with Adam.step()."""
+    nets = [ValueFunction(5, (7, 6)) for _ in range(2)]
+    nets[1].load_state_dict(nets[0].state_dict())
+    learner = TRPO(GaussianPolicy(5, 2, (4,), init_log_std=0.0), nets[1], TRPOConfig(),
+                   torch.Generator())
+    reference = torch.optim.Adam(nets[0].parameters(), lr=TRPOConfig().vf_lr, fused=True)
+    g = torch.Generator().manual_seed(3)
+    for _ in range(6):
+        grads = [torch.randn(p.shape, generator=g) for p in nets[0].parameters()]
+        for net in nets:
+            for p, grad in zip(net.parameters(), grads, strict=True):
+                p.grad = grad.clone()
+        reference.step()
+        learner._adam_step()
+    for a, b in zip(nets[0].parameters(), nets[1].parameters(), strict=True):
+        assert torch.equal(a, b)
+    ours = learner.vf_optimizer.state_dict()["state"]
+    for k, st in reference.state_dict()["state"].items():
+        for name in ("step", "exp_avg", "exp_avg_sq"):
+            assert torch.equal(st[name], ours[k][name])
+    assert float(ours[0]["step"]) == 6.0
