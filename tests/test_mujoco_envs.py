@@ -69,18 +69,18 @@ def test_reacher_success_boundaries(reacher):
 
 
 def test_reacher_step_equals_plain_mj_step_on_the_unchanged_reacher_xml(reacher, rng):
-    """The simulated model (no target body, no collision detection) moves the arm exactly
-    as gymnasium's reacher.xml does, bit for bit, over many steps from fast states that
-    drive joint 1 into its limit."""
+    """The simulated model (no target body, no geoms, no collision detection) moves the
+    arm exactly as gymnasium's reacher.xml does, bit for bit, over many steps from fast
+    states that drive joint 1 into its limit."""
     m = mujoco.MjModel.from_xml_path(REACHER_XML)
-    assert (m.nq, reacher.model.nq) == (4, 2)
+    assert (m.nq, reacher.model.nq, reacher.model.ngeom) == (4, 2, 0)
     assert reacher.model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONTACT
     d = mujoco.MjData(m)
-    states = reacher.sample_uniform_states(16, rng)
-    states[:, 2:] = rng.normal(scale=5.0, size=(16, 2))
+    states = reacher.sample_uniform_states(32, rng)
+    states[:, 2:] = rng.normal(scale=5.0, size=(32, 2))
     at_limit = 0
-    for _ in range(40):
-        actions = rng.uniform(-1.5, 1.5, size=(16, 2))
+    for _ in range(50):
+        actions = rng.uniform(-1.5, 1.5, size=(32, 2))
         got = reacher.step(states, actions)
         for s, a, g in zip(states, actions, got, strict=True):
             mujoco.mj_resetData(m, d)

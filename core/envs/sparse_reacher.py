@@ -4,13 +4,16 @@ Model: gymnasium's ``reacher.xml`` (links 0.1 m, fingertip 0.11 m past the secon
 joint, reach 0.21 m, timestep 0.01 s, RK4, motors with gear 200, control in [-1, 1]);
 one environment step is ``frame_skip`` = 2 MuJoCo steps (dt 0.02 s).
 
-``physics_model`` simulates it at about half the cost with the arm's motion unchanged
-bit for bit (tested against ``reacher.xml`` itself):
+``physics_model`` simulates it at about a third of the cost with the arm's motion
+unchanged bit for bit (tested against ``reacher.xml`` itself, the joint limit active):
 
 - the model's target body and its two slide joints are removed: goals are given by the
   loop, and the target, a separate tree, never acts on the arm;
 - collision detection is off (``mjDSBL_CONTACT``): every geom has ``contype`` 0 or
-  ``conaffinity`` 0 on both sides of any pair, so the model can have no contact.
+  ``conaffinity`` 0 on both sides of any pair, so the model can have no contact;
+- with no contact, geoms only give the bodies their mass and inertia: the arm's bodies
+  get those values, exactly as compiled from reacher.xml, and every geom is removed, so
+  MuJoCo no longer places 9 geoms 4 times a step (RK4) for nothing.
 
 Rendering uses the unchanged model, its target put on the goal.
 
@@ -45,9 +48,22 @@ Q1_LIMIT = 3.0
 
 
 def physics_model() -> mujoco.MjModel:
-    """``reacher.xml`` without its target body, collision detection off (module docstring)."""
+    """``reacher.xml`` as simulated: no target body, no geoms, no collision detection
+    (module docstring); the arm's bodies keep the masses and inertias that the unchanged
+    model's compiler computes from its geoms, copied exactly."""
+    full = mujoco.MjModel.from_xml_path(REACHER_XML)
     spec = mujoco.MjSpec.from_file(REACHER_XML)
     spec.delete(spec.body("target"))
+    for geom in list(spec.worldbody.geoms):
+        spec.delete(geom)
+    for name in ("body0", "body1", "fingertip"):
+        body, compiled = spec.body(name), full.body(name)
+        body.explicitinertial = True
+        body.mass = float(compiled.mass[0])
+        body.inertia, body.ipos, body.iquat = (compiled.inertia.copy(), compiled.ipos.copy(),
+                                               compiled.iquat.copy())
+        for geom in list(body.geoms):
+            spec.delete(geom)
     spec.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
     return spec.compile()
 
