@@ -8,6 +8,9 @@ instances side by side, each on its own thread with the policy in its loop.
 References, interleaved with the measurements: the single-thread raw
 ``mj_step`` rate of the same model (per env step: frame skip 2 for the Reacher,
 the measured MuJoCo steps per env step for the Maze) and ``gym.make("Reacher-v5")``.
+The Reacher's model is the one SparseReacher simulates (``physics_model``: reacher.xml
+without its target and geoms, no collision detection, the same motion bit for bit);
+raw ``mj_step`` of reacher.xml unchanged is printed beside it, for what that saves.
 
 The table gives medians over ``--repeats`` rounds. The targets' ratios are paired:
 reference and candidate run in alternating short blocks (``--block`` seconds) and
@@ -44,6 +47,7 @@ import torch
 from regrow.core.envs import make_env
 from regrow.core.envs.base import lane_sizes
 from regrow.core.envs.maze import reference_step
+from regrow.core.envs.sparse_reacher import REACHER_XML
 from regrow.core.policy import GaussianPolicy, NumpyActor
 from regrow.core.rollouts import policy_input, run_in_lanes
 from regrow.core.threads import use_one_thread
@@ -266,10 +270,12 @@ def main() -> None:
     torch.manual_seed(0)
     policy = GaussianPolicy(reacher.obs_dim + reacher.goal_dim, 2, (64, 64), -0.5)
     rows: dict[str, list[float]] = {}
-    refs, gyms = [], []
+    refs, gyms, unchanged = [], [], []
+    reacher_xml = mujoco.MjModel.from_xml_path(REACHER_XML)
     vector, sync = gym_vector("vector_entry_point"), gym_vector("sync")
     for _ in range(args.repeats):  # interleaved, medians: the machine's speed drifts
         refs.append(raw_mj_step(reacher.model, 2, S))
+        unchanged.append(raw_mj_step(reacher_xml, 2, S))
         gyms.append(gym_reacher(S))
         for b in BATCHES:
             rows.setdefault(f"random b{b}", []).append(batched(reacher, b, S, None))
@@ -280,6 +286,9 @@ def main() -> None:
     raw, ref_gym = statistics.median(refs), statistics.median(gyms)
     print("SparseReacher (env steps/s; ratios to the single-thread raw mj_step rate, frame skip 2)")
     print(f"  raw mj_step x2, 1 thread: {raw:10,.0f}")
+    raw_xml = statistics.median(unchanged)
+    print(f"  the same on reacher.xml unchanged: {raw_xml:,.0f} "
+          f"(the simulated model runs {raw / raw_xml:.2f}x as fast)")
     print(f"  gym.make('Reacher-v5'):   {ref_gym:10,.0f}  ({ref_gym / raw:.2f}x raw)")
     for name, values in rows.items():
         v = statistics.median(values)
