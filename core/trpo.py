@@ -34,6 +34,7 @@ from regrow.core.policy import (
     gaussian_kl,
     gaussian_log_prob,
 )
+from regrow.core.value_fit import ValueFit
 
 
 @dataclass
@@ -173,6 +174,8 @@ class TRPO:
         self._pool = (ThreadPoolExecutor(1, thread_name_prefix="value-fit")
                       if threads > 1 else None)
         self.vf_optimizer = torch.optim.Adam(value.parameters(), lr=config.vf_lr, fused=True)
+        """Holds the value fit's Adam state (``ValueFit`` steps it), in Adam's format."""
+        self.value_fit = ValueFit(value.net, self.vf_optimizer)
         self.last_mean: torch.Tensor | None = None
 
     def surrogate(self, batch: Batch, advantages: torch.Tensor,
@@ -243,52 +246,11 @@ class TRPO:
         }
 
     def _fit_value(self, batch: Batch) -> float:
-        """Adam on mean (V(x) - R)^2 for ``vf_epochs`` passes; returns the last pass's loss.
-
-        The loss's gradient is J^T (2 (V - R) / n) with J = dV / dphi, by hand
-        (``MlpPasses``): the gradient autograd gives, with fewer torch calls per step.
-        Each pass permutes the batch once and takes its minibatches as slices.
-        """
+        """Adam on mean (V(x) - R)^2 for ``vf_epochs`` passes (``core/value_fit.py``);
+        returns the last pass's loss."""
         cfg = self.config
-        n = batch.obs.shape[0]
-        params = list(self.value.net.parameters())
-        last = 0.0
-        for epoch in range(cfg.vf_epochs):
-            perm = torch.randperm(n, generator=self.generator)
-            obs, returns = batch.obs[perm], batch.returns[perm]
-            total = torch.zeros(())
-            for start in range(0, n, cfg.vf_minibatch):
-                rows = slice(start, start + cfg.vf_minibatch)
-                passes = MlpPasses(self.value.net, obs[rows])
-                residual = passes.out[:, 0] - returns[rows]
-                grads = passes.vjp((2.0 / len(residual)) * residual[:, None])
-                for p, g in zip(params, grads, strict=True):
-                    p.grad = g
-                self._adam_step()
-                if epoch == cfg.vf_epochs - 1:
-                    total += residual @ residual
-            last = total.item() / n
-        return last
-
-    def _adam_step(self) -> None:
-        """``self.vf_optimizer.step()``, without its per-call overhead once its state exists:
-        the step counters and the fused kernel it calls, on its own state tensors, so
-        the results are the same bit for bit (``tests/test_trpo.py``). About 7 us
-        against 83 us per step, 33 steps per update."""
-        opt = self.vf_optimizer
-        group = opt.param_groups[0]
-        params = group["params"]
-        if not hasattr(torch, "_fused_adam_") or any(p not in opt.state for p in params):
-            opt.step()
-            return
-        states = [opt.state[p] for p in params]
-        steps = [st["step"] for st in states]
-        torch._foreach_add_(steps, 1)
-        torch._fused_adam_(
-            [p.detach() for p in params], [p.grad for p in params],
-            [st["exp_avg"] for st in states], [st["exp_avg_sq"] for st in states], [], steps,
-            amsgrad=False, lr=group["lr"], beta1=group["betas"][0], beta2=group["betas"][1],
-            weight_decay=group["weight_decay"], eps=group["eps"], maximize=False)
+        return self.value_fit.fit(batch.obs, batch.returns, epochs=cfg.vf_epochs,
+                                  minibatch=cfg.vf_minibatch, generator=self.generator)
 
     def close(self) -> None:
         """Stop the value fit's thread, if any."""

@@ -233,26 +233,43 @@ def test_the_value_fit_on_a_second_thread_changes_nothing():
     assert torch.equal(p1, p2) and torch.equal(v1, v2)
 
 
-def test_the_lean_adam_step_equals_adam_step_bit_for_bit():
-    """TRPO._adam_step calls Adam's fused kernel on the optimizer's own state: the value
-    network's parameters and the optimizer's state end exactly as with Adam.step()."""
+def test_value_fit_equals_torch_adam_on_the_autograd_loss():
+    """ValueFit (NumPy) follows torch.optim.Adam on the autograd loss mean (V - R)^2 over
+    the same minibatches, to float32 rounding, and leaves Adam's state in Adam's format."""
+    from regrow.core.value_fit import ValueFit
+    torch.manual_seed(0)
     nets = [ValueFunction(5, (7, 6)) for _ in range(2)]
     nets[1].load_state_dict(nets[0].state_dict())
-    learner = TRPO(GaussianPolicy(5, 2, (4,), init_log_std=0.0), nets[1], TRPOConfig(),
-                   torch.Generator())
-    reference = torch.optim.Adam(nets[0].parameters(), lr=TRPOConfig().vf_lr, fused=True)
-    g = torch.Generator().manual_seed(3)
-    for _ in range(6):
-        grads = [torch.randn(p.shape, generator=g) for p in nets[0].parameters()]
-        for net in nets:
-            for p, grad in zip(net.parameters(), grads, strict=True):
-                p.grad = grad.clone()
-        reference.step()
-        learner._adam_step()
+    x, r = torch.randn(100, 5), torch.randn(100)
+    cfg = TRPOConfig(vf_epochs=3, vf_minibatch=32, vf_lr=1e-2)
+    reference = torch.optim.Adam(nets[0].parameters(), lr=cfg.vf_lr)
+    g = torch.Generator().manual_seed(4)
+    losses = []
+    for _ in range(cfg.vf_epochs):
+        perm = torch.randperm(100, generator=g)
+        total = 0.0
+        for start in range(0, 100, cfg.vf_minibatch):
+            idx = perm[start:start + cfg.vf_minibatch]
+            loss = (nets[0](x[idx]) - r[idx]).pow(2).mean()
+            reference.zero_grad()
+            loss.backward()
+            reference.step()
+            total += loss.item() * len(idx)
+        losses.append(total / 100)
+    ours = torch.optim.Adam(nets[1].parameters(), lr=cfg.vf_lr, fused=True)
+    last = ValueFit(nets[1].net, ours).fit(x, r, epochs=cfg.vf_epochs,
+                                            minibatch=cfg.vf_minibatch,
+                                            generator=torch.Generator().manual_seed(4))
+    assert last == pytest.approx(losses[-1], rel=1e-5)
+    assert losses[-1] < losses[0]
     for a, b in zip(nets[0].parameters(), nets[1].parameters(), strict=True):
-        assert torch.equal(a, b)
-    ours = learner.vf_optimizer.state_dict()["state"]
-    for k, st in reference.state_dict()["state"].items():
-        for name in ("step", "exp_avg", "exp_avg_sq"):
-            assert torch.equal(st[name], ours[k][name])
-    assert float(ours[0]["step"]) == 6.0
+        torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6)
+    want, got = reference.state_dict()["state"], ours.state_dict()["state"]
+    for k, st in want.items():
+        assert float(got[k]["step"]) == float(st["step"]) == 12.0
+        for name in ("exp_avg", "exp_avg_sq"):
+            torch.testing.assert_close(got[k][name], st[name], rtol=1e-5, atol=1e-7)
+    # a second fit goes on from that state, as Adam would: loaded, not restarted
+    ValueFit(nets[1].net, ours).fit(x, r, epochs=1, minibatch=100,
+                                    generator=torch.Generator())
+    assert float(ours.state_dict()["state"][0]["step"]) == 13.0
