@@ -13,8 +13,10 @@ g_W = u^T h, g_b = sum_rows u, u <- (u W) (1 - h^2) down the layers), and the Ad
 
 on the flat parameter vector. Why NumPy: the fit is 33 steps on (512, 64) float32 arrays,
 where each torch call costs several microseconds of dispatch; the same steps in NumPy take
-0.8x the time of the hand-written torch version with Adam's fused kernel (10.3 against
-12.9 ms per fit of 5,224 samples, paired; ``docs/algorithm.md``). The network
+0.73x the time of the hand-written torch version with Adam's fused kernel (9.6 against
+13.1 ms per fit of 5,224 samples, paired; ``docs/algorithm.md``). Not everything is
+cheaper in NumPy: its float32 matmuls of these shapes ran 1.4x slower than torch's, which
+is why the policy's passes (``MlpPasses``) stay in torch. The network
 stays a torch module: its parameters are read at the start of a fit and written back at
 the end, and Adam's moments and step count live in ``optimizer``'s state, in the format of
 ``torch.optim.Adam``, so checkpoints are unchanged. The minibatch order is drawn from the
@@ -90,9 +92,10 @@ class ValueFit:
                 inputs.append(h)
         residual = h[:, 0] - r
         u = (residual * np.float32(2.0 / len(r)))[:, None]
+        ones = np.ones(len(r), dtype=u.dtype)
         for k in range(len(weights) - 1, -1, -1):
             np.matmul(u.T, inputs[k], out=self._grad[2 * k])
-            np.sum(u, axis=0, out=self._grad[2 * k + 1])
+            np.matmul(ones, u, out=self._grad[2 * k + 1])   # sum over rows; 4 us, not 21
             if k:
                 h = inputs[k]
                 # (n, 1) @ (1, m) is an outer product: NumPy's matmul takes 86 us for it
