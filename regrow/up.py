@@ -134,6 +134,11 @@ class _Interrupts:
             self.workers.send_signal(signal.SIGTERM)
             self.told_workers = True
 
+    @property
+    def stop_signal(self) -> int | None:
+        """What stopping the workers sends: SIGTERM, or nothing if it was passed on."""
+        return None if self.told_workers else signal.SIGTERM
+
     def __enter__(self) -> _Interrupts:
         self._previous = {s: signal.signal(s, self._handle)
                           for s in (signal.SIGINT, signal.SIGTERM)}
@@ -210,7 +215,7 @@ def up(args: argparse.Namespace, spec: ExperimentSpec) -> int:
             if interrupts.seen:
                 print("\nregrow: stopping: workers finish their iteration and give their runs "
                       "back")
-                _stop(workers, None if interrupts.told_workers else signal.SIGTERM)
+                _stop(workers, interrupts.stop_signal)
                 _stop(server)
                 print("regrow: stopped; run `regrow up` again in this directory to resume")
                 return 130
@@ -226,5 +231,5 @@ def up(args: argparse.Namespace, spec: ExperimentSpec) -> int:
                     time.sleep(0.5)
             return 0 if counts.get(RunState.SUCCEEDED, 0) == len(runs) else 1
         finally:
-            _stop(workers, None if interrupts.told_workers else signal.SIGTERM)
+            _stop(workers, interrupts.stop_signal)
             _stop(server)
