@@ -88,6 +88,16 @@ class MlpPasses:
         self.out = h
         """The network's output on x."""
 
+    def rows(self, index: slice) -> MlpPasses:
+        """The same passes restricted to the inputs' rows ``index`` (copied contiguous):
+        a forward pass on x[index] without computing it again."""
+        part = object.__new__(MlpPasses)
+        part.weights = self.weights
+        part.inputs = [h[index].contiguous() for h in self.inputs]
+        part.slopes = [s[index].contiguous() for s in self.slopes]
+        part.out = self.out[index]
+        return part
+
     def jvp(self, tangents: list[torch.Tensor]) -> torch.Tensor:
         """J v: the change of the output along the parameter change ``tangents``."""
         dh = None

@@ -106,6 +106,7 @@ def fisher_vector_product(
     mean_old: torch.Tensor,
     log_std_old: torch.Tensor,
     damping: float,
+    passes: MlpPasses | None = None,
 ) -> Callable[[torch.Tensor], torch.Tensor]:
     """v -> (F + damping I) v, F the Fisher matrix of pi_old on ``obs``, in closed form.
 
@@ -120,12 +121,14 @@ def fisher_vector_product(
     on 1,024 samples of a 64-64 policy, against 1.03 ms for the double-backward
     Hessian-vector product it replaced. F is taken at the policy's current parameters,
     which are theta_old when TRPO calls this; in closed form it does not need
-    ``mean_old``, which the signature keeps for its callers and tests.
+    ``mean_old``, which the signature keeps for its callers and tests. ``passes``: the
+    policy's forward pass on ``obs`` if already made (TRPO slices its full-batch pass).
     """
     params = list(policy.parameters())
     if params[0] is not policy.log_std:  # a module's own parameters come before its children's
         raise ValueError("the flat parameter vector must start with log_std")
-    passes = MlpPasses(policy.mean_net, obs)
+    if passes is None:
+        passes = MlpPasses(policy.mean_net, obs)
     sizes = [p.numel() for p in params]
     shapes = [p.shape for p in params]
     weight = torch.exp(-2.0 * log_std_old) / len(obs)     # diag(1/std^2), and the mean
@@ -214,7 +217,7 @@ class TRPO:
         surrogate_old, g = surrogate_gradient(passes, log_std_old, batch, adv)
         sub = slice(None, None, cfg.fvp_stride)
         fvp = fisher_vector_product(self.policy, batch.obs[sub], mean_old[sub], log_std_old,
-                                    cfg.cg_damping)
+                                    cfg.cg_damping, passes=passes.rows(sub))
         x = conjugate_gradient(fvp, g, cfg.cg_iters)
         xFx = x @ fvp(x)
 

@@ -273,3 +273,17 @@ def test_value_fit_equals_torch_adam_on_the_autograd_loss():
     ValueFit(nets[1].net, ours).fit(x, r, epochs=1, minibatch=100,
                                     generator=torch.Generator())
     assert float(ours.state_dict()["state"][0]["step"]) == 13.0
+
+
+def test_passes_restricted_to_rows_are_the_passes_of_those_rows():
+    """TRPO's Fisher-vector products use its full-batch pass sliced to every 5th row."""
+    policy = double_mlp(seed=5)
+    x = torch.randn(23, 5, dtype=torch.float64)
+    sub = slice(None, None, 5)
+    part, alone = MlpPasses(policy.mean_net, x).rows(sub), MlpPasses(policy.mean_net, x[sub])
+    np.testing.assert_allclose(part.out.numpy(), alone.out.numpy(), rtol=1e-12)
+    log_std = policy.log_std.detach()
+    v = torch.randn(sum(p.numel() for p in policy.parameters()), dtype=torch.float64)
+    sliced = fisher_vector_product(policy, x[sub], part.out, log_std, 0.1, passes=part)(v)
+    own = fisher_vector_product(policy, x[sub], alone.out, log_std, 0.1)(v)
+    np.testing.assert_allclose(sliced.numpy(), own.numpy(), rtol=1e-10, atol=1e-12)
