@@ -91,8 +91,15 @@ def record(env: BatchedEnv, policy: GaussianPolicy, starts: np.ndarray, goals: n
                              generator=torch.Generator().manual_seed(seed),
                              relative_goal=relative_goal)
     steps, n = trace.shape[:2]
-    frames = env.render_frames(trace.reshape(steps * n, -1), np.tile(goals, (steps, 1)),
-                               (size, size)).reshape(steps, n, size, size, 3)
+    # An ended episode holds its last state: render each held frame once, then copy it.
+    live = (reached_at < 0) | (np.arange(steps)[:, None] <= reached_at)   # (steps, n)
+    rows = np.flatnonzero(live.reshape(-1))
+    frames = np.empty((steps * n, size, size, 3), dtype=np.uint8)
+    frames[rows] = env.render_frames(trace.reshape(steps * n, -1)[rows],
+                                     np.tile(goals, (steps, 1))[rows], (size, size))
+    frames = frames.reshape(steps, n, size, size, 3)
+    for k in np.flatnonzero(reached_at >= 0):
+        frames[reached_at[k] + 1:, k] = frames[reached_at[k], k]
     green = (40, 190, 60)
     for k in np.flatnonzero(reached_at >= 0):
         ended = frames[reached_at[k]:, k]

@@ -51,6 +51,29 @@ def test_record_tiles_the_episodes_and_frames_a_success_in_green():
     assert not (video.frames[:, :BORDER, 32:] == (40, 190, 60)).all()
 
 
+def test_record_renders_each_held_frame_once_and_shows_what_rendering_all_would():
+    """An ended episode's held frames are copies of its last rendered one: the video equals
+    rendering every step of the trace, with fewer frames rendered."""
+    env, video = room_video(size=32)
+    torch.manual_seed(0)
+    policy = GaussianPolicy(env.obs_dim + env.goal_dim, 2, (8,), -0.5)
+    starts = np.array([[0.0, 0.0, 0.0, 0.0], [0.5, 0.5, 0.0, 0.0]])
+    goals = np.array([[0.0, 0.0], [-0.5, -0.5]])
+    trace, reached_at = play(env, policy, starts, goals, horizon=12,
+                             generator=torch.Generator().manual_seed(3))
+    every = env.render_frames(trace.reshape(26, -1), np.tile(goals, (13, 1)), (32, 32))
+    every = every.reshape(13, 2, 32, 32, 3)
+    inner = slice(BORDER, -BORDER)   # the green border aside
+    np.testing.assert_array_equal(video.frames[:, inner, :32][:, :, inner],
+                                  every[:, 0, inner, inner])
+    np.testing.assert_array_equal(video.frames[:, :, 32:], every[:, 1])
+    rendered = []
+    original = env.render_frames
+    env.render_frames = lambda s, g, size: rendered.append(len(s)) or original(s, g, size)
+    record(env, policy, starts, goals, iteration=7, horizon=12, seed=3, size=32, fps=10.0)
+    assert rendered == [13 + 2]   # the second episode's 13 frames, the first's 2
+
+
 def test_webp_plays_every_frame_at_the_environment_s_pace_and_jpegs_decode():
     _, video = room_video()
     img = Image.open(io.BytesIO(video.webp()))
