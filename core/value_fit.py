@@ -40,6 +40,9 @@ class ValueFit:
         for m in net:
             if not isinstance(m, nn.Linear | Tanh):
                 raise TypeError(f"ValueFit handles Linear and Tanh layers, not {m!r}")
+        group = optimizer.param_groups[0]
+        if len(optimizer.param_groups) != 1 or group["weight_decay"] or group["amsgrad"]:
+            raise ValueError("ValueFit steps plain Adam: one group, no weight decay or AMSGrad")
         self.params = list(net.parameters())
         self.optimizer = optimizer
         sizes = [p.numel() for p in self.params]

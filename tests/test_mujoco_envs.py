@@ -75,6 +75,7 @@ def test_reacher_step_equals_plain_mj_step_on_the_unchanged_reacher_xml(reacher,
     m = mujoco.MjModel.from_xml_path(REACHER_XML)
     assert (m.nq, reacher.model.nq, reacher.model.ngeom) == (4, 2, 0)
     assert reacher.model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONTACT
+    assert not m.geom_contype.any()   # why: no pair of reacher.xml's geoms can collide
     d = mujoco.MjData(m)
     states = reacher.sample_uniform_states(32, rng)
     states[:, 2:] = rng.normal(scale=5.0, size=(32, 2))

@@ -4,16 +4,17 @@ Model: gymnasium's ``reacher.xml`` (links 0.1 m, fingertip 0.11 m past the secon
 joint, reach 0.21 m, timestep 0.01 s, RK4, motors with gear 200, control in [-1, 1]);
 one environment step is ``frame_skip`` = 2 MuJoCo steps (dt 0.02 s).
 
-``physics_model`` simulates it at about a third of the cost with the arm's motion
-unchanged bit for bit (tested against ``reacher.xml`` itself, the joint limit active):
+``physics_model`` simulates it with the arm's motion unchanged bit for bit (tested against
+``reacher.xml`` itself, the joint limit active), its raw ``mj_step`` 1.41x as fast
+(``bench/envs.py``):
 
 - the model's target body and its two slide joints are removed: goals are given by the
   loop, and the target, a separate tree, never acts on the arm;
-- collision detection is off (``mjDSBL_CONTACT``): every geom has ``contype`` 0 or
-  ``conaffinity`` 0 on both sides of any pair, so the model can have no contact;
+- collision detection is off (``mjDSBL_CONTACT``): every geom of reacher.xml has
+  ``contype`` 0, so no pair of them can ever collide;
 - with no contact, geoms only give the bodies their mass and inertia: the arm's bodies
   get those values, exactly as compiled from reacher.xml, and every geom is removed, so
-  MuJoCo no longer places 9 geoms 4 times a step (RK4) for nothing.
+  MuJoCo no longer places 10 geoms 4 times a step (RK4) for nothing.
 
 Rendering uses the unchanged model, its target put on the goal.
 
