@@ -48,8 +48,9 @@ class ValueFit:
         sizes = [p.numel() for p in self.params]
         cuts = np.cumsum([0, *sizes]).tolist()
         total = cuts[-1]
-        self.phi, self.grad = np.zeros(total, np.float32), np.zeros(total, np.float32)
-        self.m, self.v = np.zeros(total, np.float32), np.zeros(total, np.float32)
+        dtype = self.params[0].detach().numpy().dtype   # the network's (float32 by default)
+        self.phi, self.grad = np.zeros(total, dtype), np.zeros(total, dtype)
+        self.m, self.v = np.zeros(total, dtype), np.zeros(total, dtype)
 
         def views(flat: np.ndarray) -> list[np.ndarray]:
             return [flat[a:b].reshape(p.shape) for a, b, p in

@@ -233,14 +233,16 @@ def test_the_value_fit_on_a_second_thread_changes_nothing():
     assert torch.equal(p1, p2) and torch.equal(v1, v2)
 
 
-def test_value_fit_equals_torch_adam_on_the_autograd_loss():
-    """ValueFit (NumPy) follows torch.optim.Adam on the autograd loss mean (V - R)^2 over
-    the same minibatches, to float32 rounding, and leaves Adam's state in Adam's format."""
+@pytest.mark.parametrize(("dtype", "rtol"), [(torch.float32, 1e-5), (torch.float64, 1e-10)])
+def test_value_fit_equals_torch_adam_on_the_autograd_loss(dtype, rtol):
+    """ValueFit (NumPy, in the network's dtype) follows torch.optim.Adam on the autograd
+    loss mean (V - R)^2 over the same minibatches, to rounding, and leaves Adam's state
+    in Adam's format."""
     from regrow.core.value_fit import ValueFit
     torch.manual_seed(0)
-    nets = [ValueFunction(5, (7, 6)) for _ in range(2)]
+    nets = [ValueFunction(5, (7, 6)).to(dtype) for _ in range(2)]
     nets[1].load_state_dict(nets[0].state_dict())
-    x, r = torch.randn(100, 5), torch.randn(100)
+    x, r = torch.randn(100, 5, dtype=dtype), torch.randn(100, dtype=dtype)
     cfg = TRPOConfig(vf_epochs=3, vf_minibatch=32, vf_lr=1e-2)
     reference = torch.optim.Adam(nets[0].parameters(), lr=cfg.vf_lr)
     g = torch.Generator().manual_seed(4)
@@ -260,15 +262,15 @@ def test_value_fit_equals_torch_adam_on_the_autograd_loss():
     last = ValueFit(nets[1].net, ours).fit(x, r, epochs=cfg.vf_epochs,
                                             minibatch=cfg.vf_minibatch,
                                             generator=torch.Generator().manual_seed(4))
-    assert last == pytest.approx(losses[-1], rel=1e-5)
+    assert last == pytest.approx(losses[-1], rel=rtol)
     assert losses[-1] < losses[0]
     for a, b in zip(nets[0].parameters(), nets[1].parameters(), strict=True):
-        torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6)
+        torch.testing.assert_close(a, b, rtol=rtol, atol=rtol / 10)
     want, got = reference.state_dict()["state"], ours.state_dict()["state"]
     for k, st in want.items():
         assert float(got[k]["step"]) == float(st["step"]) == 12.0
         for name in ("exp_avg", "exp_avg_sq"):
-            torch.testing.assert_close(got[k][name], st[name], rtol=1e-5, atol=1e-7)
+            torch.testing.assert_close(got[k][name], st[name], rtol=rtol, atol=rtol / 100)
     # a second fit goes on from that state, as Adam would: loaded, not restarted
     ValueFit(nets[1].net, ours).fit(x, r, epochs=1, minibatch=100,
                                     generator=torch.Generator())
