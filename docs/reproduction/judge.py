@@ -73,14 +73,15 @@ def steps_to(runs: list[RunSeries], variant: str, metric: str, level: float) -> 
     return Estimate.of(per_seed)
 
 
-def sigma_phases(runs: list[RunSeries], variant: str = ADAPTIVE) -> tuple[Estimate, Estimate]:
-    """sigma_early (first 10% of the iterations) and sigma_late (last 25%), per seed then
-    over seeds."""
+def sigma_phases(runs: list[RunSeries], variant: str = ADAPTIVE,
+                 early_fraction: float = 0.1) -> tuple[Estimate, Estimate]:
+    """sigma_early (first ``early_fraction`` of the iterations, 10% unless said) and
+    sigma_late (last 25%), per seed then over seeds."""
     early, late = [], []
     for r in (r for r in runs if r.variant == variant):
         its, _, sigma = r.metric(M.SIGMA)
         budget = int(r.iterations[-1])
-        early.append(float(sigma[its <= 0.1 * budget].mean()))
+        early.append(float(sigma[its <= early_fraction * budget].mean()))
         late.append(float(sigma[its > 0.75 * budget].mean()))
     return Estimate.of(early), Estimate.of(late)
 
@@ -193,13 +194,7 @@ def judge_maze(runs: list[RunSeries], metric: str) -> list[tuple[str, str, str]]
 
 def judge_c7_maze(runs: list[RunSeries]) -> tuple[str, str, str]:
     """sigma_early' (first 25% of the iterations) and sigma_late (last 25%)."""
-    early, late = [], []
-    for r in (r for r in runs if r.variant == ADAPTIVE):
-        its, _, sigma = r.metric(M.SIGMA)
-        budget = int(r.iterations[-1])
-        early.append(float(sigma[its <= 0.25 * budget].mean()))
-        late.append(float(sigma[its > 0.75 * budget].mean()))
-    e, lt = Estimate.of(early), Estimate.of(late)
+    e, lt = sigma_phases(runs, early_fraction=0.25)
     near = 0.8 * SIGMA_MAX
     return ("C7 (Maze)", f"sigma_early' = {e}, sigma_late = {lt}; near the maximum: >= "
             f"{near:.2f}", verdict(e.mean >= near - EPS, lt.mean >= near - EPS))
