@@ -178,8 +178,9 @@ class NumpyActor:
 
     A batched forward pass through a small MLP costs a fraction of torch's per-call
     overhead when done in NumPy; acting needs no gradients. Log-probabilities of the
-    actions taken are computed afterwards by the torch policy for the whole batch, so
-    TRPO's ratios use one consistent computation. Build a new actor after every update.
+    actions taken come afterwards from the torch policy's pass over the whole batch (TRPO's
+    pass at theta_old: ``Batch.log_prob``), so TRPO's ratios use one consistent
+    computation. Build a new actor after every update.
     """
 
     def __init__(self, policy: GaussianPolicy):
@@ -191,9 +192,13 @@ class NumpyActor:
     def mean(self, x: np.ndarray) -> np.ndarray:
         h = x
         for W, b in self.layers[:-1]:
-            h = np.tanh(h @ W + b)
+            h = h @ W           # a fresh array: the bias and tanh go in place
+            h += b
+            np.tanh(h, out=h)
         W, b = self.layers[-1]
-        return h @ W + b
+        h = h @ W
+        h += b
+        return h
 
     def sample(self, x: np.ndarray, generator: torch.Generator,
                deterministic: bool = False) -> np.ndarray:

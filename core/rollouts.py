@@ -247,7 +247,6 @@ def collect_rollouts(
     actions = _tensor([a for p in played for a in p.actions])
     final = [x for p in played for x in p.final_obs]
     with torch.no_grad():
-        log_prob = policy.log_prob(obs, actions)
         values_flat = value(obs).numpy().astype(np.float64)
         final_values = value(_tensor(final)).numpy() if final else np.zeros(0)
     advantages, returns = [], []
@@ -263,7 +262,7 @@ def collect_rollouts(
     batch = Batch(
         obs=obs,
         actions=actions,
-        log_prob=log_prob,
+        log_prob=None,   # the learner's pass at theta_old gives it (``Batch.log_prob``)
         advantages=torch.as_tensor(np.concatenate(advantages), dtype=torch.float32),
         returns=torch.as_tensor(np.concatenate(returns), dtype=torch.float32),
     )

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Protocol
 
 import torch
@@ -45,8 +45,10 @@ class Batch:
     """Policy inputs [obs(s_t), g], shape (n, in_dim)."""
     actions: torch.Tensor
     """Actions taken (before clipping by the environment), shape (n, action_dim)."""
-    log_prob: torch.Tensor
-    """log pi_old(a_t | s_t, g) under the policy that collected the batch, shape (n,)."""
+    log_prob: torch.Tensor | None
+    """log pi_old(a_t | s_t, g) under the policy that collected the batch, shape (n,); None
+    when that policy is the learner's current one (``collect_rollouts``): the update then
+    takes it from its own forward pass at theta_old instead of a pass of its own."""
     advantages: torch.Tensor
     """GAE advantages, shape (n,)."""
     returns: torch.Tensor
@@ -60,7 +62,8 @@ class Learner(Protocol):
     value: ValueFunction
 
     def update_policy(self, batch: Batch) -> dict[str, float]:
-        """UpdatePolicy: one improvement step from ``batch``; returns named statistics."""
+        """UpdatePolicy: one improvement step from ``batch`` (``batch.log_prob`` None: the
+        current policy collected it); returns named statistics."""
         ...
 
     def state_dict(self) -> dict: ...
@@ -151,6 +154,8 @@ def surrogate_gradient(passes: MlpPasses, log_std: torch.Tensor, batch: Batch,
 
     The flat gradient is laid out as ``policy.parameters()``: log std first.
     """
+    if batch.log_prob is None:
+        raise ValueError("surrogate_gradient needs the batch's log pi_old (Batch.log_prob)")
     mean = passes.out
     diff = batch.actions - mean
     inv_var = torch.exp(-2.0 * log_std)
@@ -185,6 +190,8 @@ class TRPO:
                   mean: torch.Tensor | None = None) -> torch.Tensor:
         """L(theta) = mean[exp(log pi_theta - log pi_old) * A]; ``mean`` = mu_theta(obs) if
         already computed."""
+        if batch.log_prob is None:
+            raise ValueError("surrogate needs the batch's log pi_old (Batch.log_prob)")
         if mean is None:
             mean = self.policy(batch.obs)
         log_prob = gaussian_log_prob(mean, self.policy.log_std, batch.actions)
@@ -214,6 +221,9 @@ class TRPO:
         passes = MlpPasses(self.policy.mean_net, batch.obs)
         mean_old = passes.out
         log_std_old = self.policy.log_std.detach().clone()
+        if batch.log_prob is None:   # pi_old is the current policy: the same forward pass
+            batch = replace(batch, log_prob=gaussian_log_prob(mean_old, log_std_old,
+                                                              batch.actions))
         surrogate_old, g = surrogate_gradient(passes, log_std_old, batch, adv)
         sub = slice(None, None, cfg.fvp_stride)
         fvp = fisher_vector_product(self.policy, batch.obs[sub], mean_old[sub], log_std_old,

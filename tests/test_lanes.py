@@ -136,7 +136,7 @@ def test_grouped_rollouts_are_deterministic_and_hold_whole_episodes(two):
     assert torch.equal(torch.randn(3, generator=gen_a), torch.randn(3, generator=gen_b))
     n = len(a.obs)
     assert n >= 640 and ea.lengths.sum() == n
-    assert a.log_prob.shape == a.advantages.shape == a.returns.shape == (n,)
+    assert a.advantages.shape == a.returns.shape == (n,) and a.log_prob is None
     c, *_ = collect(two, n_envs=32, seed=1)
     assert not torch.equal(a.obs[:16], c.obs[:16])
 

@@ -68,6 +68,23 @@ def test_reacher_success_boundaries(reacher):
     assert reacher.is_success(under, g)[0] and not reacher.is_success(over, g)[0]
 
 
+def test_reacher_is_success_is_eq_1_on_goal_of_and_fingertip_velocity(reacher, rng):
+    """The fused success test gives exactly the outcome of its definition, norms of
+    ``goal_of(s) - g`` and ``fingertip_velocity(s)``, also on states at the boundaries."""
+    s = np.concatenate([reacher.sample_uniform_states(4000, rng)[:, :2],
+                        rng.normal(0.0, 1.5, (4000, 2))], axis=1)
+    tips = reacher.goal_of(s)
+    # goals at a distance just under, at and just over epsilon; speeds around the bound
+    offset = rng.normal(size=(4000, 2))
+    offset *= (reacher.epsilon * rng.choice([1 - 1e-12, 1.0, 1 + 1e-12, 0.5], 4000)
+               / np.linalg.norm(offset, axis=1))[:, None]
+    g = tips + offset
+    expected = ((np.linalg.norm(reacher.goal_of(s) - g, axis=1) < reacher.epsilon)
+                & (np.linalg.norm(reacher.fingertip_velocity(s), axis=1) < reacher.success_speed))
+    np.testing.assert_array_equal(reacher.is_success(s, g), expected)
+    assert 0 < expected.sum() < len(expected)
+
+
 def test_reacher_step_equals_plain_mj_step_on_the_unchanged_reacher_xml(reacher, rng):
     """The simulated model (no target body, no geoms, no collision detection) moves the
     arm exactly as gymnasium's reacher.xml does, bit for bit, over many steps from fast

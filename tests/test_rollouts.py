@@ -83,7 +83,8 @@ def test_batch_holds_at_least_batch_size_steps_in_whole_episodes():
     assert 500 <= n < 500 + 8 * 20
     assert episodes.lengths.sum() == n  # every step belongs to a finished episode
     assert np.all(episodes.lengths <= 20)
-    assert batch.actions.shape == (n, 2) and batch.log_prob.shape == (n,)
+    assert batch.actions.shape == (n, 2)
+    assert batch.log_prob is None  # the learner takes log pi_old from its own pass
 
 
 def test_evaluate_policy_counts_reached_goals():

@@ -134,6 +134,25 @@ def test_trpo_step_respects_the_kl_bound_and_improves_the_surrogate():
     assert stats["trpo/value_loss"] > 0.0
 
 
+def test_a_batch_without_log_prob_takes_it_from_the_current_policy_exactly():
+    """``Batch.log_prob`` None (the current policy collected the batch): the update is
+    that of the batch carrying ``policy.log_prob``, bit for bit."""
+    results = []
+    for given in (True, False):
+        policy, value, batch = fixed_batch(seed=3)
+        if not given:
+            batch = Batch(obs=batch.obs, actions=batch.actions, log_prob=None,
+                          advantages=batch.advantages, returns=batch.returns)
+        learner = TRPO(policy, value, TRPOConfig(), torch.Generator().manual_seed(0))
+        stats = learner.update_policy(batch)
+        results.append((stats, parameters_to_vector(policy.parameters()).detach()))
+    (s1, p1), (s2, p2) = results
+    assert s1 == s2 and s1["trpo/ls_accepted"] == 1.0
+    assert torch.equal(p1, p2)
+    with pytest.raises(ValueError, match="log pi_old"):
+        learner.surrogate(batch, batch.advantages)
+
+
 def test_failed_line_search_restores_the_parameters():
     policy, value, batch = fixed_batch(seed=1)
     cfg = TRPOConfig(ls_tries=4)

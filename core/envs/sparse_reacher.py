@@ -73,6 +73,25 @@ def wrap(angle: np.ndarray | float) -> np.ndarray:
     return np.asarray((angle + np.pi) % (2 * np.pi) - np.pi)
 
 
+def fingertip(states: np.ndarray, velocity: bool = False) -> tuple[np.ndarray, ...]:
+    """The fingertip's position f_g(s) = (x, y) and, with ``velocity``, its velocity
+    J(q) qd = (vx, vy):
+
+        x = l1 cos q0 + l2 cos(q0 + q1),   y = l1 sin q0 + l2 sin(q0 + q1),
+        vx = -(l1 sin q0 + l2 sin(q0 + q1)) qd0 - l2 sin(q0 + q1) qd1,
+        vy = (l1 cos q0 + l2 cos(q0 + q1)) qd0 + l2 cos(q0 + q1) qd1.
+    """
+    q0, q01 = states[:, 0], states[:, 0] + states[:, 1]
+    c0, c01 = np.cos(q0), np.cos(q01)
+    s0, s01 = np.sin(q0), np.sin(q01)
+    x, y = L1 * c0 + L2 * c01, L1 * s0 + L2 * s01
+    if not velocity:
+        return x, y
+    qd0, qd1 = states[:, 2], states[:, 3]
+    vx = -(L1 * s0 + L2 * s01) * qd0 - L2 * s01 * qd1
+    vy = (L1 * c0 + L2 * c01) * qd0 + L2 * c01 * qd1
+    return x, y, vx, vy
+
 class SparseReacher(MjLanes, BatchedEnv):
     name = "SparseReacher"
     state_dim = 4
@@ -136,23 +155,20 @@ class SparseReacher(MjLanes, BatchedEnv):
         return out
 
     def goal_of(self, states: np.ndarray) -> np.ndarray:
-        q0, q01 = states[:, 0], states[:, 0] + states[:, 1]
-        return np.stack([L1 * np.cos(q0) + L2 * np.cos(q01),
-                         L1 * np.sin(q0) + L2 * np.sin(q01)], axis=1)
+        return np.stack(fingertip(states)[:2], axis=1)
 
     def fingertip_velocity(self, states: np.ndarray) -> np.ndarray:
         """d/dt f_g(s) = J(q) qd."""
-        q0, q01 = states[:, 0], states[:, 0] + states[:, 1]
-        qd0, qd1 = states[:, 2], states[:, 3]
-        s0, s01, c0, c01 = np.sin(q0), np.sin(q01), np.cos(q0), np.cos(q01)
-        vx = -(L1 * s0 + L2 * s01) * qd0 - L2 * s01 * qd1
-        vy = (L1 * c0 + L2 * c01) * qd0 + L2 * c01 * qd1
-        return np.stack([vx, vy], axis=1)
+        return np.stack(fingertip(states, velocity=True)[2:], axis=1)
 
     def is_success(self, states: np.ndarray, goals: np.ndarray) -> np.ndarray:
-        near = np.linalg.norm(self.goal_of(states) - goals, axis=1) < self.epsilon
-        slow = np.linalg.norm(self.fingertip_velocity(states), axis=1) < self.success_speed
-        return near & slow
+        """|f_g(s) - g| < epsilon and |J(q) qd| < success_speed, from one evaluation of the
+        arm's sines and cosines (the same numbers as ``goal_of`` and ``fingertip_velocity``
+        with ``np.linalg.norm``: tested)."""
+        x, y, vx, vy = fingertip(states, velocity=True)
+        dx, dy = x - goals[:, 0], y - goals[:, 1]
+        near = np.sqrt(dx * dx + dy * dy) < self.epsilon
+        return near & (np.sqrt(vx * vx + vy * vy) < self.success_speed)
 
     def sample_uniform_states(self, n: int, rng: np.random.Generator) -> np.ndarray:
         out = np.zeros((n, 4))
