@@ -18,6 +18,10 @@ Three targets (issue 14), each printed with "meets" or "MISSES":
 3. 2 thread lanes (``env_kwargs.nthread = 2``) >= 1.3x the 1-lane rate, paired: 1 and 2
    lanes alternate, ``--repeats`` pairs, the median of the pairs' ratios.
 
+Beside (1) it prints MuJoCo's share of regrow's wall time (time inside ``Rollout.rollout``)
+and the ceiling that share sets: the rate regrow would reach if everything but the physics
+took no time.
+
     python bench/train.py [--repeats 3] [--seconds 20] [--skip-sb3] [--skip-lanes]
 """
 
@@ -38,13 +42,17 @@ PARTS = (M.TIME_SAMPLING, M.TIME_ROLLOUTS, M.TIME_UPDATE, M.TIME_EVAL)
 
 
 def regrow_rate(seconds: float, seed: int, nthread: int = 1
-                ) -> tuple[float, float, list[float]]:
-    """(learner env steps/s, sampler env steps/s, each iteration's update share)."""
+                ) -> tuple[float, float, list[float], float]:
+    """(learner env steps/s, sampler env steps/s, each iteration's update share, the
+    MuJoCo physics' seconds per second of wall time: time inside ``Rollout.rollout`` for
+    the learner's rollouts, evaluation and the sampler, summed over lanes)."""
     trainer = Trainer(TrainConfig(env="SparseReacher", env_kwargs={"nthread": nthread},
                                   iterations=100_000, variant=Variant.adaptive_sigma()),
                       seed=seed)
     trainer.step()  # warm-up: first iteration includes the initial resampling
     steps0, sampler0 = trainer.env_steps, trainer.sampler_env_steps
+    engine = trainer.env.engine  # type: ignore[attr-defined]  # SparseReacher's
+    physics0 = engine.seconds
     shares = []
     t0 = time.perf_counter()
     while time.perf_counter() - t0 < seconds:
@@ -52,9 +60,10 @@ def regrow_rate(seconds: float, seed: int, nthread: int = 1
         m = rec.metrics
         shares.append(m[M.TIME_UPDATE] / sum(m[k] for k in PARTS))
     dt = time.perf_counter() - t0
+    physics = (engine.seconds - physics0) / dt
     trainer.close()
     return ((trainer.env_steps - steps0) / dt,
-            (rec.metrics[M.SAMPLER_ENV_STEPS] - sampler0) / dt, shares)
+            (rec.metrics[M.SAMPLER_ENV_STEPS] - sampler0) / dt, shares, physics)
 
 
 def sb3_rate(seconds: float, seed: int) -> float:
@@ -71,12 +80,13 @@ def sb3_rate(seconds: float, seed: int) -> float:
 
 
 def against_sb3(repeats: int, seconds: float) -> list[tuple[str, bool]]:
-    ours, sampler, theirs, shares = [], [], [], []
+    ours, sampler, theirs, shares, physics = [], [], [], [], []
     for k in range(repeats):
-        r, s, share = regrow_rate(seconds, seed=k)
+        r, s, share, p = regrow_rate(seconds, seed=k)
         ours.append(r)
         sampler.append(s)
         shares += share
+        physics.append(p)
         theirs.append(sb3_rate(seconds, seed=k))
         print(f"  repeat {k}: regrow {r:,.0f} steps/s (+{s:,.0f} sampler steps/s), "
               f"sb3-contrib TRPO {theirs[-1]:,.0f} steps/s", flush=True)
@@ -89,6 +99,10 @@ def against_sb3(repeats: int, seconds: float) -> list[tuple[str, bool]]:
           f"({len(shares)} iterations; 10th-90th percentile "
           f"{100 * statistics.quantiles(shares, n=10)[0]:.1f}-"
           f"{100 * statistics.quantiles(shares, n=10)[-1]:.1f}%)")
+    p = statistics.median(physics)
+    print(f"MuJoCo's physics (inside Rollout.rollout): median {100 * p:.0f}% of regrow's wall "
+          f"time; with everything else free, regrow would run at most {a / p:,.0f} env steps/s "
+          f"= {a / p / b:.0f}x sb3-contrib")
     return [(f"regrow / sb3-contrib >= 20x (measured {a / b:.1f}x)", a / b >= 20),
             (f"update < 25% of an iteration (measured {100 * share:.1f}%)", share < 0.25)]
 

@@ -7,8 +7,7 @@ One update, for a batch of (x, a, log pi_old(a|x), A):
    products, F v = grad(grad(KL(pi_old || pi_theta)) . v) + damping * v, with F
    estimated on every ``fvp_stride``-th sample;
 3. the full step beta * x with beta = sqrt(2 delta / (x^T F x)), which puts the
-   quadratic model of the KL on the trust-region bound delta (``max_kl``); F x is
-   g - r, r the residual CG leaves;
+   quadratic model of the KL on the trust-region bound delta (``max_kl``);
 4. a backtracking line search over shrink^k * step, k = 0..tries-1, accepting the
    first that keeps the mean KL <= delta *and* improves L; if none does, the old
    parameters are restored;
@@ -87,18 +86,6 @@ def conjugate_gradient(
     Standard CG (Nocedal & Wright, Alg. 5.2) from x0 = 0, stopping after
     ``iters`` iterations or when r^T r < residual_tol.
     """
-    return conjugate_gradient_residual(Av, b, iters, residual_tol)[0]
-
-
-def conjugate_gradient_residual(
-    Av: Callable[[torch.Tensor], torch.Tensor],
-    b: torch.Tensor,
-    iters: int,
-    residual_tol: float = 1e-10,
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """``conjugate_gradient``'s x and its residual r = b - A x, which CG keeps up to date
-    (r_0 = b, r_{k+1} = r_k - alpha_k A p_k). So A x = b - r without another product:
-    TRPO's x^T A x = x^T (b - r), equal to x^T (A x) up to rounding (tested)."""
     x = torch.zeros_like(b)
     r = b.clone()
     p = b.clone()
@@ -113,7 +100,7 @@ def conjugate_gradient_residual(
         rr_new = r @ r
         p = r + (rr_new / (rr + 1e-12)) * p
         rr = rr_new
-    return x, r
+    return x
 
 
 def fisher_vector_product(
@@ -241,8 +228,8 @@ class TRPO:
         sub = slice(None, None, cfg.fvp_stride)
         fvp = fisher_vector_product(self.policy, batch.obs[sub], mean_old[sub], log_std_old,
                                     cfg.cg_damping, passes=passes.rows(sub))
-        x, residual = conjugate_gradient_residual(fvp, g, cfg.cg_iters)
-        xFx = x @ (g - residual)     # x^T F x, F x = g - r: one product fewer than fvp(x)
+        x = conjugate_gradient(fvp, g, cfg.cg_iters)
+        xFx = x @ fvp(x)
 
         old_params = parameters_to_vector(params).detach().clone()
         accepted, backtracks, kl, gain = False, 0, 0.0, 0.0

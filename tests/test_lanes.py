@@ -71,6 +71,9 @@ def test_lane_copies_share_the_model_and_the_step_counts():
     maze.lane(1).step(s, np.ones((4, 2)))
     assert maze.engine.env_steps == 4 and maze.engine.steps >= 4 * maze.push_steps
     assert maze.lane(1).engine.env_steps == 4 and maze.lane(0).engine.env_steps == 0
+    # the physics' wall time is counted where it was spent, and summed over the lanes
+    assert maze.lane(1).engine.seconds > 0.0 and maze.lane(0).engine.seconds == 0.0
+    assert maze.engine.seconds == maze.lane(1).engine.seconds
     assert maze.mujoco_steps_per_env_step >= maze.push_steps
     maze.lane(1).engine.close()            # a view frees nothing: the lane still steps
     maze.lane(1).step(s, np.ones((4, 2)))

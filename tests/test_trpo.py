@@ -11,7 +11,6 @@ from regrow.core.trpo import (
     TRPO,
     Batch,
     conjugate_gradient,
-    conjugate_gradient_residual,
     fisher_vector_product,
     surrogate_gradient,
 )
@@ -34,18 +33,6 @@ def test_conjugate_gradient_with_few_iterations_still_reduces_the_residual():
     b = torch.tensor(g.normal(size=30))
     x = conjugate_gradient(lambda v: A @ v, b, iters=5)
     assert torch.linalg.norm(A @ x - b) < torch.linalg.norm(b)
-
-
-def test_the_residual_cg_leaves_gives_x_a_x_without_another_product():
-    g = np.random.default_rng(2)
-    M = g.normal(size=(40, 40))
-    A = torch.tensor(M @ M.T + np.eye(40))
-    b = torch.tensor(g.normal(size=40))
-    for iters in (3, 10):
-        x, r = conjugate_gradient_residual(lambda v: A @ v, b, iters)
-        assert torch.equal(x, conjugate_gradient(lambda v: A @ v, b, iters))
-        np.testing.assert_allclose(r.numpy(), (b - A @ x).numpy(), atol=1e-9)
-        assert (x @ (b - r)).item() == pytest.approx((x @ (A @ x)).item(), rel=1e-10)
 
 
 def tiny_policy(seed=0):

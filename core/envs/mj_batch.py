@@ -27,6 +27,7 @@ Not thread-safe as a whole: one thread calls ``run``; other threads use their ow
 from __future__ import annotations
 
 import copy
+import time
 from concurrent.futures import ThreadPoolExecutor
 
 import mujoco
@@ -51,6 +52,7 @@ class Lane:
         self.buffers: dict[tuple[int, int], tuple[list, np.ndarray]] = {}
         self.steps = 0
         self.env_steps = 0
+        self.seconds = 0.0
 
     def run(self, states: np.ndarray, controls: np.ndarray, out: np.ndarray) -> None:
         n, nstep = controls.shape[:2]
@@ -58,8 +60,10 @@ class Lane:
         if key not in self.buffers:
             self.buffers[key] = ([self.model] * n, np.zeros((n, nstep, 0)))
         models, sensors = self.buffers[key]
+        t0 = time.perf_counter()
         self.rollout.rollout(models, self.data, states, controls, nstep=nstep, skip_checks=True,
                              state=out, sensordata=sensors, control_spec=CTRL)
+        self.seconds += time.perf_counter() - t0
         self.steps += n * nstep
 
     def close(self) -> None:
@@ -106,6 +110,11 @@ class MjBatch:
     def steps(self) -> int:
         """MuJoCo steps taken, over all instances and lanes (for measuring cost)."""
         return sum(lane.steps for lane in self._lanes)
+
+    @property
+    def seconds(self) -> float:
+        """Wall time spent inside ``Rollout.rollout``, summed over the lanes (the physics)."""
+        return sum(lane.seconds for lane in self._lanes)
 
     @property
     def env_steps(self) -> int:
