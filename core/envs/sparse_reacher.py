@@ -92,6 +92,7 @@ def fingertip(states: np.ndarray, velocity: bool = False) -> tuple[np.ndarray, .
     vy = (L1 * c0 + L2 * c01) * qd0 + L2 * c01 * qd1
     return x, y, vx, vy
 
+
 class SparseReacher(MjLanes, BatchedEnv):
     name = "SparseReacher"
     state_dim = 4
