@@ -17,7 +17,6 @@ One update, for a batch of (x, a, log pi_old(a|x), A):
 from __future__ import annotations
 
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from typing import Protocol
 
@@ -34,7 +33,7 @@ from regrow.core.policy import (
     gaussian_kl,
     gaussian_log_prob,
 )
-from regrow.core.value_fit import ValueFit
+from regrow.core.value_fit import FitProcess, ValueFit
 
 
 @dataclass
@@ -71,7 +70,7 @@ class Learner(Protocol):
     def load_state_dict(self, state: dict) -> None: ...
 
     def close(self) -> None:
-        """Free what the learner holds (threads); it is unusable after."""
+        """Free what the learner holds (threads, processes); it is unusable after."""
         ...
 
 
@@ -171,19 +170,18 @@ class TRPO:
 
     def __init__(self, policy: GaussianPolicy, value: ValueFunction, config: TRPOConfig,
                  generator: torch.Generator, threads: int = 1):
-        """``threads`` > 1 (an environment with thread lanes): the value fit runs on a
-        second thread while the policy step runs on this one. The two touch disjoint
-        networks and only the value fit draws from ``generator``, so the results are
-        those of one thread exactly."""
+        """``threads`` > 1 (an environment with thread lanes): the value fit runs in a
+        process of its own (``FitProcess``) while the policy step runs on this thread.
+        The two touch disjoint networks and only the value fit draws from ``generator``,
+        so the results are those of one thread exactly."""
         self.policy = policy
         self.value = value
         self.config = config
         self.generator = generator
-        self._pool = (ThreadPoolExecutor(1, thread_name_prefix="value-fit")
-                      if threads > 1 else None)
         self.vf_optimizer = torch.optim.Adam(value.parameters(), lr=config.vf_lr, fused=True)
         """Holds the value fit's Adam state (``ValueFit`` steps it), in Adam's format."""
         self.value_fit = ValueFit(value.net, self.vf_optimizer)
+        self._fit_process = FitProcess(self.value_fit) if threads > 1 else None
         self.last_mean: torch.Tensor | None = None
 
     def surrogate(self, batch: Batch, advantages: torch.Tensor,
@@ -204,13 +202,16 @@ class TRPO:
         return gaussian_kl(mean_old, log_std_old, self.last_mean, self.policy.log_std).mean()
 
     def update_policy(self, batch: Batch) -> dict[str, float]:
-        if self._pool is None:
+        if self._fit_process is None:
             stats = self._policy_step(batch)
             stats[M.VALUE_LOSS] = self._fit_value(batch)
             return stats
-        value_loss = self._pool.submit(self._fit_value, batch)
+        cfg = self.config
+        value_loss = self._fit_process.submit(batch.obs, batch.returns, epochs=cfg.vf_epochs,
+                                              minibatch=cfg.vf_minibatch,
+                                              generator=self.generator)
         stats = self._policy_step(batch)
-        stats[M.VALUE_LOSS] = value_loss.result()
+        stats[M.VALUE_LOSS] = value_loss()
         return stats
 
     def _policy_step(self, batch: Batch) -> dict[str, float]:
@@ -266,9 +267,9 @@ class TRPO:
                                   minibatch=cfg.vf_minibatch, generator=self.generator)
 
     def close(self) -> None:
-        """Stop the value fit's thread, if any."""
-        if self._pool is not None:
-            self._pool.shutdown()
+        """End the value fit's process, if any."""
+        if self._fit_process is not None:
+            self._fit_process.close()
 
     def state_dict(self) -> dict:
         return {

@@ -21,9 +21,20 @@ stays a torch module: its parameters are read at the start of a fit and written 
 the end, and Adam's moments and step count live in ``optimizer``'s state, in the format of
 ``torch.optim.Adam``, so checkpoints are unchanged. The minibatch order is drawn from the
 torch ``generator`` as before.
+
+``AdamCore`` is the arithmetic on flat arrays; ``ValueFit`` moves the network's parameters
+and Adam's state in and out of it; ``FitProcess`` runs the same core in a process of its own
+(the TRPO update with thread lanes), with the same result bit for bit.
 """
 
 from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+from collections.abc import Callable
+from multiprocessing.connection import Connection
 
 import numpy as np
 import torch
@@ -32,58 +43,50 @@ from torch import nn
 from regrow.core.policy import Tanh
 
 
-class ValueFit:
-    """Fits ``net`` (Linear layers with ``Tanh`` between), keeping Adam's state in
-    ``optimizer`` (a ``torch.optim.Adam`` over ``net.parameters()``, one group)."""
+class AdamCore:
+    """The fit's arithmetic on flat arrays (no torch): the parameters phi, their gradient
+    and Adam's moments m and v, laid out as the network's parameters (weight, then bias,
+    per layer), each viewed in the shapes ``shapes``."""
 
-    def __init__(self, net: nn.Sequential, optimizer: torch.optim.Adam):
-        for m in net:
-            if not isinstance(m, nn.Linear | Tanh):
-                raise TypeError(f"ValueFit handles Linear and Tanh layers, not {m!r}")
-        group = optimizer.param_groups[0]
-        if len(optimizer.param_groups) != 1 or group["weight_decay"] or group["amsgrad"]:
-            raise ValueError("ValueFit steps plain Adam: one group, no weight decay or AMSGrad")
-        self.params = list(net.parameters())
-        self.optimizer = optimizer
-        sizes = [p.numel() for p in self.params]
+    def __init__(self, shapes: list[tuple[int, ...]], dtype: np.dtype):
+        sizes = [int(np.prod(shape)) for shape in shapes]
         cuts = np.cumsum([0, *sizes]).tolist()
         total = cuts[-1]
-        dtype = self.params[0].detach().numpy().dtype   # the network's (float32 by default)
         self.phi, self.grad = np.zeros(total, dtype), np.zeros(total, dtype)
         self.m, self.v = np.zeros(total, dtype), np.zeros(total, dtype)
 
         def views(flat: np.ndarray) -> list[np.ndarray]:
-            return [flat[a:b].reshape(p.shape) for a, b, p in
-                    zip(cuts[:-1], cuts[1:], self.params, strict=True)]
+            return [flat[a:b].reshape(shape) for a, b, shape in
+                    zip(cuts[:-1], cuts[1:], shapes, strict=True)]
 
         self._phi, self._grad, self._m, self._v = (views(self.phi), views(self.grad),
                                                    views(self.m), views(self.v))
 
-    def fit(self, obs: torch.Tensor, returns: torch.Tensor, *, epochs: int, minibatch: int,
-            generator: torch.Generator) -> float:
-        """Run the fit; returns the mean squared error of the last pass (before each step)."""
-        t = self._load()
-        x_all, r_all = obs.detach().numpy(), returns.detach().numpy()
+    def epochs(self, x_all: np.ndarray, r_all: np.ndarray, orders: np.ndarray,
+               minibatch: int, t: int, adam: tuple[float, float, float, float]
+               ) -> tuple[int, float]:
+        """One pass over (x_all, r_all) per row of ``orders`` (a permutation each), in
+        minibatches; ``adam`` = (lr, beta1, beta2, eps). Returns Adam's step count after,
+        and the mean squared error of the last pass (before each step)."""
         n = len(x_all)
         last = 0.0
         # A diverging fit overflows quietly, as torch would: the loop stops the run when
         # the parameters turn non-finite (``Trainer._check_finite``).
         with np.errstate(over="ignore", invalid="ignore"):
-            for epoch in range(epochs):
-                perm = torch.randperm(n, generator=generator).numpy()
+            for epoch, perm in enumerate(orders):
                 x_epoch, r_epoch = x_all[perm], r_all[perm]
                 total = 0.0
                 for start in range(0, n, minibatch):
                     t += 1
                     residual = self._step(x_epoch[start:start + minibatch],
-                                          r_epoch[start:start + minibatch], t)
-                    if epoch == epochs - 1:
+                                          r_epoch[start:start + minibatch], t, adam)
+                    if epoch == len(orders) - 1:
                         total += float(residual @ residual)
                 last = total / n
-        self._store(t)
-        return last
+        return t, last
 
-    def _step(self, x: np.ndarray, r: np.ndarray, t: int) -> np.ndarray:
+    def _step(self, x: np.ndarray, r: np.ndarray, t: int,
+              adam: tuple[float, float, float, float]) -> np.ndarray:
         """One Adam step on the minibatch (x, r); returns V(x) - r before the step."""
         weights, biases = self._phi[0::2], self._phi[1::2]
         inputs = [x]
@@ -106,39 +109,181 @@ class ValueFit:
                 # at n = 512, m = 64, the broadcast product 5 us, with the same numbers
                 u = u * weights[k] if u.shape[1] == 1 else u @ weights[k]
                 u *= 1.0 - h * h
-        self._adam(t)
+        self._adam(t, *adam)
         return residual
 
-    def _adam(self, t: int) -> None:
-        group = self.optimizer.param_groups[0]
-        beta1, beta2 = group["betas"]
+    def _adam(self, t: int, lr: float, beta1: float, beta2: float, eps: float) -> None:
         g = self.grad
         self.m += (1.0 - beta1) * (g - self.m)
         self.v *= beta2
         self.v += (1.0 - beta2) * (g * g)
         denom = np.sqrt(self.v)
         denom /= np.sqrt(1.0 - beta2**t)
-        denom += group["eps"]
-        self.phi -= (group["lr"] / (1.0 - beta1**t)) * self.m / denom
+        denom += eps
+        self.phi -= (lr / (1.0 - beta1**t)) * self.m / denom
+
+
+class ValueFit:
+    """Fits ``net`` (Linear layers with ``Tanh`` between), keeping Adam's state in
+    ``optimizer`` (a ``torch.optim.Adam`` over ``net.parameters()``, one group)."""
+
+    def __init__(self, net: nn.Sequential, optimizer: torch.optim.Adam):
+        for m in net:
+            if not isinstance(m, nn.Linear | Tanh):
+                raise TypeError(f"ValueFit handles Linear and Tanh layers, not {m!r}")
+        group = optimizer.param_groups[0]
+        if len(optimizer.param_groups) != 1 or group["weight_decay"] or group["amsgrad"]:
+            raise ValueError("ValueFit steps plain Adam: one group, no weight decay or AMSGrad")
+        self.params = list(net.parameters())
+        self.optimizer = optimizer
+        self.shapes = [tuple(p.shape) for p in self.params]
+        self.dtype = self.params[0].detach().numpy().dtype   # the network's (float32 by default)
+        self.core = AdamCore(self.shapes, self.dtype)
+
+    @property
+    def adam(self) -> tuple[float, float, float, float]:
+        """(lr, beta1, beta2, eps) of the optimizer, as the steps read them."""
+        group = self.optimizer.param_groups[0]
+        beta1, beta2 = group["betas"]
+        return group["lr"], beta1, beta2, group["eps"]
+
+    def fit(self, obs: torch.Tensor, returns: torch.Tensor, *, epochs: int, minibatch: int,
+            generator: torch.Generator) -> float:
+        """Run the fit; returns the mean squared error of the last pass (before each step)."""
+        t = self._load()
+        orders = draw_orders(len(obs), epochs, generator)
+        t, last = self.core.epochs(obs.detach().numpy(), returns.detach().numpy(), orders,
+                                   minibatch, t, self.adam)
+        self._store(t)
+        return last
 
     def _load(self) -> int:
         """Parameters and Adam's state into the flat arrays; returns Adam's step count."""
-        for view, p in zip(self._phi, self.params, strict=True):
+        core = self.core
+        for view, p in zip(core._phi, self.params, strict=True):
             view[...] = p.detach().numpy()
         state = self.optimizer.state
         if not all(p in state for p in self.params):
-            self.m[:] = 0.0
-            self.v[:] = 0.0
+            core.m[:] = 0.0
+            core.v[:] = 0.0
             return 0
-        for p, m, v in zip(self.params, self._m, self._v, strict=True):
+        for p, m, v in zip(self.params, core._m, core._v, strict=True):
             m[...] = state[p]["exp_avg"].numpy()
             v[...] = state[p]["exp_avg_sq"].numpy()
         return int(state[self.params[0]]["step"])
 
     def _store(self, t: int) -> None:
-        for view, p, m, v in zip(self._phi, self.params, self._m, self._v, strict=True):
+        core = self.core
+        for view, p, m, v in zip(core._phi, self.params, core._m, core._v, strict=True):
             with torch.no_grad():
                 p.copy_(torch.from_numpy(view))
             self.optimizer.state[p] = {"step": torch.tensor(float(t)),
                                        "exp_avg": torch.from_numpy(m.copy()),
                                        "exp_avg_sq": torch.from_numpy(v.copy())}
+
+
+def draw_orders(n: int, epochs: int, generator: torch.Generator) -> np.ndarray:
+    """Each epoch's order of the n samples, ``torch.randperm`` from ``generator`` (one row
+    per epoch, in the order the epochs run)."""
+    orders = [torch.randperm(n, generator=generator).numpy() for _ in range(epochs)]
+    return np.stack(orders) if orders else np.zeros((0, n), dtype=np.int64)
+
+
+class FitProcess:
+    """``ValueFit.fit`` on a process of its own, beside the caller's work.
+
+    With thread lanes the TRPO update runs the value fit beside the policy step. On a
+    thread the two slowed each other by half (14.5 and 11.4 ms alone, 21.9 and 17.9 ms side
+    by side): both are streams of small NumPy and torch calls that hand the interpreter's
+    lock back and forth between their C calls. Beside a process of its own the policy step
+    took 14.4 ms against 13.7 alone (``docs/environments.md``, "Threads").
+
+    ``submit`` draws the epochs' orders from ``generator`` (as ``fit`` does), sends the
+    parameters, Adam's state, the samples and the orders to the process, and returns a
+    function that waits for the result, writes it into the network and the optimizer and
+    returns the loss. The process runs the same ``AdamCore`` on the same numbers, with one
+    BLAS thread, so the result is ``fit``'s bit for bit (tested). It is started on the
+    first ``submit`` as ``python -c`` on this module (not ``multiprocessing``'s spawn,
+    which would run the caller's main script again in it), talks over a socket pair, and
+    ends with ``close`` or when the caller's process does (it then reads the end of its
+    socket).
+    """
+
+    def __init__(self, fit: ValueFit):
+        self.fit = fit
+        self._conn: Connection | None = None
+        self._process: subprocess.Popen | None = None
+
+    def submit(self, obs: torch.Tensor, returns: torch.Tensor, *, epochs: int,
+               minibatch: int, generator: torch.Generator) -> Callable[[], float]:
+        if self._conn is None:
+            ours, theirs = socket.socketpair()
+            code = (f"from regrow.core.value_fit import serve; "
+                    f"serve({theirs.fileno()}, {self.fit.shapes!r}, {self.fit.dtype.str!r})")
+            env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
+            self._process = subprocess.Popen([sys.executable, "-c", code], env=env,
+                                             pass_fds=[theirs.fileno()])
+            theirs.close()
+            self._conn = Connection(ours.detach())
+        conn = self._conn
+        fit, core = self.fit, self.fit.core
+        t = fit._load()
+        orders = draw_orders(len(obs), epochs, generator)
+        try:
+            conn.send((core.phi, core.m, core.v, t, obs.detach().numpy(),
+                       returns.detach().numpy(), orders, minibatch, fit.adam))
+        except OSError:
+            raise RuntimeError(f"the value-fit process has ended ({self._exit()})") from None
+
+        def result() -> float:
+            try:
+                reply = conn.recv()
+            except (EOFError, OSError):
+                raise RuntimeError(f"the value-fit process ended during a fit "
+                                   f"({self._exit()})") from None
+            if isinstance(reply, BaseException):
+                raise RuntimeError("the value fit failed in its process") from reply
+            phi, m, v, t_after, loss = reply
+            core.phi[:], core.m[:], core.v[:] = phi, m, v
+            fit._store(t_after)
+            return loss
+
+        return result
+
+    def _exit(self) -> str:
+        code = self._process.poll() if self._process is not None else None
+        return "still running" if code is None else f"exit code {code}"
+
+    def close(self) -> None:
+        """End the process (it finishes nothing half-done: a fit's result is only ever
+        written by ``submit``'s function)."""
+        if self._conn is not None:
+            self._conn.close()
+            self._conn = None
+        if self._process is not None:
+            try:
+                self._process.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                self._process.kill()
+                self._process.wait()
+            self._process = None
+
+
+def serve(fd: int, shapes: list[tuple[int, ...]], dtype: str) -> None:
+    """The fit process (``FitProcess``): one ``AdamCore``, a fit per message on the socket
+    ``fd``, until the caller closes it."""
+    from regrow.core.threads import use_one_thread
+    use_one_thread()
+    conn = Connection(fd)
+    core = AdamCore(shapes, np.dtype(dtype))
+    while True:
+        try:
+            phi, m, v, t, x, r, orders, minibatch, adam = conn.recv()
+        except (EOFError, OSError):
+            return
+        try:
+            core.phi[:], core.m[:], core.v[:] = phi, m, v
+            t, loss = core.epochs(x, r, orders, minibatch, t, adam)
+            conn.send((core.phi, core.m, core.v, t, loss))
+        except Exception as e:   # sent back: the caller raises it
+            conn.send(e)

@@ -237,7 +237,7 @@ def test_surrogate_gradient_equals_autograd_s():
                                rtol=1e-10, atol=1e-12)
 
 
-def test_the_value_fit_on_a_second_thread_changes_nothing():
+def test_the_value_fit_in_a_process_of_its_own_changes_nothing():
     results = []
     for threads in (1, 2):
         policy, value, batch = fixed_batch(seed=4)
@@ -250,6 +250,56 @@ def test_the_value_fit_on_a_second_thread_changes_nothing():
     (s1, p1, v1), (s2, p2, v2) = results
     assert s1 == s2
     assert torch.equal(p1, p2) and torch.equal(v1, v2)
+
+
+def fit_and_process(seed=0):
+    from regrow.core.value_fit import FitProcess, ValueFit
+    torch.manual_seed(seed)
+    value = ValueFunction(6, (16, 16))
+    optimizer = torch.optim.Adam(value.parameters(), lr=1e-2)
+    fit = ValueFit(value.net, optimizer)
+    return value, optimizer, fit, FitProcess(fit)
+
+
+def test_the_fit_process_gives_the_fit_bit_for_bit_and_ends_with_close():
+    x, r = torch.randn(700, 6), torch.randn(700)
+    runs = []
+    for in_process in (False, True):
+        value, optimizer, fit, process = fit_and_process()
+        g = torch.Generator().manual_seed(3)
+        if in_process:
+            losses = [process.submit(x, r, epochs=2, minibatch=128, generator=g)()
+                      for _ in range(3)]
+        else:
+            losses = [fit.fit(x, r, epochs=2, minibatch=128, generator=g) for _ in range(3)]
+        state = [t for p in value.parameters()
+                 for t in (optimizer.state[p]["step"], optimizer.state[p]["exp_avg"],
+                           optimizer.state[p]["exp_avg_sq"])]
+        runs.append((losses, parameters_to_vector(value.parameters()).detach(), state,
+                     torch.randn(3, generator=g)))
+        child = process._process
+        process.close()
+        process.close()                                   # a second close does nothing
+        assert (child is None) != in_process
+        if child is not None:
+            assert child.returncode == 0                  # it ended when its socket closed
+    (l1, p1, s1, g1), (l2, p2, s2, g2) = runs
+    assert l1 == l2 and torch.equal(p1, p2) and torch.equal(g1, g2)
+    assert all(torch.equal(a, b) for a, b in zip(s1, s2, strict=True))
+
+
+def test_a_fit_process_that_dies_is_a_clear_error():
+    value, optimizer, fit, process = fit_and_process()
+    g = torch.Generator().manual_seed(0)
+    x, r = torch.randn(300, 6), torch.randn(300)
+    process.submit(x, r, epochs=1, minibatch=100, generator=g)()   # it is running
+    before = parameters_to_vector(value.parameters()).detach().clone()
+    process._process.kill()
+    process._process.wait()
+    with pytest.raises(RuntimeError, match=r"value-fit process .*exit code -9"):
+        process.submit(x, r, epochs=1, minibatch=100, generator=g)()
+    assert torch.equal(parameters_to_vector(value.parameters()), before)  # nothing half-written
+    process.close()
 
 
 @pytest.mark.parametrize(("dtype", "rtol"), [(torch.float32, 1e-5), (torch.float64, 1e-10)])
