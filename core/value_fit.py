@@ -29,17 +29,14 @@ and Adam's state in and out of it; ``FitProcess`` runs the same core in a proces
 
 from __future__ import annotations
 
-import os
-import socket
-import subprocess
-import sys
 from collections.abc import Callable
-from multiprocessing.connection import Connection
 
 import numpy as np
 import torch
 from torch import nn
 
+from regrow.core import child
+from regrow.core.child import Child
 from regrow.core.policy import Tanh
 
 
@@ -190,7 +187,7 @@ def draw_orders(n: int, epochs: int, generator: torch.Generator) -> np.ndarray:
 
 
 class FitProcess:
-    """``ValueFit.fit`` on a process of its own, beside the caller's work.
+    """``ValueFit.fit`` in a process of its own (``core/child.py``), beside the caller's work.
 
     With thread lanes the TRPO update runs the value fit beside the policy step. On a
     thread the two slowed each other by half (14.5 and 11.4 ms alone, 21.9 and 17.9 ms side
@@ -202,88 +199,50 @@ class FitProcess:
     parameters, Adam's state, the samples and the orders to the process, and returns a
     function that waits for the result, writes it into the network and the optimizer and
     returns the loss. The process runs the same ``AdamCore`` on the same numbers, with one
-    BLAS thread, so the result is ``fit``'s bit for bit (tested). It is started on the
-    first ``submit`` as ``python -c`` on this module (not ``multiprocessing``'s spawn,
-    which would run the caller's main script again in it), talks over a socket pair, and
-    ends with ``close`` or when the caller's process does (it then reads the end of its
-    socket).
+    BLAS thread, so the result is ``fit``'s bit for bit (tested). It starts on the first
+    ``submit``.
     """
 
     def __init__(self, fit: ValueFit):
         self.fit = fit
-        self._conn: Connection | None = None
-        self._process: subprocess.Popen | None = None
+        self.child: Child | None = None
 
     def submit(self, obs: torch.Tensor, returns: torch.Tensor, *, epochs: int,
                minibatch: int, generator: torch.Generator) -> Callable[[], float]:
-        if self._conn is None:
-            ours, theirs = socket.socketpair()
-            code = (f"from regrow.core.value_fit import serve; "
-                    f"serve({theirs.fileno()}, {self.fit.shapes!r}, {self.fit.dtype.str!r})")
-            env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
-            self._process = subprocess.Popen([sys.executable, "-c", code], env=env,
-                                             pass_fds=[theirs.fileno()])
-            theirs.close()
-            self._conn = Connection(ours.detach())
-        conn = self._conn
         fit, core = self.fit, self.fit.core
+        if self.child is None:
+            self.child = Child("from regrow.core.value_fit import serve; "
+                               f"serve({{fd}}, {fit.shapes!r}, {fit.dtype.str!r})", "value fit")
+        child = self.child
         t = fit._load()
         orders = draw_orders(len(obs), epochs, generator)
-        try:
-            conn.send((core.phi, core.m, core.v, t, obs.detach().numpy(),
-                       returns.detach().numpy(), orders, minibatch, fit.adam))
-        except OSError:
-            raise RuntimeError(f"the value-fit process has ended ({self._exit()})") from None
+        child.send((core.phi, core.m, core.v, t, obs.detach().numpy(),
+                    returns.detach().numpy(), orders, minibatch, fit.adam))
 
         def result() -> float:
-            try:
-                reply = conn.recv()
-            except (EOFError, OSError):
-                raise RuntimeError(f"the value-fit process ended during a fit "
-                                   f"({self._exit()})") from None
-            if isinstance(reply, BaseException):
-                raise RuntimeError("the value fit failed in its process") from reply
-            phi, m, v, t_after, loss = reply
+            phi, m, v, t_after, loss = child.recv()
             core.phi[:], core.m[:], core.v[:] = phi, m, v
             fit._store(t_after)
             return loss
 
         return result
 
-    def _exit(self) -> str:
-        code = self._process.poll() if self._process is not None else None
-        return "still running" if code is None else f"exit code {code}"
-
     def close(self) -> None:
-        """End the process (it finishes nothing half-done: a fit's result is only ever
-        written by ``submit``'s function)."""
-        if self._conn is not None:
-            self._conn.close()
-            self._conn = None
-        if self._process is not None:
-            try:
-                self._process.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                self._process.kill()
-                self._process.wait()
-            self._process = None
+        """End the process (a fit's result is only ever written by ``submit``'s function,
+        so nothing is left half-done)."""
+        if self.child is not None:
+            self.child.close()
+            self.child = None
 
 
 def serve(fd: int, shapes: list[tuple[int, ...]], dtype: str) -> None:
-    """The fit process (``FitProcess``): one ``AdamCore``, a fit per message on the socket
-    ``fd``, until the caller closes it."""
-    from regrow.core.threads import use_one_thread
-    use_one_thread()
-    conn = Connection(fd)
+    """The fit process (``FitProcess``): one ``AdamCore``, a fit per message."""
     core = AdamCore(shapes, np.dtype(dtype))
-    while True:
-        try:
-            phi, m, v, t, x, r, orders, minibatch, adam = conn.recv()
-        except (EOFError, OSError):
-            return
-        try:
-            core.phi[:], core.m[:], core.v[:] = phi, m, v
-            t, loss = core.epochs(x, r, orders, minibatch, t, adam)
-            conn.send((core.phi, core.m, core.v, t, loss))
-        except Exception as e:   # sent back: the caller raises it
-            conn.send(e)
+
+    def handle(message: tuple) -> tuple:
+        phi, m, v, t, x, r, orders, minibatch, adam = message
+        core.phi[:], core.m[:], core.v[:] = phi, m, v
+        t, loss = core.epochs(x, r, orders, minibatch, t, adam)
+        return core.phi, core.m, core.v, t, loss
+
+    child.serve(fd, handle)

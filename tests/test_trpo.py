@@ -277,12 +277,12 @@ def test_the_fit_process_gives_the_fit_bit_for_bit_and_ends_with_close():
                            optimizer.state[p]["exp_avg_sq"])]
         runs.append((losses, parameters_to_vector(value.parameters()).detach(), state,
                      torch.randn(3, generator=g)))
-        child = process._process
+        child = process.child
         process.close()
         process.close()                                   # a second close does nothing
         assert (child is None) != in_process
         if child is not None:
-            assert child.returncode == 0                  # it ended when its socket closed
+            assert child.process.returncode == 0          # it ended when its socket closed
     (l1, p1, s1, g1), (l2, p2, s2, g2) = runs
     assert l1 == l2 and torch.equal(p1, p2) and torch.equal(g1, g2)
     assert all(torch.equal(a, b) for a, b in zip(s1, s2, strict=True))
@@ -294,9 +294,9 @@ def test_a_fit_process_that_dies_is_a_clear_error():
     x, r = torch.randn(300, 6), torch.randn(300)
     process.submit(x, r, epochs=1, minibatch=100, generator=g)()   # it is running
     before = parameters_to_vector(value.parameters()).detach().clone()
-    process._process.kill()
-    process._process.wait()
-    with pytest.raises(RuntimeError, match=r"value-fit process .*exit code -9"):
+    process.child.process.kill()
+    process.child.process.wait()
+    with pytest.raises(RuntimeError, match=r"value fit process .*exit code -9"):
         process.submit(x, r, epochs=1, minibatch=100, generator=g)()
     assert torch.equal(parameters_to_vector(value.parameters()), before)  # nothing half-written
     process.close()
