@@ -1,0 +1,32 @@
+"""The helper process a run owns (core/child.py): replies, a failure in it, its end."""
+
+import pytest
+
+from regrow.core.child import Child, ChildEnded
+
+
+def test_a_child_replies_raises_what_failed_in_it_and_ends_with_close():
+    c = Child("from regrow.core.child import serve; serve({fd}, int)", "parser")
+    c.send("42")
+    assert c.recv() == 42
+    c.send("forty-two")
+    with pytest.raises(ChildEnded, match="the parser failed in its process") as failed:
+        c.recv()
+    assert isinstance(failed.value.__cause__, ValueError)
+    c.send("7")                                   # it goes on after a failure
+    assert c.recv() == 7
+    c.close()
+    assert c.process.returncode == 0              # it ended when its socket closed
+    c.close()                                     # a second close does nothing
+    with pytest.raises(ChildEnded, match="was closed"):
+        c.send("1")
+
+
+def test_a_child_that_was_killed_is_a_clear_error():
+    c = Child("from regrow.core.child import serve; serve({fd}, int)", "parser")
+    c.process.kill()
+    c.process.wait()
+    with pytest.raises(ChildEnded, match=r"the parser process .*exit code -9"):
+        c.send("1")
+        c.recv()
+    c.close()
