@@ -10,12 +10,16 @@ user of this: the value fit beside the policy step (``core/value_fit.py``).
 socket pair, through which the two exchange pickled messages (``Connection``). Not
 ``multiprocessing``'s spawn, which would run the caller's main script again in the child.
 The child inherits the caller's environment and ``sys.path``. It ends with ``close``, or
-when the caller's process ends (its ``recv`` then sees the end of the socket).
+when the caller's process ends (its ``recv`` then sees the end of the socket), and only
+then: it runs in a session of its own and ignores SIGINT, so a Ctrl-C in the terminal
+reaches the caller alone, which may then finish its iteration (``regrow up`` stops that
+way) with the child still serving it.
 """
 
 from __future__ import annotations
 
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -36,7 +40,7 @@ class Child:
         env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
         self.process = subprocess.Popen(
             [sys.executable, "-c", code.replace("{fd}", str(theirs.fileno()))], env=env,
-            pass_fds=[theirs.fileno()])
+            pass_fds=[theirs.fileno()], start_new_session=True)
         theirs.close()
         self._conn: Connection | None = Connection(ours.detach())
 
@@ -83,6 +87,7 @@ def serve(fd: int, handle: Any) -> None:
     until the caller closes it; an exception is sent back instead of a reply. One BLAS
     thread, as in the caller (``core/threads.py``)."""
     from regrow.core.threads import use_one_thread
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     use_one_thread()
     conn = Connection(fd)
     while True:

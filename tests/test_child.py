@@ -1,5 +1,8 @@
 """The helper process a run owns (core/child.py): replies, a failure in it, its end."""
 
+import os
+import signal
+
 import pytest
 
 from regrow.core.child import Child, ChildEnded
@@ -30,3 +33,16 @@ def test_a_child_that_was_killed_is_a_clear_error():
         c.send("1")
         c.recv()
     c.close()
+
+
+def test_a_child_is_not_stopped_by_ctrl_c_meant_for_its_caller():
+    """In a session of its own, ignoring SIGINT: the caller decides when it ends."""
+    c = Child("from regrow.core.child import serve; serve({fd}, int)", "parser")
+    c.send("1")
+    assert c.recv() == 1                          # started, SIGINT ignored from here
+    assert os.getsid(c.process.pid) != os.getsid(0)
+    os.kill(c.process.pid, signal.SIGINT)
+    c.send("2")
+    assert c.recv() == 2
+    c.close()
+    assert c.process.returncode == 0
