@@ -213,14 +213,14 @@ class FitProcess:
         if self.child is None:
             self.child = Child("from regrow.core.value_fit import serve; "
                                f"serve({{fd}}, {fit.shapes!r}, {fit.dtype.str!r})", "value fit")
-        child = self.child
+        helper = self.child
         t = fit._load()
         orders = draw_orders(len(obs), epochs, generator)
-        child.send((core.phi, core.m, core.v, t, obs.detach().numpy(),
+        helper.send((core.phi, core.m, core.v, t, obs.detach().numpy(),
                     returns.detach().numpy(), orders, minibatch, fit.adam))
 
         def result() -> float:
-            phi, m, v, t_after, loss = child.recv()
+            phi, m, v, t_after, loss = helper.recv()
             core.phi[:], core.m[:], core.v[:] = phi, m, v
             fit._store(t_after)
             return loss
