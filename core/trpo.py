@@ -210,8 +210,11 @@ class TRPO:
         value_loss = self._fit_process.submit(batch.obs, batch.returns, epochs=cfg.vf_epochs,
                                               minibatch=cfg.vf_minibatch,
                                               generator=self.generator)
-        stats = self._policy_step(batch)
-        stats[M.VALUE_LOSS] = value_loss()
+        try:
+            stats = self._policy_step(batch)
+        finally:   # the fit's reply is always read: the next update's is then its own
+            loss = value_loss()
+        stats[M.VALUE_LOSS] = loss
         return stats
 
     def _policy_step(self, batch: Batch) -> dict[str, float]:

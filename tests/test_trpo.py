@@ -252,6 +252,32 @@ def test_the_value_fit_in_a_process_of_its_own_changes_nothing():
     assert torch.equal(p1, p2) and torch.equal(v1, v2)
 
 
+def test_a_failed_policy_step_still_collects_its_value_fit():
+    """If the policy step fails while the value fit runs in its process, the fit's reply
+    is still read: the next update gets its own, as in one thread."""
+    runs = []
+    for threads in (1, 2):
+        policy, value, batch = fixed_batch(seed=5)
+        learner = TRPO(policy, value, TRPOConfig(), torch.Generator().manual_seed(0),
+                       threads=threads)
+        step = learner._policy_step
+
+        def fails(batch):
+            raise RuntimeError("policy step failed")
+
+        learner._policy_step = fails
+        with pytest.raises(RuntimeError, match="policy step failed"):
+            learner.update_policy(batch)
+        if threads == 1:   # one thread: the fit comes after the policy step, so it did not run
+            learner._fit_value(batch)
+        learner._policy_step = step
+        stats = learner.update_policy(batch)
+        runs.append((stats, parameters_to_vector(value.parameters()).detach()))
+        learner.close()
+    (s1, v1), (s2, v2) = runs
+    assert s1 == s2 and torch.equal(v1, v2)
+
+
 def fit_and_process(seed=0):
     from regrow.core.value_fit import FitProcess, ValueFit
     torch.manual_seed(seed)
