@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, replace
-from typing import Protocol
+from typing import Any, Protocol
 
 import torch
 from torch.nn.utils import parameters_to_vector, vector_to_parameters
@@ -206,10 +206,7 @@ class TRPO:
             stats = self._policy_step(batch)
             stats[M.VALUE_LOSS] = self._fit_value(batch)
             return stats
-        cfg = self.config
-        value_loss = self._fit_process.submit(batch.obs, batch.returns, epochs=cfg.vf_epochs,
-                                              minibatch=cfg.vf_minibatch,
-                                              generator=self.generator)
+        value_loss = self._fit_value(batch, self._fit_process.submit)
         try:
             stats = self._policy_step(batch)
         finally:   # the fit's reply is always read: the next update's is then its own
@@ -262,12 +259,13 @@ class TRPO:
             M.ENTROPY: entropy,
         }
 
-    def _fit_value(self, batch: Batch) -> float:
-        """Adam on mean (V(x) - R)^2 for ``vf_epochs`` passes (``core/value_fit.py``);
-        returns the last pass's loss."""
+    def _fit_value(self, batch: Batch, fit: Callable[..., Any] | None = None) -> Any:
+        """Adam on mean (V(x) - R)^2 for ``vf_epochs`` passes (``core/value_fit.py``):
+        ``fit`` is ``ValueFit.fit`` (returns the last pass's loss) or
+        ``FitProcess.submit`` (returns the function that waits for it)."""
         cfg = self.config
-        return self.value_fit.fit(batch.obs, batch.returns, epochs=cfg.vf_epochs,
-                                  minibatch=cfg.vf_minibatch, generator=self.generator)
+        return (fit or self.value_fit.fit)(batch.obs, batch.returns, epochs=cfg.vf_epochs,
+                                           minibatch=cfg.vf_minibatch, generator=self.generator)
 
     def close(self) -> None:
         """End the value fit's process, if any."""

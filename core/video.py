@@ -98,10 +98,9 @@ def record(env: BatchedEnv, policy: GaussianPolicy, starts: np.ndarray, goals: n
     frames[rows] = env.render_frames(trace.reshape(steps * n, -1)[rows],
                                      np.tile(goals, (steps, 1))[rows], (size, size))
     frames = frames.reshape(steps, n, size, size, 3)
-    for k in np.flatnonzero(reached_at >= 0):
-        frames[reached_at[k] + 1:, k] = frames[reached_at[k], k]
     green = (40, 190, 60)
     for k in np.flatnonzero(reached_at >= 0):
+        frames[reached_at[k] + 1:, k] = frames[reached_at[k], k]
         ended = frames[reached_at[k]:, k]
         ended[:, :BORDER], ended[:, -BORDER:] = green, green
         ended[:, :, :BORDER], ended[:, :, -BORDER:] = green, green

@@ -48,11 +48,13 @@ L1, L2 = 0.1, 0.11
 Q1_LIMIT = 3.0
 
 
-def physics_model() -> mujoco.MjModel:
+def physics_model(full: mujoco.MjModel | None = None) -> mujoco.MjModel:
     """``reacher.xml`` as simulated: no target body, no geoms, no collision detection
     (module docstring); the arm's bodies keep the masses and inertias that the unchanged
-    model's compiler computes from its geoms, copied exactly."""
-    full = mujoco.MjModel.from_xml_path(REACHER_XML)
+    model's compiler computes from its geoms (``full``, compiled here if not given),
+    copied exactly."""
+    if full is None:
+        full = mujoco.MjModel.from_xml_path(REACHER_XML)
     spec = mujoco.MjSpec.from_file(REACHER_XML)
     spec.delete(spec.body("target"))
     for geom in list(spec.worldbody.geoms):
@@ -118,8 +120,8 @@ class SparseReacher(MjLanes, BatchedEnv):
             raise ValueError("frame_skip, epsilon and success_speed must be positive")
         if abs(seed_angles[1]) > Q1_LIMIT:
             raise ValueError(f"seed angle q1 must lie within +/-{Q1_LIMIT}")
-        self.model = physics_model()
         self._render_model = mujoco.MjModel.from_xml_path(REACHER_XML)
+        self.model = physics_model(self._render_model)
         self.frame_skip = int(frame_skip)
         self.epsilon = float(epsilon)
         self.success_speed = float(success_speed)
