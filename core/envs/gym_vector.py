@@ -79,17 +79,22 @@ class RegrowGoalVectorEnv(VectorEnv):
             self.goals[i] = b.goal_of(b.sample_uniform_states(1, rng))[0]
         self.elapsed[i] = 0
 
-    def _still(self) -> np.ndarray:
-        s = self.states
-        return self.batched.is_success(s, self.batched.goal_of(s))
+    def _success_still(self, achieved: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(whether each instance reached its goal, whether it is still: in S^g of its own
+        achieved goal), by one ``is_success`` call on the states stacked twice: it works
+        row by row, and one call on 2n rows costs about half of two on n."""
+        n, s = self.num_envs, self.states
+        both = self.batched.is_success(np.concatenate([s, s]),
+                                       np.concatenate([self.goals, achieved]))
+        return both[:n], both[n:]
 
-    def _obs(self, still: np.ndarray) -> dict[str, np.ndarray]:
+    def _obs(self, achieved: np.ndarray, still: np.ndarray) -> dict[str, np.ndarray]:
         b, n = self.batched, self.num_envs
         return {"observation": b.observe(self.states).astype(np.float64),
-                "achieved_goal": np.concatenate(
-                    [b.goal_of(self.states).astype(np.float64), still[:, None]], axis=1),
-                "desired_goal": np.concatenate(
-                    [self.goals.astype(np.float64), np.ones((n, 1))], axis=1)}
+                "achieved_goal": np.concatenate([achieved, still[:, None]], axis=1,
+                                                dtype=np.float64),
+                "desired_goal": np.concatenate([self.goals, np.ones((n, 1))], axis=1,
+                                               dtype=np.float64)}
 
     # -- Gymnasium's API ---------------------------------------------------------------------
 
@@ -123,7 +128,8 @@ class RegrowGoalVectorEnv(VectorEnv):
             self.goals = np.asarray(options["goal"], dtype=np.float64).reshape(n, b.goal_dim)
         self.needs_reset[:] = False
         info = {"is_success": np.zeros(n, dtype=bool), "_is_success": np.ones(n, dtype=bool)}
-        return self._obs(self._still()), info
+        achieved = b.goal_of(self.states)
+        return self._obs(achieved, self._success_still(achieved)[1]), info
 
     def step(self, actions):
         b, n = self.batched, self.num_envs
@@ -135,8 +141,9 @@ class RegrowGoalVectorEnv(VectorEnv):
         for i in np.flatnonzero(resetting).tolist():
             self._draw(i)
         self.elapsed[stepping] += 1
-        success = b.is_success(self.states, self.goals) & stepping
-        still = self._still()
+        achieved = b.goal_of(self.states)
+        success, still = self._success_still(achieved)
+        success &= stepping
         penalty = self.single.step_penalty
         rewards = np.where(stepping, success - penalty, 0.0)
         terminated = success
@@ -149,7 +156,7 @@ class RegrowGoalVectorEnv(VectorEnv):
                          "_reward_success": stepping.copy(),
                          "reward_time_penalty": np.where(stepping, -penalty, 0.0),
                          "_reward_time_penalty": stepping.copy()})
-        return self._obs(still), rewards, terminated, truncated, info
+        return self._obs(achieved, still), rewards, terminated, truncated, info
 
     def render(self):
         """One frame per instance (a tuple, as ``sync`` gives), with
