@@ -1,0 +1,144 @@
+"""Where one TRPO update's time goes (issue 14): the profile of ``TRPO.update_policy`` on a
+real batch, part by part, beside the iteration it belongs to.
+
+A SparseReacher run (adaptive sigma, the defaults, seed 0, one torch thread) plays
+``--iteration`` - 1 iterations; the next one's batch is kept with the learner's state
+before its update. That update is then repeated ``--repeats`` times from the same state,
+each repeat the same arithmetic. The parts are timed by wrapping the functions the update
+calls (nothing of the algorithm is copied here):
+
+- the forward pass at theta_old (``MlpPasses``) and the surrogate's gradient;
+- conjugate gradient, and inside it its Fisher-vector products (``cg_iters`` of them);
+- x^T F x: the one product after conjugate gradient;
+- the line search: its forward passes (``mean_kl``) and surrogates, per try;
+- the value fit (``vf_epochs`` passes of Adam).
+
+Printed: the median of each part in ms and the median whole update; and the iteration's
+wall time (the median over the iterations played) with the update's share of it.
+
+    python bench/update.py [--iteration 9] [--repeats 30]
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import statistics
+import time
+from collections import defaultdict
+from collections.abc import Callable
+
+from regrow.core import records as M
+from regrow.core import trpo
+from regrow.core.config import TrainConfig, Variant
+from regrow.core.loop import Trainer
+from regrow.core.threads import use_one_thread
+
+PARTS = (M.TIME_SAMPLING, M.TIME_ROLLOUTS, M.TIME_UPDATE, M.TIME_EVAL)
+
+
+class Timers:
+    """Seconds and calls per name, for one repeat at a time."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = defaultdict(float)
+        self.calls: dict[str, int] = defaultdict(int)
+
+    def wrap(self, name: str, f: Callable) -> Callable:
+        def timed(*args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return f(*args, **kwargs)
+            finally:
+                self.seconds[name] += time.perf_counter() - t0
+                self.calls[name] += 1
+        return timed
+
+
+def instrument(timers: Timers, learner: trpo.TRPO) -> None:
+    """Wrap what ``update_policy`` calls: module functions where ``_policy_step`` looks
+    them up, the learner's own methods on the instance."""
+    trpo.MlpPasses = timers.wrap("forward at theta_old", trpo.MlpPasses)  # type: ignore[misc]
+    trpo.surrogate_gradient = timers.wrap("surrogate gradient", trpo.surrogate_gradient)
+    trpo.conjugate_gradient = timers.wrap("conjugate gradient", trpo.conjugate_gradient)
+    make_fvp = trpo.fisher_vector_product
+
+    def fisher_vector_product(*args, **kwargs):
+        return timers.wrap("Fisher-vector products", make_fvp(*args, **kwargs))
+
+    trpo.fisher_vector_product = fisher_vector_product  # type: ignore[assignment]
+    learner.mean_kl = timers.wrap("line search: forward + KL", learner.mean_kl)  # type: ignore[method-assign]
+    learner.surrogate = timers.wrap("line search: surrogate", learner.surrogate)  # type: ignore[method-assign]
+    learner._fit_value = timers.wrap("value fit", learner._fit_value)  # type: ignore[method-assign]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--iteration", type=int, default=9,
+                        help="the iteration whose batch is profiled")
+    parser.add_argument("--repeats", type=int, default=30)
+    args = parser.parse_args()
+    use_one_thread()
+    trainer = Trainer(TrainConfig(env="SparseReacher", iterations=args.iteration,
+                                  variant=Variant.adaptive_sigma()), seed=0)
+    learner = trainer.learner
+    assert isinstance(learner, trpo.TRPO)
+    kept: list[tuple[trpo.Batch, dict]] = []
+    update = learner.update_policy
+
+    def keep(batch: trpo.Batch) -> dict[str, float]:
+        kept[:] = [(batch, copy.deepcopy(learner.state_dict()))]
+        return update(batch)
+
+    learner.update_policy = keep  # type: ignore[method-assign]
+    iteration_seconds = []
+    for _ in range(args.iteration):
+        m = trainer.step().metrics
+        iteration_seconds.append(sum(m[k] for k in PARTS))
+    learner.update_policy = update  # type: ignore[method-assign]
+    batch, state = kept[0]
+
+    timers = Timers()
+    instrument(timers, learner)
+    per_part: dict[str, list[float]] = defaultdict(list)
+    totals = []
+    for _ in range(args.repeats):
+        learner.load_state_dict(copy.deepcopy(state))
+        timers.seconds.clear()
+        timers.calls.clear()
+        t0 = time.perf_counter()
+        update(batch)
+        totals.append(time.perf_counter() - t0)
+        for name, s in timers.seconds.items():
+            per_part[name].append(s)
+        calls = dict(timers.calls)
+    trainer.close()
+
+    def ms(name: str) -> float:
+        return 1e3 * statistics.median(per_part[name])
+
+    total = 1e3 * statistics.median(totals)
+    inside_cg = calls["Fisher-vector products"] - 1     # the last one is x^T F x
+    product = ms("Fisher-vector products") / calls["Fisher-vector products"]
+    tries = calls["line search: forward + KL"]
+    rows = [("forward pass at theta_old", ms("forward at theta_old")),
+            ("surrogate and its gradient", ms("surrogate gradient")),
+            (f"conjugate gradient: {inside_cg} products of {product:.2f} ms + vectors",
+             ms("conjugate gradient")),
+            ("x^T F x: one product", product),
+            (f"line search: {tries} tr{'y' if tries == 1 else 'ies'}",
+             ms("line search: forward + KL") + ms("line search: surrogate")),
+            ("value fit", ms("value fit"))]
+    rows.append(("the rest (normalising A, parameter copies)", total - sum(v for _, v in rows)))
+    print(f"TRPO update on SparseReacher, iteration {args.iteration} of seed 0: "
+          f"{len(batch.obs):,} samples, median of {args.repeats} repeats from the same state")
+    for name, value in rows:
+        print(f"  {name:52s} {value:6.2f} ms  {100 * value / total:4.1f}%")
+    print(f"  {'the whole update':52s} {total:6.2f} ms")
+    it = 1e3 * statistics.median(iteration_seconds[1:])
+    print(f"an iteration of the same run (median of iterations 2-{args.iteration}): "
+          f"{it:.1f} ms; the update is {100 * total / it:.1f}% of it")
+
+
+if __name__ == "__main__":
+    main()
