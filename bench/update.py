@@ -16,6 +16,10 @@ calls (nothing of the algorithm is copied here):
 Printed: the median of each part in ms and the median whole update; and the iteration's
 wall time (the median over the iterations played) with the update's share of it.
 
+It also runs against an older checkout installed in a venv of its own, for a profile
+before and after on one machine (``docs/algorithm.md``, "The update's cost"):
+``/tmp/old-venv/bin/python bench/update.py``.
+
     python bench/update.py [--iteration 9] [--repeats 30]
 """
 
@@ -32,7 +36,15 @@ from regrow.core import records as M
 from regrow.core import trpo
 from regrow.core.config import TrainConfig, Variant
 from regrow.core.loop import Trainer
-from regrow.core.threads import use_one_thread
+
+try:
+    from regrow.core.threads import use_one_thread
+except ImportError:     # a checkout from before core/threads.py (issue 14's "before")
+    def use_one_thread() -> None:
+        import torch
+        from threadpoolctl import threadpool_limits
+        torch.set_num_threads(1)
+        threadpool_limits(1)
 
 PARTS = (M.TIME_SAMPLING, M.TIME_ROLLOUTS, M.TIME_UPDATE, M.TIME_EVAL)
 
@@ -57,9 +69,13 @@ class Timers:
 
 def instrument(timers: Timers, learner: trpo.TRPO) -> None:
     """Wrap what ``update_policy`` calls: module functions where ``_policy_step`` looks
-    them up, the learner's own methods on the instance."""
-    trpo.MlpPasses = timers.wrap("forward at theta_old", trpo.MlpPasses)  # type: ignore[misc]
-    trpo.surrogate_gradient = timers.wrap("surrogate gradient", trpo.surrogate_gradient)
+    them up, the learner's own methods on the instance. A name an older checkout lacks
+    (``MlpPasses`` and ``surrogate_gradient`` came with issue 14) is left out: its time
+    falls in "the rest"."""
+    for name, label in (("MlpPasses", "forward at theta_old"),
+                        ("surrogate_gradient", "surrogate gradient")):
+        if hasattr(trpo, name):
+            setattr(trpo, name, timers.wrap(label, getattr(trpo, name)))
     trpo.conjugate_gradient = timers.wrap("conjugate gradient", trpo.conjugate_gradient)
     make_fvp = trpo.fisher_vector_product
 
@@ -112,17 +128,19 @@ def main() -> None:
         for name, s in timers.seconds.items():
             per_part[name].append(s)
         calls = dict(timers.calls)
-    trainer.close()
+    getattr(trainer, "close", lambda: None)()   # older checkouts have no close
 
     def ms(name: str) -> float:
-        return 1e3 * statistics.median(per_part[name])
+        return 1e3 * statistics.median(per_part[name]) if name in per_part else 0.0
 
     total = 1e3 * statistics.median(totals)
     inside_cg = calls["Fisher-vector products"] - 1     # the last one is x^T F x
     product = ms("Fisher-vector products") / calls["Fisher-vector products"]
     tries = calls["line search: forward + KL"]
-    rows = [("forward pass at theta_old", ms("forward at theta_old")),
-            ("surrogate and its gradient", ms("surrogate gradient")),
+    rows = [(name, ms(part)) for name, part in (
+        ("forward pass at theta_old", "forward at theta_old"),
+        ("surrogate and its gradient", "surrogate gradient")) if part in per_part]
+    rows += [
             (f"conjugate gradient: {inside_cg} products of {product:.2f} ms + vectors",
              ms("conjugate gradient")),
             ("x^T F x: one product", product),
