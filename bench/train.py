@@ -89,11 +89,13 @@ def against_sb3(repeats: int, seconds: float) -> list[tuple[str, bool]]:
         physics.append(p)
         theirs.append(sb3_rate(seconds, seed=k))
         print(f"  repeat {k}: regrow {r:,.0f} steps/s (+{s:,.0f} sampler steps/s), "
-              f"sb3-contrib TRPO {theirs[-1]:,.0f} steps/s", flush=True)
+              f"sb3-contrib TRPO {theirs[-1]:,.0f} steps/s ({r / theirs[-1]:.1f}x)", flush=True)
     a, b = statistics.median(ours), statistics.median(theirs)
+    ratios = [r / t for r, t in zip(ours, theirs, strict=True)]
     print(f"regrow, SparseReacher (1 lane), adaptive sigma, batch 5,000 x 100 envs: median "
           f"{a:,.0f} env steps/s incl. updates (sampler: {statistics.median(sampler):,.0f} more)")
-    print(f"sb3-contrib TRPO, gym.make('Reacher-v5'), defaults: median {b:,.0f} env steps/s")
+    print(f"sb3-contrib TRPO, gym.make('Reacher-v5'), defaults: median {b:,.0f} env steps/s "
+          f"(each repeat's own ratio: {min(ratios):.1f}-{max(ratios):.1f}x)")
     share = statistics.median(shares)
     print(f"TRPO update: median {100 * share:.1f}% of an iteration's wall time "
           f"({len(shares)} iterations; 10th-90th percentile "
