@@ -36,16 +36,17 @@ from regrow.core import records as M
 from regrow.core.config import TrainConfig
 from regrow.core.envs import BatchedEnv, make_env
 from regrow.core.envs.render import render_fps
+from regrow.core.lanes import LaneProcesses
 from regrow.core.policy import GaussianPolicy, ValueFunction
 from regrow.core.records import IterationRecord, RegionSnapshot
 from regrow.core.rollouts import collect_rollouts, evaluate_policy, input_dim
 from regrow.core.sampler import (
+    PairSource,
     closest_to_band,
     deepest_mastered,
     filter_states,
     most_novel_mastered,
     resample_states,
-    sample_region_pairs,
     sample_uniform_pairs,
     update_variance,
 )
@@ -91,6 +92,10 @@ class Trainer:
         self.learner = TRPO(policy, value, config.trpo,
                             torch.Generator().manual_seed(torch_seeds[1] + 1),
                             threads=env.threads)
+        # With thread lanes, rollout groups 1..k-1 play in processes of their own, on the
+        # environment the config names (an ``env`` given here must be that one).
+        self.lanes = (LaneProcesses(config.env, config.env_kwargs, env.threads)
+                      if env.threads > 1 else None)
 
         seed_state = env.seed_state
         single = config.goal_mode == "single"
@@ -181,16 +186,14 @@ class Trainer:
             self.depth_old = np.concatenate([self.depth_old, depth])[keep]
         self._resample(retained, depth)
 
-    def _sample_pairs(self, n: int, rng: np.random.Generator
-                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Start-goal pairs for the learner's rollouts (may run on several threads)."""
+    def pair_source(self) -> PairSource:
+        """Where this iteration's learner Rollouts draw their start-goal pairs (as data: it
+        may be drawn from on several threads or in lane processes)."""
         if not self.region:
-            starts, goals = sample_uniform_pairs(n, env=self.env, rng=rng,
-                                                 single_goal=self.single_goal)
-            return starts, goals, np.full(n, -1, dtype=np.int64)
+            return PairSource(None, None, single_goal=self.single_goal)
         c = self.config.curriculum
-        return sample_region_pairs(self.s, self.s_old, n, P_new=c.P_new, env=self.env,
-                                   rng=rng, single_goal=self.single_goal, P_rest=c.P_rest)
+        return PairSource(self.s, self.s_old, P_new=c.P_new, P_rest=c.P_rest,
+                          single_goal=self.single_goal)
 
     # -- one iteration -----------------------------------------------------------------
 
@@ -210,10 +213,11 @@ class Trainer:
 
         r = cfg.rollout
         batch, episodes = collect_rollouts(
-            self.env, self.learner.policy, self.learner.value, self._sample_pairs,
+            self.env, self.learner.policy, self.learner.value, self.pair_source(),
             batch_size=r.batch_size, n_envs=r.n_envs, horizon=r.horizon,
             step_penalty=r.step_penalty, gamma=cfg.trpo.gamma, lam=cfg.trpo.gae_lambda,
-            rng=self.rng, generator=self.action_generator, relative_goal=cfg.trpo.relative_goal)
+            rng=self.rng, generator=self.action_generator, relative_goal=cfg.trpo.relative_goal,
+            lanes=self.lanes)
         if self.region:
             if cfg.curriculum.reward_history == "last_iteration":
                 self._reset_history()
@@ -332,6 +336,8 @@ class Trainer:
         unusable after)."""
         if self._owns_env:
             self.env.close()
+        if self.lanes is not None:
+            self.lanes.close()
         self.learner.close()
 
     # -- checkpoint ------------------------------------------------------------------

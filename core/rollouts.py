@@ -20,10 +20,11 @@ An episode ends at the first success (terminal: no bootstrap) or after T steps
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 import torch
@@ -31,7 +32,11 @@ import torch
 from regrow.core.envs.base import BatchedEnv, lane_sizes
 from regrow.core.gae import gae
 from regrow.core.policy import GaussianPolicy, NumpyActor, ValueFunction
+from regrow.core.sampler import PairSource
 from regrow.core.trpo import Batch
+
+if TYPE_CHECKING:
+    from regrow.core.lanes import LaneProcesses
 
 PairSampler = Callable[[int, np.random.Generator], tuple[np.ndarray, np.ndarray, np.ndarray]]
 """(n, rng) -> (starts, goals, start_index): start_index is the row of s, or -1 outside a
@@ -205,7 +210,7 @@ def collect_rollouts(
     env: BatchedEnv,
     policy: GaussianPolicy,
     value: ValueFunction,
-    sample_pairs: PairSampler,
+    sample_pairs: PairSampler | PairSource,
     *,
     batch_size: int,
     n_envs: int,
@@ -216,6 +221,7 @@ def collect_rollouts(
     rng: np.random.Generator,
     generator: torch.Generator,
     relative_goal: bool = False,
+    lanes: LaneProcesses | None = None,
 ) -> tuple[Batch, Episodes]:
     """One iteration's batch of at least ``batch_size`` steps, in whole episodes.
 
@@ -225,23 +231,43 @@ def collect_rollouts(
     no thread waits on another at every step; group j has its own random streams,
     seeded from ``rng`` and ``generator``, and a share of ``batch_size``. Results then
     depend on (seed, k), never on thread timing: groups are joined in a fixed order.
+    With ``lanes`` (and a ``PairSource``) groups 1..k-1 play in processes of their own
+    instead of threads (``core/lanes.py``), with the same results.
+
+    ``sample_pairs``: (n, rng) -> pairs, or a ``PairSource`` (drawn on each lane's env).
     """
     actor = NumpyActor(policy)
     sizes = lane_sizes(env.threads, n_envs)
+
+    def args(n: int) -> dict[str, Any]:
+        return dict(quota=-(-batch_size * n // n_envs), n_envs=n, horizon=horizon,
+                    step_penalty=step_penalty, relative_goal=relative_goal)
+
+    def pairs_on(lane: BatchedEnv) -> PairSampler:
+        if isinstance(sample_pairs, PairSource):
+            return functools.partial(sample_pairs, lane)
+        return sample_pairs
+
     if len(sizes) == 1:
-        streams = [(rng, generator)]
+        played = [play(env, actor, pairs_on(env), rng=rng, generator=generator,
+                       **args(n_envs))]
     else:
-        seeds = rng.integers(0, 2**63, size=len(sizes)).tolist()
-        torch_seeds = torch.randint(0, 2**62, (len(sizes),), generator=generator).tolist()
-        streams = [(np.random.default_rng(a), torch.Generator().manual_seed(b))
-                   for a, b in zip(seeds, torch_seeds, strict=True)]
+        seeds = zip(rng.integers(0, 2**63, size=len(sizes)).tolist(),
+                    torch.randint(0, 2**62, (len(sizes),), generator=generator).tolist(),
+                    strict=True)
+        groups = [(s, args(n)) for s, n in zip(seeds, sizes, strict=True)]
+        if lanes is not None:
+            if not isinstance(sample_pairs, PairSource):
+                raise TypeError("rollouts in lane processes need a PairSource")
+            played = lanes.play(env, actor, sample_pairs, groups)
+        else:
+            def job(g: tuple[tuple[int, int], dict[str, Any]]):
+                (a, b), kw = g
+                return lambda lane: play(lane, actor, pairs_on(lane),
+                                         rng=np.random.default_rng(a),
+                                         generator=torch.Generator().manual_seed(b), **kw)
 
-    def job(n: int, rng: np.random.Generator, generator: torch.Generator):
-        return lambda lane: play(lane, actor, sample_pairs, quota=-(-batch_size * n // n_envs),
-                                 n_envs=n, horizon=horizon, step_penalty=step_penalty, rng=rng,
-                                 generator=generator, relative_goal=relative_goal)
-
-    played = run_in_lanes(env, [job(n, *s) for n, s in zip(sizes, streams, strict=True)])
+            played = run_in_lanes(env, [job(g) for g in groups])
 
     obs = _tensor([x for p in played for x in p.obs])
     actions = _tensor([a for p in played for a in p.actions])

@@ -7,6 +7,8 @@ against a hand-computed case.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from regrow.core.envs.base import BatchedEnv
@@ -277,3 +279,28 @@ def sample_uniform_pairs(
     if single_goal is not None:
         return starts, np.repeat(single_goal[None], n, axis=0)
     return starts, env.goal_of(env.sample_uniform_states(n, rng))
+
+
+@dataclass(frozen=True)
+class PairSource:
+    """Where the learner's Rollouts draw their start-goal pairs, as data: the region of
+    Algorithm 1 (``sample_region_pairs`` from s and s_old), or, with ``s`` None, the
+    ``uniform`` baseline (``sample_uniform_pairs``, start_index -1). Calling it with
+    (env, n, rng) draws n pairs; it holds no environment, so it pickles, and a lane's
+    process (``core/lanes.py``) draws exactly what the trainer would."""
+
+    s: np.ndarray | None
+    s_old: np.ndarray | None
+    P_new: float = 0.0
+    P_rest: float = 0.0
+    single_goal: np.ndarray | None = None
+
+    def __call__(self, env: BatchedEnv, n: int, rng: np.random.Generator
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        if self.s is None:
+            starts, goals = sample_uniform_pairs(n, env=env, rng=rng,
+                                                 single_goal=self.single_goal)
+            return starts, goals, np.full(n, -1, dtype=np.int64)
+        assert self.s_old is not None
+        return sample_region_pairs(self.s, self.s_old, n, P_new=self.P_new, env=env, rng=rng,
+                                   single_goal=self.single_goal, P_rest=self.P_rest)

@@ -165,3 +165,91 @@ def test_trainer_on_two_lanes_resumes_exactly():
     first.step()
     resumed = Trainer.from_checkpoint(first.checkpoint())
     assert [r.deterministic_part() for r in resumed] == full[1:]
+
+
+def lane_collect(env, source, lanes=None, seed=0):
+    torch.manual_seed(0)
+    policy = GaussianPolicy(env.obs_dim + env.goal_dim, 2, (16,), init_log_std=0.0)
+    value = ValueFunction(env.obs_dim + env.goal_dim, (16,))
+    rng = np.random.default_rng(seed)
+    gen = torch.Generator().manual_seed(seed)
+    out = collect_rollouts(env, policy, value, source, batch_size=640, n_envs=32, horizon=20,
+                           step_penalty=0.01, gamma=0.99, lam=0.95, rng=rng, generator=gen,
+                           lanes=lanes)
+    return out, rng.integers(1 << 30), torch.randn(2, generator=gen)
+
+
+@pytest.mark.parametrize("name", ["SparseReacher", "Maze"])
+def test_lane_processes_play_the_threads_batch_bit_for_bit(name):
+    from regrow.core.lanes import LaneProcesses
+    from regrow.core.sampler import PairSource
+    env = make_env(name, nthread=2)
+    region = env.sample_uniform_states(6, np.random.default_rng(1))
+    sources = [PairSource(None, None), PairSource(region, region[:2], P_new=0.5, P_rest=0.5)]
+    lanes = LaneProcesses(name, {"nthread": 2}, 2)
+    try:
+        for source in sources:
+            before = [env.lane(k).engine.steps for k in range(2)]
+            (a, ea), rng_a, gen_a = lane_collect(env, source)
+            on_threads = [env.lane(k).engine.steps - before[k] for k in range(2)]
+            before = [env.lane(k).engine.steps for k in range(2)]
+            (b, eb), rng_b, gen_b = lane_collect(env, source, lanes)
+            in_processes = [env.lane(k).engine.steps - before[k] for k in range(2)]
+            for x, y in [(a.obs, b.obs), (a.actions, b.actions), (a.advantages, b.advantages),
+                         (a.returns, b.returns)]:
+                torch.testing.assert_close(x, y, rtol=0, atol=0)
+            for field in ("start_index", "success", "returns", "lengths"):
+                np.testing.assert_array_equal(getattr(ea, field), getattr(eb, field))
+            assert rng_a == rng_b and torch.equal(gen_a, gen_b)
+            # the process's physics is counted on lane 1, as the thread's was
+            assert on_threads == in_processes and min(in_processes) > 0
+        assert len(lanes._children) == 1    # one process, kept across calls
+    finally:
+        lanes.close()
+        env.close()
+
+
+def test_a_lane_process_failure_is_raised_and_the_next_call_works(two):
+    from regrow.core.child import ChildEnded
+    from regrow.core.lanes import LaneProcesses
+    from regrow.core.sampler import PairSource
+    lanes = LaneProcesses("SparseReacher", {"nthread": 2}, 2)
+    try:
+        bad = PairSource(np.zeros((3, 7)), np.zeros((3, 7)))   # states of the wrong length
+        with pytest.raises(ValueError, match="shape mismatch"):   # group 0's, here
+            lane_collect(two, bad, lanes)
+        with pytest.raises(TypeError, match="PairSource"):
+            lane_collect(two, lambda n, rng: None, lanes)
+        source = PairSource(None, None)   # the failed call's reply was read: in step again
+        (a, _), *_ = lane_collect(two, source)
+        (b, _), *_ = lane_collect(two, source, lanes)
+        torch.testing.assert_close(a.obs, b.obs, rtol=0, atol=0)
+    finally:
+        lanes.close()
+    broken = LaneProcesses("SparseReacher", {"nthread": 2, "epsilon": -1.0}, 2)
+    try:   # its process cannot build the environment, and ends
+        with pytest.raises(ChildEnded, match="rollout lane 1"):
+            lane_collect(two, PairSource(None, None), broken)
+    finally:
+        broken.close()
+
+
+def test_a_trainer_on_two_lanes_plays_in_a_process_and_closes_it():
+    from regrow.core.config import EvalConfig, RolloutConfig, TrainConfig
+    from regrow.core.loop import Trainer
+    cfg = TrainConfig(env="SparseReacher", env_kwargs={"nthread": 2}, iterations=2,
+                      rollout=RolloutConfig(batch_size=320, n_envs=32, horizon=10),
+                      eval=EvalConfig(period=2, n_pairs=8))
+    trainer = Trainer(cfg, seed=0)
+    threaded = Trainer(cfg, seed=0)
+    threaded.lanes = None        # the same run with its groups on threads
+    try:
+        for _ in range(2):
+            assert trainer.step().deterministic_part() == threaded.step().deterministic_part()
+        assert trainer.lanes is not None
+        (process,) = [c.process for c in trainer.lanes._children]
+    finally:
+        trainer.close()
+        threaded.close()
+    assert process.poll() is not None
+    assert Trainer(TrainConfig(env="SparseReacher"), seed=0).lanes is None

@@ -124,6 +124,14 @@ class MjBatch:
     def count_env_steps(self, n: int) -> None:
         self._lanes[0].env_steps += n
 
+    def add_counts(self, steps: int, env_steps: int, seconds: float) -> None:
+        """Count on lane 0 the work an engine elsewhere did for it (a lane's process,
+        ``core/lanes.py``): MuJoCo steps, environment steps, seconds in MuJoCo."""
+        lane = self._lanes[0]
+        lane.steps += steps
+        lane.env_steps += env_steps
+        lane.seconds += seconds
+
     def full_state(self, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
         out = np.zeros((len(qpos), self.nstate))
         out[:, self.qpos] = qpos

@@ -1,0 +1,117 @@
+"""Lane processes: the learner's rollout groups 1..k-1 played in processes of their own.
+
+With k thread lanes ``collect_rollouts`` plays k groups of instances side by side, each
+with the policy in its loop. On threads of one process, the groups' Python (the policy's
+forward pass, the success test, the bookkeeping) runs one thread at a time, and handing
+the interpreter's lock back and forth between two such streams slows both. Measured in
+the training loop (SparseReacher, the defaults, 2 lanes of 50 instances, 2026-12-13): a
+group took 61 ms per iteration on its thread (37 ms inside MuJoCo, 24 ms of Python),
+against 43-45 ms (31-32 and 11-12) when the two groups played one after the other
+(``docs/environments.md``, "Threads").
+
+``LaneProcesses(name, kwargs, k)`` plays group 0 on the calling thread and group j >= 1 in
+helper process j (``core/child.py``), started on first use and kept for the run. A process
+builds the environment from the run's (name, kwargs) with one lane of its own: the same
+model and the same C code as lane j of the caller's environment. It gets the group's
+actor (``NumpyActor``), its pair source (``PairSource``, data), its share of the batch and
+the seeds of its random streams, and plays exactly what the thread would have: the
+batches are the threads' bit for bit (``tests/test_lanes.py``). Its physics' counters
+(steps, seconds) are added to lane j of the caller's engine, where a thread's would be.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+from typing import Any
+
+import numpy as np
+import torch
+
+from regrow.core import child
+from regrow.core.child import Child
+from regrow.core.envs import BatchedEnv, make_env
+from regrow.core.policy import NumpyActor
+from regrow.core.rollouts import Played, play
+from regrow.core.sampler import PairSource
+
+
+def counters(env: BatchedEnv) -> tuple[int, int, float]:
+    """(MuJoCo steps, env steps, seconds in MuJoCo) of a MuJoCo environment's engine;
+    zeros for one without an engine."""
+    engine = getattr(env, "engine", None)
+    if engine is None:
+        return 0, 0, 0.0
+    return engine.steps, engine.env_steps, engine.seconds
+
+
+def play_group(env: BatchedEnv, actor: NumpyActor, source: PairSource, seeds: tuple[int, int],
+               args: dict[str, Any]) -> Played:
+    """``play`` of one group on ``env``, its random streams made from ``seeds`` =
+    (NumPy seed, torch seed): the same call for a thread and for a process."""
+    return play(env, actor, functools.partial(source, env), rng=np.random.default_rng(seeds[0]),
+                generator=torch.Generator().manual_seed(seeds[1]), **args)
+
+
+class LaneProcesses:
+    """Groups 1..k-1 of the learner's rollouts in helper processes (module docstring)."""
+
+    def __init__(self, name: str, kwargs: dict[str, Any], lanes: int):
+        self.name = name
+        self.kwargs = dict(kwargs)
+        self.lanes = lanes
+        self._children: list[Child] = []
+
+    def _child(self, j: int) -> Child:
+        while len(self._children) < j:
+            spec = json.dumps([self.name, self.kwargs])
+            self._children.append(Child(
+                f"from regrow.core.lanes import serve; serve({{fd}}, {spec!r})",
+                f"rollout lane {len(self._children) + 1}"))
+        return self._children[j - 1]
+
+    def play(self, env: BatchedEnv, actor: NumpyActor, source: PairSource,
+             groups: list[tuple[tuple[int, int], dict[str, Any]]]) -> list[Played]:
+        """Group j = (seeds, play's arguments) on lane j of ``env``: group 0 here, the
+        others in their processes at the same time; results in group order."""
+        for j, (seeds, args) in enumerate(groups[1:], start=1):
+            self._child(j).send((actor, source, seeds, args))
+        replies: list[Any] = []
+        try:
+            first = play_group(env.lane(0), actor, source, *groups[0])
+        finally:   # every reply is read, so the next iteration's are its own
+            for j in range(1, len(groups)):
+                try:
+                    replies.append(self._child(j).recv())
+                except child.ChildEnded as e:
+                    replies.append(e)
+        out = [first]
+        for reply in replies:
+            if isinstance(reply, BaseException):
+                raise reply
+            played, (steps, env_steps, seconds) = reply
+            engine = getattr(env.lane(j), "engine", None)
+            if engine is not None:
+                engine.add_counts(steps, env_steps, seconds)
+            out.append(played)
+        return out
+
+    def close(self) -> None:
+        for c in self._children:
+            c.close()
+        self._children = []
+
+
+def serve(fd: int, spec: str) -> None:
+    """A lane's process: the environment (name, kwargs) on one lane, a group per message."""
+    name, kwargs = json.loads(spec)
+    env = make_env(name, **{**kwargs, "nthread": 1})
+
+    def handle(message: tuple) -> tuple:
+        actor, source, seeds, args = message
+        before = counters(env)
+        played = play_group(env, actor, source, seeds, args)
+        after = counters(env)
+        return played, tuple(b - a for a, b in zip(before, after, strict=True))
+
+    child.serve(fd, handle)
