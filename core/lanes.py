@@ -15,8 +15,15 @@ builds the environment from the run's (name, kwargs) with one lane of its own: t
 model and the same C code as lane j of the caller's environment. It gets the group's
 actor (``NumpyActor``), its pair source (``PairSource``, data), its share of the batch and
 the seeds of its random streams, and plays exactly what the thread would have: the
-batches are the threads' bit for bit (``tests/test_lanes.py``). Its physics' counters
-(steps, seconds) are added to lane j of the caller's engine, where a thread's would be.
+batches are the threads' bit for bit (``tests/test_lanes.py``). It sends the group back
+in a few whole arrays (``Played.packed``: pickling the per-step lists took 1.6 ms an
+iteration). Its physics' counters (steps, seconds) are added to lane j of the caller's
+engine, where a thread's would be.
+
+The evaluation goes the same way (``LaneProcesses.evaluate``): its rows with sampled
+actions in process 1, its rows with the mean action on the caller's thread, at once. A
+row's outcome does not depend on the rows beside it (``evaluate_policy``), so the result
+is that of the one call on all rows.
 """
 
 from __future__ import annotations
@@ -32,7 +39,7 @@ from regrow.core import child
 from regrow.core.child import Child
 from regrow.core.envs import BatchedEnv, make_env
 from regrow.core.policy import NumpyActor
-from regrow.core.rollouts import Played, play
+from regrow.core.rollouts import Played, evaluate_actor, play
 from regrow.core.sampler import PairSource
 
 
@@ -75,7 +82,7 @@ class LaneProcesses:
         """Group j = (seeds, play's arguments) on lane j of ``env``: group 0 here, the
         others in their processes at the same time; results in group order."""
         for j, (seeds, args) in enumerate(groups[1:], start=1):
-            self._child(j).send((actor, source, seeds, args))
+            self._child(j).send(("play", actor, source, seeds, args))
         replies: list[Any] = []
         try:
             first = play_group(env.lane(0), actor, source, *groups[0])
@@ -89,12 +96,37 @@ class LaneProcesses:
         for reply in replies:
             if isinstance(reply, BaseException):
                 raise reply
-            played, (steps, env_steps, seconds) = reply
+            packed, (steps, env_steps, seconds) = reply
             engine = getattr(env.lane(j), "engine", None)
             if engine is not None:
                 engine.add_counts(steps, env_steps, seconds)
-            out.append(played)
+            out.append(Played.unpack(packed))
         return out
+
+    def evaluate(self, env: BatchedEnv, actor: NumpyActor, starts: np.ndarray,
+                 goals: np.ndarray, mean_action: np.ndarray, *, horizon: int, seed: int,
+                 relative_goal: bool = False) -> np.ndarray:
+        """``evaluate_actor`` with the sampled-action rows in lane process 1 (their noise
+        from a generator seeded with ``seed``) and the mean-action rows here, on lane 0, at
+        the same time: each row's outcome is the one it has in a call of its own kind
+        (``evaluate_policy``), so the result is that of one call on all the rows."""
+        sampled = np.flatnonzero(~mean_action)
+        mean = np.flatnonzero(mean_action)
+        kw = dict(horizon=horizon, relative_goal=relative_goal)
+        reached = np.zeros(len(starts), dtype=bool)
+        self._child(1).send(("evaluate", actor, starts[sampled], goals[sampled], seed, kw))
+        try:
+            reached[mean] = evaluate_actor(env.lane(0), actor, starts[mean], goals[mean],
+                                           deterministic=True, generator=torch.Generator(),
+                                           **kw)
+        finally:   # the reply is read, so the next call's is its own
+            reply = self._child(1).recv()
+        out, (steps, env_steps, seconds) = reply
+        engine = getattr(env.lane(1), "engine", None)
+        if engine is not None:
+            engine.add_counts(steps, env_steps, seconds)
+        reached[sampled] = out
+        return reached
 
     def close(self) -> None:
         for c in self._children:
@@ -108,10 +140,16 @@ def serve(fd: int, spec: str) -> None:
     env = make_env(name, **{**kwargs, "nthread": 1})
 
     def handle(message: tuple) -> tuple:
-        actor, source, seeds, args = message
+        kind, actor, *rest = message
         before = counters(env)
-        played = play_group(env, actor, source, seeds, args)
+        if kind == "play":
+            source, seeds, args = rest
+            out = play_group(env, actor, source, seeds, args).packed()
+        else:   # "evaluate": rows with sampled actions
+            starts, goals, seed, kw = rest
+            out = evaluate_actor(env, actor, starts, goals, deterministic=False,
+                                 generator=torch.Generator().manual_seed(seed), **kw)
         after = counters(env)
-        return played, tuple(b - a for a, b in zip(before, after, strict=True))
+        return out, tuple(b - a for a, b in zip(before, after, strict=True))
 
     child.serve(fd, handle)

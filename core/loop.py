@@ -37,7 +37,7 @@ from regrow.core.config import TrainConfig
 from regrow.core.envs import BatchedEnv, make_env
 from regrow.core.envs.render import render_fps
 from regrow.core.lanes import LaneProcesses
-from regrow.core.policy import GaussianPolicy, ValueFunction
+from regrow.core.policy import GaussianPolicy, NumpyActor, ValueFunction
 from regrow.core.records import IterationRecord, RegionSnapshot
 from regrow.core.rollouts import collect_rollouts, evaluate_policy, input_dim
 from regrow.core.sampler import (
@@ -279,14 +279,23 @@ class Trainer:
                                snapshot=snapshot, video=video)
 
     def evaluate(self) -> dict[str, float]:
-        """Success on the fixed evaluation pairs, sampled actions and mean action."""
+        """Success on the fixed evaluation pairs, sampled actions and mean action (with
+        lane processes, the two kinds side by side: the same outcomes)."""
         n = len(self.eval_starts)
-        reached = evaluate_policy(   # both in one batch: sampled actions, then the mean
-            self.env, self.learner.policy, np.concatenate([self.eval_starts] * 2),
-            np.concatenate([self.eval_goals] * 2), horizon=self.config.rollout.horizon,
-            deterministic=np.repeat([False, True], n),
-            generator=torch.Generator().manual_seed(self.eval_action_seed),
-            relative_goal=self.config.trpo.relative_goal)
+        starts, goals = (np.concatenate([self.eval_starts] * 2),
+                         np.concatenate([self.eval_goals] * 2))
+        mean_action = np.repeat([False, True], n)
+        horizon, relative = self.config.rollout.horizon, self.config.trpo.relative_goal
+        if self.lanes is not None:
+            reached = self.lanes.evaluate(self.env, NumpyActor(self.learner.policy), starts,
+                                          goals, mean_action, horizon=horizon,
+                                          seed=self.eval_action_seed, relative_goal=relative)
+        else:
+            reached = evaluate_policy(   # both in one batch: sampled actions, then the mean
+                self.env, self.learner.policy, starts, goals, horizon=horizon,
+                deterministic=mean_action,
+                generator=torch.Generator().manual_seed(self.eval_action_seed),
+                relative_goal=relative)
         return {M.EVAL_SUCCESS: float(reached[:n].mean()),
                 M.EVAL_SUCCESS_MEAN_ACTION: float(reached[n:].mean())}
 

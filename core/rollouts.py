@@ -98,6 +98,27 @@ class Played:
     def steps(self) -> int:
         return sum(len(i) for i in self.slots)
 
+    def packed(self) -> tuple:
+        """The same data in a few whole arrays (cheap to pickle: a lane process sends it);
+        ``Played.unpack`` gives it back, array for array."""
+        per_step = [self.slots, self.obs, self.actions, self.rewards, self.terminated,
+                    self.truncated]
+        cut = np.cumsum([len(i) for i in self.slots])[:-1]
+        final_cut = np.cumsum([len(x) for x in self.final_obs])[:-1]
+        return (self.n_envs, cut, [np.concatenate(x) for x in per_step],
+                np.concatenate(self.final_obs) if self.final_obs else None, final_cut,
+                [step for step, _ in self.final_at], self.episodes)
+
+    @classmethod
+    def unpack(cls, packed: tuple) -> Played:
+        n_envs, cut, per_step, final, final_cut, final_steps, episodes = packed
+        slots, obs, actions, rewards, terminated, truncated = (
+            np.split(x, cut) for x in per_step)
+        final_obs = np.split(final, final_cut) if final is not None else []
+        final_at = [(step, slots[step][truncated[step]]) for step in final_steps]
+        return cls(n_envs, slots, obs, actions, rewards, terminated, truncated, final_obs,
+                   final_at, episodes)
+
 
 def play(env: BatchedEnv, actor: NumpyActor, sample_pairs: PairSampler, *, quota: int,
          n_envs: int, horizon: int, step_penalty: float, rng: np.random.Generator,
@@ -315,10 +336,18 @@ def evaluate_policy(
     from ``generator`` exactly as they would alone (one draw per step for those still
     running), so each row's outcome is the one it has in a call of its own kind.
     """
+    return evaluate_actor(env, NumpyActor(policy), starts, goals, horizon=horizon,
+                          deterministic=deterministic, generator=generator,
+                          relative_goal=relative_goal)
+
+
+def evaluate_actor(env: BatchedEnv, actor: NumpyActor, starts: np.ndarray, goals: np.ndarray,
+                   *, horizon: int, deterministic: bool | np.ndarray,
+                   generator: torch.Generator, relative_goal: bool = False) -> np.ndarray:
+    """``evaluate_policy`` with the policy's ``NumpyActor`` (which a lane process gets)."""
     states = starts.copy()
     reached = np.zeros(len(starts), dtype=bool)
     mean_action = np.broadcast_to(np.asarray(deterministic, dtype=bool), (len(starts),))
-    actor = NumpyActor(policy)
     for _ in range(horizon):
         idx = np.flatnonzero(~reached)
         if not len(idx):

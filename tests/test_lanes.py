@@ -9,7 +9,7 @@ import torch
 
 from regrow.core.envs import PointRoom, make_env
 from regrow.core.envs.base import lane_sizes
-from regrow.core.policy import GaussianPolicy, ValueFunction
+from regrow.core.policy import GaussianPolicy, NumpyActor, ValueFunction
 from regrow.core.rollouts import collect_rollouts, run_in_lanes
 from regrow.core.sampler import sample_uniform_pairs
 
@@ -253,3 +253,49 @@ def test_a_trainer_on_two_lanes_plays_in_a_process_and_closes_it():
         threaded.close()
     assert process.poll() is not None
     assert Trainer(TrainConfig(env="SparseReacher"), seed=0).lanes is None
+
+
+def test_a_packed_group_unpacks_array_for_array(one):
+    from regrow.core.rollouts import Played, play
+    torch.manual_seed(0)
+    actor = NumpyActor(GaussianPolicy(one.obs_dim + one.goal_dim, 2, (16,), init_log_std=0.0))
+
+    def pairs(n, rng):
+        starts, goals = sample_uniform_pairs(n, env=one, rng=rng)
+        return starts, goals, np.arange(n)
+
+    p = play(one, actor, pairs, quota=200, n_envs=16, horizon=12, step_penalty=0.01,
+             rng=np.random.default_rng(0), generator=torch.Generator().manual_seed(0))
+    assert p.final_at and len(p.slots) > 12    # episodes cut by the horizon, and restarts
+    q = Played.unpack(p.packed())
+    for field in ("slots", "obs", "actions", "rewards", "terminated", "truncated",
+                  "final_obs"):
+        a, b = getattr(p, field), getattr(q, field)
+        assert len(a) == len(b) and all(np.array_equal(x, y) and x.dtype == y.dtype
+                                        for x, y in zip(a, b, strict=True))
+    assert [(t, s.tolist()) for t, s in p.final_at] == [(t, s.tolist()) for t, s in q.final_at]
+    assert q.n_envs == p.n_envs and q.steps == p.steps and q.episodes is p.episodes
+
+
+def test_lane_processes_evaluate_as_one_call_on_all_rows(two):
+    from regrow.core.lanes import LaneProcesses
+    from regrow.core.rollouts import evaluate_policy
+    torch.manual_seed(1)
+    policy = GaussianPolicy(two.obs_dim + two.goal_dim, 2, (16,), init_log_std=-0.5)
+    rng = np.random.default_rng(2)
+    starts, goals = sample_uniform_pairs(40, env=two, rng=rng)
+    goals = two.goal_of(starts) + rng.normal(0.0, 0.02, size=goals.shape)  # some reachable
+    starts, goals = np.concatenate([starts] * 2), np.concatenate([goals] * 2)
+    mean_action = np.repeat([False, True], 40)
+    want = evaluate_policy(two, policy, starts, goals, horizon=15, deterministic=mean_action,
+                           generator=torch.Generator().manual_seed(9))
+    lanes = LaneProcesses("SparseReacher", {"nthread": 2}, 2)
+    try:
+        before = two.lane(1).engine.steps
+        got = lanes.evaluate(two, NumpyActor(policy), starts, goals, mean_action, horizon=15,
+                             seed=9)
+        assert two.lane(1).engine.steps > before      # the process's physics, counted
+    finally:
+        lanes.close()
+    np.testing.assert_array_equal(got, want)
+    assert 0 < want[:40].sum() < 40 and want[:40].tolist() != want[40:].tolist()
