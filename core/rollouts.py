@@ -2,7 +2,8 @@
 
 ``n_envs`` instances run side by side; the policy is called once per step on
 every instance still running (on an environment with k thread lanes: k groups of
-instances, each stepping on its own thread, the policy once per step per group).
+instances, each stepping on its own thread, or in the training loop in its own process
+(``core/lanes.py``), the policy once per step per group).
 Each instance plays whole episodes: when one ends (success, or the horizon T) it
 starts the next start-goal pair from ``sample_pairs`` while fewer than
 ``batch_size`` steps have been collected, and otherwise stops. An iteration
