@@ -112,7 +112,7 @@ class LaneProcesses:
         (``evaluate_policy``), so the result is that of one call on all the rows."""
         sampled = np.flatnonzero(~mean_action)
         mean = np.flatnonzero(mean_action)
-        kw = dict(horizon=horizon, relative_goal=relative_goal)
+        kw: dict[str, Any] = dict(horizon=horizon, relative_goal=relative_goal)
         reached = np.zeros(len(starts), dtype=bool)
         self._child(1).send(("evaluate", actor, starts[sampled], goals[sampled], seed, kw))
         try:
@@ -142,6 +142,7 @@ def serve(fd: int, spec: str) -> None:
     def handle(message: tuple) -> tuple:
         kind, actor, *rest = message
         before = counters(env)
+        out: tuple | np.ndarray
         if kind == "play":
             source, seeds, args = rest
             out = play_group(env, actor, source, seeds, args).packed()
