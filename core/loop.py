@@ -92,10 +92,11 @@ class Trainer:
         self.learner = TRPO(policy, value, config.trpo,
                             torch.Generator().manual_seed(torch_seeds[1] + 1),
                             threads=env.threads)
-        # With thread lanes, rollout groups 1..k-1 play in processes of their own, on the
-        # environment the config names (an ``env`` given here must be that one).
+        # With thread lanes, rollout groups 1..k-1 play in processes of their own, which
+        # build the environment from the config; an ``env`` given here may have been made
+        # otherwise, so its groups play on threads (the same results, more slowly).
         self.lanes = (LaneProcesses(config.env, config.env_kwargs, env.threads)
-                      if env.threads > 1 else None)
+                      if env.threads > 1 and self._owns_env else None)
 
         seed_state = env.seed_state
         single = config.goal_mode == "single"

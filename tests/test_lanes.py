@@ -253,6 +253,12 @@ def test_a_trainer_on_two_lanes_plays_in_a_process_and_closes_it():
         threaded.close()
     assert process.poll() is not None
     assert Trainer(TrainConfig(env="SparseReacher"), seed=0).lanes is None
+    # an environment made by the caller may differ from what the config names: threads
+    given = make_env("SparseReacher", nthread=2, epsilon=0.05)
+    try:
+        assert Trainer(cfg, seed=0, env=given).lanes is None
+    finally:
+        given.close()
 
 
 def test_a_packed_group_unpacks_array_for_array(one):
