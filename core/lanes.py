@@ -81,6 +81,8 @@ class LaneProcesses:
              groups: list[tuple[tuple[int, int], dict[str, Any]]]) -> list[Played]:
         """Group j = (seeds, play's arguments) on lane j of ``env``: group 0 here, the
         others in their processes at the same time; results in group order."""
+        if len(groups) > self.lanes:
+            raise ValueError(f"{len(groups)} groups for {self.lanes} lanes")
         for j, (seeds, args) in enumerate(groups[1:], start=1):
             self._child(j).send(("play", actor, source, seeds, args))
         replies: list[Any] = []
@@ -93,7 +95,7 @@ class LaneProcesses:
                 except child.ChildEnded as e:
                     replies.append(e)
         out = [first]
-        for reply in replies:
+        for j, reply in enumerate(replies, start=1):
             if isinstance(reply, BaseException):
                 raise reply
             packed, (steps, env_steps, seconds) = reply

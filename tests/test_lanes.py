@@ -179,31 +179,31 @@ def lane_collect(env, source, lanes=None, seed=0):
     return out, rng.integers(1 << 30), torch.randn(2, generator=gen)
 
 
-@pytest.mark.parametrize("name", ["SparseReacher", "Maze"])
-def test_lane_processes_play_the_threads_batch_bit_for_bit(name):
+@pytest.mark.parametrize("name, k", [("SparseReacher", 2), ("Maze", 2), ("SparseReacher", 3)])
+def test_lane_processes_play_the_threads_batch_bit_for_bit(name, k):
     from regrow.core.lanes import LaneProcesses
     from regrow.core.sampler import PairSource
-    env = make_env(name, nthread=2)
+    env = make_env(name, nthread=k)
     region = env.sample_uniform_states(6, np.random.default_rng(1))
     sources = [PairSource(None, None), PairSource(region, region[:2], P_new=0.5, P_rest=0.5)]
-    lanes = LaneProcesses(name, {"nthread": 2}, 2)
+    lanes = LaneProcesses(name, {"nthread": k}, k)
     try:
         for source in sources:
-            before = [env.lane(k).engine.steps for k in range(2)]
+            before = [env.lane(j).engine.steps for j in range(k)]
             (a, ea), rng_a, gen_a = lane_collect(env, source)
-            on_threads = [env.lane(k).engine.steps - before[k] for k in range(2)]
-            before = [env.lane(k).engine.steps for k in range(2)]
+            on_threads = [env.lane(j).engine.steps - before[j] for j in range(k)]
+            before = [env.lane(j).engine.steps for j in range(k)]
             (b, eb), rng_b, gen_b = lane_collect(env, source, lanes)
-            in_processes = [env.lane(k).engine.steps - before[k] for k in range(2)]
+            in_processes = [env.lane(j).engine.steps - before[j] for j in range(k)]
             for x, y in [(a.obs, b.obs), (a.actions, b.actions), (a.advantages, b.advantages),
                          (a.returns, b.returns)]:
                 torch.testing.assert_close(x, y, rtol=0, atol=0)
             for field in ("start_index", "success", "returns", "lengths"):
                 np.testing.assert_array_equal(getattr(ea, field), getattr(eb, field))
             assert rng_a == rng_b and torch.equal(gen_a, gen_b)
-            # the process's physics is counted on lane 1, as the thread's was
+            # each process's physics is counted on its lane, as the thread's was
             assert on_threads == in_processes and min(in_processes) > 0
-        assert len(lanes._children) == 1    # one process, kept across calls
+        assert len(lanes._children) == k - 1    # one process a lane, kept across calls
     finally:
         lanes.close()
         env.close()
