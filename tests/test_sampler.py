@@ -271,3 +271,23 @@ def test_most_novel_mastered_over_a_large_s_old_equals_the_direct_distances(rng)
     want = np.sort(np.argsort(-direct, kind="stable")[:10])
     assert most_novel_mastered(r_mean, goals, old_goals, R_max=0.9, fraction=0.2
                                ).tolist() == want.tolist()
+
+
+def test_pair_source_draws_what_the_sampling_functions_draw():
+    import pickle
+
+    from regrow.core.sampler import PairSource, sample_region_pairs, sample_uniform_pairs
+    env = PointRoom()
+    s = env.sample_uniform_states(5, np.random.default_rng(0))
+    s_old = s[:2]
+    source = pickle.loads(pickle.dumps(PairSource(s, s_old, P_new=0.3, P_rest=0.5)))
+    got = source(env, 7, np.random.default_rng(1))
+    want = sample_region_pairs(s, s_old, 7, P_new=0.3, P_rest=0.5, env=env,
+                               rng=np.random.default_rng(1))
+    for a, b in zip(got, want, strict=True):
+        np.testing.assert_array_equal(a, b)
+    starts, goals, index = PairSource(None, None)(env, 4, np.random.default_rng(2))
+    want_starts, want_goals = sample_uniform_pairs(4, env=env, rng=np.random.default_rng(2))
+    np.testing.assert_array_equal(starts, want_starts)
+    np.testing.assert_array_equal(goals, want_goals)
+    assert index.tolist() == [-1] * 4
