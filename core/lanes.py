@@ -39,7 +39,7 @@ from regrow.core import child
 from regrow.core.child import Child
 from regrow.core.envs import BatchedEnv, make_env
 from regrow.core.policy import NumpyActor
-from regrow.core.rollouts import Played, evaluate_actor, play
+from regrow.core.rollouts import Played, evaluate_actor, play_seeded
 from regrow.core.sampler import PairSource
 
 
@@ -54,10 +54,15 @@ def counters(env: BatchedEnv) -> tuple[int, int, float]:
 
 def play_group(env: BatchedEnv, actor: NumpyActor, source: PairSource, seeds: tuple[int, int],
                args: dict[str, Any]) -> Played:
-    """``play`` of one group on ``env``, its random streams made from ``seeds`` =
-    (NumPy seed, torch seed): the same call for a thread and for a process."""
-    return play(env, actor, functools.partial(source, env), rng=np.random.default_rng(seeds[0]),
-                generator=torch.Generator().manual_seed(seeds[1]), **args)
+    """``play_seeded`` of one group on ``env``, drawing its pairs from ``source`` there."""
+    return play_seeded(env, actor, functools.partial(source, env), seeds, args)
+
+
+def add_counts(env: BatchedEnv, j: int, counts: tuple[int, int, float]) -> None:
+    """Count on lane j of ``env`` what a lane process's engine did (``counters``)."""
+    engine = getattr(env.lane(j), "engine", None)
+    if engine is not None:
+        engine.add_counts(*counts)
 
 
 class LaneProcesses:
@@ -98,10 +103,8 @@ class LaneProcesses:
         for j, reply in enumerate(replies, start=1):
             if isinstance(reply, BaseException):
                 raise reply
-            packed, (steps, env_steps, seconds) = reply
-            engine = getattr(env.lane(j), "engine", None)
-            if engine is not None:
-                engine.add_counts(steps, env_steps, seconds)
+            packed, counts = reply
+            add_counts(env, j, counts)
             out.append(Played.unpack(packed))
         return out
 
@@ -123,10 +126,8 @@ class LaneProcesses:
                                            **kw)
         finally:   # the reply is read, so the next call's is its own
             reply = self._child(1).recv()
-        out, (steps, env_steps, seconds) = reply
-        engine = getattr(env.lane(1), "engine", None)
-        if engine is not None:
-            engine.add_counts(steps, env_steps, seconds)
+        out, counts = reply
+        add_counts(env, 1, counts)
         reached[sampled] = out
         return reached
 

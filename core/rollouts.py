@@ -185,6 +185,14 @@ def play(env: BatchedEnv, actor: NumpyActor, sample_pairs: PairSampler, *, quota
     return out
 
 
+def play_seeded(env: BatchedEnv, actor: NumpyActor, sample_pairs: PairSampler,
+                seeds: tuple[int, int], args: dict[str, Any]) -> Played:
+    """``play`` of one group of a multi-lane iteration, its random streams made from
+    ``seeds`` = (NumPy seed, torch seed): the same call on a thread and in a lane process."""
+    return play(env, actor, sample_pairs, rng=np.random.default_rng(seeds[0]),
+                generator=torch.Generator().manual_seed(seeds[1]), **args)
+
+
 def _advantages(p: Played, values_flat: np.ndarray, final_values: np.ndarray, *,
                 gamma: float, lam: float) -> tuple[np.ndarray, np.ndarray]:
     """GAE of one group, flattened in the order of its steps."""
@@ -284,10 +292,7 @@ def collect_rollouts(
             played = lanes.play(env, actor, sample_pairs, groups)
         else:
             def job(g: tuple[tuple[int, int], dict[str, Any]]):
-                (a, b), kw = g
-                return lambda lane: play(lane, actor, pairs_on(lane),
-                                         rng=np.random.default_rng(a),
-                                         generator=torch.Generator().manual_seed(b), **kw)
+                return lambda lane: play_seeded(lane, actor, pairs_on(lane), *g)
 
             played = run_in_lanes(env, [job(g) for g in groups])
 
