@@ -31,6 +31,7 @@ import numpy as np
 
 from regrow.client import CliError, UserClient
 from regrow.core import records as M
+from regrow.progress import format_table
 
 FINAL_SHARE = 0.1
 """``final`` averages the iterations in the last 10% of a run's budget."""
@@ -241,6 +242,25 @@ def summary_markdown(title: str, runs: list[RunSeries], threshold: float) -> str
             lines.append(f"| {v} | {mean_std(s.final)} | {mean_std(s.auc)} | "
                          f"{mean_std(s.steps_to_threshold)} ({reached}/{len(s.final)}) |")
     return "\n".join(lines) + "\n"
+
+
+OUTCOME_COLUMNS = ((M.EVAL_SUCCESS, "eval success"),
+                   (M.EVAL_SUCCESS_MEAN_ACTION, "eval, mean action"),
+                   (M.SUCCESS_RATE, "training success"))
+
+
+def outcome_table(runs: list[RunSeries]) -> str:
+    """An experiment's outcome in a few lines (``regrow up`` prints it when the runs have
+    ended): per variant, each of ``OUTCOME_COLUMNS``' final value (``seed_stats``) as mean
+    +/- sample std over the seeds, and how many seeds there are."""
+    finals = {metric: seed_stats(runs, metric, threshold=math.inf)
+              for metric, _ in OUTCOME_COLUMNS}
+    rows = []
+    for v in variants_of(runs):
+        cells = [mean_std(finals[m][v].final) if v in finals[m] else "-"
+                 for m, _ in OUTCOME_COLUMNS]
+        rows.append([v, sum(r.variant == v for r in runs), *cells])
+    return format_table(["variant", "seeds", *(label for _, label in OUTCOME_COLUMNS)], rows)
 
 
 def write_csv(path: Path, runs: list[RunSeries]) -> None:

@@ -22,6 +22,7 @@ from typing import Any
 
 import httpx
 
+from regrow import report
 from regrow.client import CliError, UserClient
 from regrow.core.spec import ExperimentSpec
 from regrow.core.wire import ACTIVE_STATES, RunState
@@ -189,6 +190,20 @@ def _watch(client: UserClient, experiment_id: int, view: _ProgressView,
         time.sleep(1.0)
 
 
+def _print_outcome(client: UserClient, experiment_id: int) -> None:
+    """The experiment's outcome per variant (``report.outcome_table``); the runs' records
+    stay on the server whatever happens here, so a failure to fetch them is only said."""
+    try:
+        _, series = report.from_api(client, experiment_id, progress=lambda *_: None)
+    except (CliError, httpx.HTTPError) as e:
+        print(f"regrow: could not fetch the runs' records for a summary: {e}")
+        return
+    if series:
+        print("regrow: the outcome (each seed's mean over the last "
+              f"{100 * report.FINAL_SHARE:.0f}% of its iterations; mean +/- std over seeds):")
+        print("\n".join("  " + line for line in report.outcome_table(series).splitlines()))
+
+
 def up(args: argparse.Namespace, spec: ExperimentSpec) -> int:
     directory = Path(args.dir).resolve()
     directory.mkdir(parents=True, exist_ok=True)
@@ -225,7 +240,10 @@ def up(args: argparse.Namespace, spec: ExperimentSpec) -> int:
                 counts[r["state"]] = counts.get(r["state"], 0) + 1
             view.final(runs)
             print(f"regrow: done: {', '.join(f'{n} {s}' for s, n in sorted(counts.items()))}")
+            _print_outcome(client, exp["id"])
             if not args.exit_when_done:
+                print(f"regrow: `regrow report {exp['id']} --server {url}` writes its figures "
+                      "and summary")
                 print(f"regrow: the page stays up at {page}; Ctrl-C to stop")
                 while not interrupts.seen:
                     time.sleep(0.5)

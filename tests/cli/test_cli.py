@@ -69,6 +69,12 @@ def test_regrow_up_demo_finishes_serves_the_page_and_resumes(tmp_path):
     assert f"http://127.0.0.1:{port}/#/experiments/1" in out
     assert "done: 9 succeeded" in out
     spec = load_spec("demo")
+    # the outcome: one row per variant with each final value as mean +/- std over 3 seeds
+    table = out.split("the outcome", 1)[1].splitlines()[1:]
+    assert table[0].split()[:2] == ["variant", "seeds"]
+    rows = {line.split("  ")[1].strip(): line for line in table[2:2 + len(spec.variants)]}
+    assert set(rows) == {v.name for v in spec.variants}
+    assert all(line.count("+/-") == 3 for line in rows.values()), table
     n_runs = len(spec.variants) * len(spec.seeds)
     assert db_counts(tmp_path / "regrow.db") == (1, n_runs, n_runs * spec.iterations)
     # a second `regrow up` in the same directory finds the experiment: nothing is duplicated

@@ -13,7 +13,8 @@ import pytest
 from fabricated import ITERATIONS, fabricate
 from live_server import REPO, LiveServer, free_port
 
-from regrow.report import RunSeries, aggregate, seed_stats
+from regrow.core import records as M
+from regrow.report import RunSeries, aggregate, outcome_table, seed_stats
 
 REGROW = [sys.executable, "-m", "regrow.cli"]
 
@@ -53,6 +54,30 @@ def test_final_auc_and_steps_to_threshold_by_hand():
     assert a.auc[0] == pytest.approx(np.mean(values))
     assert a.steps_to_threshold[0] == 1100.0                  # value 0.5 first at iteration 11
     assert math.isnan(a.steps_to_threshold[1]) and a.final[1] == 0.0
+
+
+def test_outcome_table_gives_each_variant_s_final_values_over_seeds():
+    # 10 iterations: the final value averages iterations 9 and 10 (as in seed_stats' test)
+    def run(variant, seed, last_eval, last_train, mean_action=True):
+        def ending_at(x):
+            return np.r_[np.zeros(8), x, x]
+
+        metrics = {M.EVAL_SUCCESS: ending_at(last_eval), M.SUCCESS_RATE: ending_at(last_train)}
+        if mean_action:
+            metrics[M.EVAL_SUCCESS_MEAN_ACTION] = ending_at(last_eval / 2)
+        its = np.arange(1, 11)
+        return RunSeries(variant, seed, its, its * 100.0, metrics)
+
+    runs = [run("uniform", 0, 0.2, 0.1), run("uniform", 1, 0.4, 0.3),
+            run("adaptive", 0, 0.8, 0.9, mean_action=False)]
+    lines = outcome_table(runs).splitlines()
+    assert lines[0].split() == ["variant", "seeds", "eval", "success", "eval,", "mean", "action",
+                                "training", "success"]
+    # uniform: eval 0.3 +/- sqrt(0.02) = 0.141, mean action half that, training 0.2 +/- 0.141
+    assert lines[2].split() == ["uniform", "2", "0.300", "+/-", "0.141", "0.150", "+/-", "0.071",
+                                "0.200", "+/-", "0.141"]
+    # one seed has no std; a metric the runs never logged is a dash
+    assert lines[3].split() == ["adaptive", "1", "0.800", "+/-", "-", "-", "0.900", "+/-", "-"]
 
 
 def test_report_from_the_api_writes_figures_csv_and_summary(seeded, tmp_path):
