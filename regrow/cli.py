@@ -4,7 +4,7 @@
     regrow serve                      the server (settings from REGROW_* variables)
     regrow worker --server URL        a worker (see regrow worker --help)
     regrow submit PRESET|SPEC_FILE    submit an experiment
-    regrow status [EXPERIMENT]        experiments, or one experiment's runs
+    regrow status [EXPERIMENT]        experiments, or one experiment's runs and outcome
     regrow cancel EXPERIMENT          cancel an experiment's runs (--run N: one run)
     regrow logs pull EXPERIMENT --out DIR    download every run's MCAP log
     regrow report EXPERIMENT --out DIR       figures, curves (CSV) and a summary (--logs DIR:
@@ -80,6 +80,12 @@ def cmd_status(args: argparse.Namespace) -> int:
              f"{r['iteration']}/{r['iterations']}", (r["error"] or "").strip().split("\n")[-1][:50]]
             for r in runs]
     print(format_table(["run", "variant", "seed", "state", "attempt", "iteration", "error"], rows))
+    from regrow import report
+    from regrow.core.wire import ACTIVE_STATES
+    text = report.outcome(c, args.experiment,
+                          so_far=any(r["state"] in ACTIVE_STATES for r in runs))
+    if text is not None:
+        print(f"\n{text}")
     return 0
 
 
@@ -196,7 +202,7 @@ def parser() -> argparse.ArgumentParser:
     sp.add_argument("spec", help="a preset name or a spec file (JSON)")
     remote(sp)
     sp.set_defaults(func=cmd_submit)
-    sp = sub.add_parser("status", help="experiments, or one experiment's runs")
+    sp = sub.add_parser("status", help="experiments, or one experiment's runs and outcome")
     sp.add_argument("experiment", nargs="?", type=int)
     remote(sp)
     sp.set_defaults(func=cmd_status)

@@ -263,6 +263,17 @@ def outcome_table(runs: list[RunSeries]) -> str:
     return format_table(["variant", "seeds", *(label for _, label in OUTCOME_COLUMNS)], rows)
 
 
+def outcome(client: UserClient, experiment_id: int, *, so_far: bool = False) -> str | None:
+    """``outcome_table`` of the experiment's runs that have records, under a line saying
+    what it holds (``so_far``: runs are still active); None while no run has a record."""
+    _, series = from_api(client, experiment_id, progress=lambda *_: None)
+    if not series:
+        return None
+    return (f"the outcome{' so far' if so_far else ''} (each seed's mean over the last "
+            f"{100 * FINAL_SHARE:.0f}% of its iterations; mean +/- std over seeds):\n"
+            + "\n".join("  " + line for line in outcome_table(series).splitlines()))
+
+
 def write_csv(path: Path, runs: list[RunSeries]) -> None:
     with open(path, "w", newline="") as f:
         w = csv.writer(f)

@@ -191,17 +191,15 @@ def _watch(client: UserClient, experiment_id: int, view: _ProgressView,
 
 
 def _print_outcome(client: UserClient, experiment_id: int) -> None:
-    """The experiment's outcome per variant (``report.outcome_table``); the runs' records
+    """The experiment's outcome per variant (``report.outcome``); the runs' records
     stay on the server whatever happens here, so a failure to fetch them is only said."""
     try:
-        _, series = report.from_api(client, experiment_id, progress=lambda *_: None)
+        text = report.outcome(client, experiment_id)
     except (CliError, httpx.HTTPError) as e:
         print(f"regrow: could not fetch the runs' records for a summary: {e}")
         return
-    if series:
-        print("regrow: the outcome (each seed's mean over the last "
-              f"{100 * report.FINAL_SHARE:.0f}% of its iterations; mean +/- std over seeds):")
-        print("\n".join("  " + line for line in report.outcome_table(series).splitlines()))
+    if text is not None:
+        print(f"regrow: {text}")
 
 
 def up(args: argparse.Namespace, spec: ExperimentSpec) -> int:

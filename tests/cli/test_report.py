@@ -13,8 +13,16 @@ import pytest
 from fabricated import ITERATIONS, fabricate
 from live_server import REPO, LiveServer, free_port
 
+from regrow.client import UserClient
 from regrow.core import records as M
-from regrow.report import RunSeries, aggregate, outcome_table, seed_stats
+from regrow.report import (
+    RunSeries,
+    aggregate,
+    from_api,
+    mean_std,
+    outcome_table,
+    seed_stats,
+)
 
 REGROW = [sys.executable, "-m", "regrow.cli"]
 
@@ -78,6 +86,25 @@ def test_outcome_table_gives_each_variant_s_final_values_over_seeds():
                                 "0.200", "+/-", "0.141"]
     # one seed has no std; a metric the runs never logged is a dash
     assert lines[3].split() == ["adaptive", "1", "0.800", "+/-", "-", "-", "0.900", "+/-", "-"]
+
+
+def test_status_gives_the_outcome_so_far_of_the_runs_with_records(seeded):
+    server, data = seeded
+    exp = data["experiment"]["id"]
+    r = run_cli("status", str(exp), "--server", server.url)
+    assert r.returncode == 0, r.stderr
+    # runs are still running: the outcome is "so far", each cell the seeds' final values
+    head, table = r.stdout.split("the outcome so far (", 1)[1].split("\n", 1)
+    _, runs = from_api(UserClient(server.url), exp, progress=lambda *_: None)
+    finals = seed_stats(runs, "eval/success_rate", threshold=1.0)
+    rows = {line.split("  ")[1].strip(): line for line in table.splitlines()[2:5]}
+    assert set(rows) == {"uniform", "sigma 0.5", "adaptive"}
+    for variant, line in rows.items():
+        assert line.split()[len(variant.split())] == "3"          # seeds
+        assert mean_std(finals[variant].final) in line
+    # the fabricated uniform runs never logged the mean-action evaluation: a dash
+    assert rows["uniform"].split()[5] == "-" and rows["uniform"].count("+/-") == 2
+    assert rows["adaptive"].count("+/-") == 3
 
 
 def test_report_from_the_api_writes_figures_csv_and_summary(seeded, tmp_path):
