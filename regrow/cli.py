@@ -81,9 +81,7 @@ def cmd_status(args: argparse.Namespace) -> int:
             for r in runs]
     print(format_table(["run", "variant", "seed", "state", "attempt", "iteration", "error"], rows))
     from regrow import report
-    from regrow.core.wire import ACTIVE_STATES
-    text = report.outcome(c, args.experiment,
-                          so_far=any(r["state"] in ACTIVE_STATES for r in runs))
+    text = report.outcome(c, runs)
     if text is not None:
         print(f"\n{text}")
     return 0

@@ -31,6 +31,7 @@ import numpy as np
 
 from regrow.client import CliError, UserClient
 from regrow.core import records as M
+from regrow.core.wire import ACTIVE_STATES
 from regrow.progress import format_table
 
 FINAL_SHARE = 0.1
@@ -91,7 +92,13 @@ def from_api(client: UserClient, experiment_id: int,
              ) -> tuple[str, list[RunSeries]]:
     """The experiment's name and every run with at least one record, from the API."""
     exp = client.experiment(experiment_id)
-    runs = client.runs(experiment_id)
+    return (f"experiment {exp['id']}: {exp['name']}",
+            run_series(client, client.runs(experiment_id), progress))
+
+
+def run_series(client: UserClient, runs: list[dict],
+               progress: Callable[[int, int, str], None] = _progress) -> list[RunSeries]:
+    """The records of ``runs`` (as the API lists them) that have at least one."""
     out = []
     for k, run in enumerate(runs, start=1):
         progress(k, len(runs), "fetching runs")
@@ -102,7 +109,7 @@ def from_api(client: UserClient, experiment_id: int,
                    for name, values in data["metrics"].items()}
         out.append(RunSeries(run["variant"], run["seed"], np.array(data["iteration"]),
                              np.array(data["env_steps"], dtype=np.float64), metrics))
-    return f"experiment {exp['id']}: {exp['name']}", out
+    return out
 
 
 def from_logs(directory: Path, progress: Callable[[int, int, str], None] = _progress
@@ -263,12 +270,14 @@ def outcome_table(runs: list[RunSeries]) -> str:
     return format_table(["variant", "seeds", *(label for _, label in OUTCOME_COLUMNS)], rows)
 
 
-def outcome(client: UserClient, experiment_id: int, *, so_far: bool = False) -> str | None:
-    """``outcome_table`` of the experiment's runs that have records, under a line saying
-    what it holds (``so_far``: runs are still active); None while no run has a record."""
-    _, series = from_api(client, experiment_id, progress=lambda *_: None)
+def outcome(client: UserClient, runs: list[dict]) -> str | None:
+    """``outcome_table`` of those of ``runs`` (as the API lists them) that have records,
+    under a line saying what it holds ("so far" while any is active); None while no run
+    has a record."""
+    series = run_series(client, runs, progress=lambda *_: None)
     if not series:
         return None
+    so_far = any(r["state"] in ACTIVE_STATES for r in runs)
     return (f"the outcome{' so far' if so_far else ''} (each seed's mean over the last "
             f"{100 * FINAL_SHARE:.0f}% of its iterations; mean +/- std over seeds):\n"
             + "\n".join("  " + line for line in outcome_table(series).splitlines()))

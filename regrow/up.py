@@ -190,11 +190,11 @@ def _watch(client: UserClient, experiment_id: int, view: _ProgressView,
         time.sleep(1.0)
 
 
-def _print_outcome(client: UserClient, experiment_id: int) -> None:
+def _print_outcome(client: UserClient, runs: list[dict]) -> None:
     """The experiment's outcome per variant (``report.outcome``); the runs' records
     stay on the server whatever happens here, so a failure to fetch them is only said."""
     try:
-        text = report.outcome(client, experiment_id)
+        text = report.outcome(client, runs)
     except (CliError, httpx.HTTPError) as e:
         print(f"regrow: could not fetch the runs' records for a summary: {e}")
         return
@@ -238,7 +238,7 @@ def up(args: argparse.Namespace, spec: ExperimentSpec) -> int:
                 counts[r["state"]] = counts.get(r["state"], 0) + 1
             view.final(runs)
             print(f"regrow: done: {', '.join(f'{n} {s}' for s, n in sorted(counts.items()))}")
-            _print_outcome(client, exp["id"])
+            _print_outcome(client, runs)
             if not args.exit_when_done:
                 print(f"regrow: `regrow report {exp['id']} --server {url}` writes its figures "
                       "and summary")

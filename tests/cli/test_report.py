@@ -94,7 +94,7 @@ def test_status_gives_the_outcome_so_far_of_the_runs_with_records(seeded):
     r = run_cli("status", str(exp), "--server", server.url)
     assert r.returncode == 0, r.stderr
     # runs are still running: the outcome is "so far", each cell the seeds' final values
-    head, table = r.stdout.split("the outcome so far (", 1)[1].split("\n", 1)
+    _, table = r.stdout.split("the outcome so far (", 1)[1].split("\n", 1)
     _, runs = from_api(UserClient(server.url), exp, progress=lambda *_: None)
     finals = seed_stats(runs, "eval/success_rate", threshold=1.0)
     rows = {line.split("  ")[1].strip(): line for line in table.splitlines()[2:5]}
