@@ -9,6 +9,7 @@ import torch
 
 from regrow.core.envs import PointRoom, make_env
 from regrow.core.envs.base import lane_sizes
+from regrow.core.envs.mj_batch import MIN_LANE_STEPS
 from regrow.core.policy import GaussianPolicy, NumpyActor, ValueFunction
 from regrow.core.rollouts import collect_rollouts, run_in_lanes
 from regrow.core.sampler import sample_uniform_pairs
@@ -28,7 +29,7 @@ def actions(rng, n):
     return rng.uniform(-1.5, 1.5, size=(n, 2))
 
 
-@pytest.mark.parametrize("n", [1, 15, 16, 17, 64])
+@pytest.mark.parametrize("n", [1, 15, 16, 17, 63, 64, 100])
 def test_a_batch_cut_over_lanes_steps_exactly_as_one_lane(one, two, rng, n):
     s = one.sample_uniform_states(n, rng)
     s[:, 2:] = rng.normal(size=(n, 2))
@@ -37,6 +38,26 @@ def test_a_batch_cut_over_lanes_steps_exactly_as_one_lane(one, two, rng, n):
         want, got = one.step(s, a), two.step(s, a)
         np.testing.assert_array_equal(got, want)
         s = want
+
+
+def test_a_batch_is_cut_only_when_each_lane_gets_enough_mujoco_steps(rng):
+    """SparseReacher steps 2 MuJoCo steps a call: 32 instances a lane at least, so 63 stay
+    on the calling thread's lane and 64 are cut in two. The Maze's push (10 steps) of 16
+    instances is cut 8 / 8, its settle chunks (5 steps) of at most 16 are not."""
+    assert MIN_LANE_STEPS == 64
+    reacher = make_env("SparseReacher", nthread=2)
+    for n, on_lane_1 in ((63, 0), (64, 32 * 2)):
+        before = reacher.lane(1).engine.steps
+        reacher.step(reacher.sample_uniform_states(n, rng), actions(rng, n))
+        assert reacher.lane(1).engine.steps - before == on_lane_1
+    maze, alone = make_env("Maze", nthread=2), make_env("Maze")
+    s = maze.sample_uniform_states(16, rng)
+    a = rng.uniform(-1.0, 1.0, size=(16, 2))
+    np.testing.assert_array_equal(maze.step(s, a), alone.step(s, a))
+    assert maze.lane(1).engine.steps == 8 * maze.push_steps
+    assert maze.engine.steps == alone.engine.steps > 16 * maze.push_steps   # it settled
+    for env in (reacher, maze, alone):
+        env.close()
 
 
 def test_lanes_stepped_on_their_own_threads_match_one_lane(one, two, rng):
@@ -89,6 +110,8 @@ def test_lane_sizes():
     assert lane_sizes(two.threads, 64) == [32, 32]
     assert lane_sizes(two.threads, 17) == [8, 9]
     assert lane_sizes(two.threads, 15) == [15]    # groups of fewer than 8 are not worth a thread
+    assert lane_sizes(two.threads, 63, least=32) == [63]
+    assert lane_sizes(two.threads, 64, least=32) == [32, 32]
 
 
 def test_run_in_lanes_keeps_job_order_and_raises_a_failure(two):

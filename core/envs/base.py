@@ -26,10 +26,10 @@ MIN_LANE = 8
 """Fewest instances worth a thread lane of their own: below it the hand-off costs more."""
 
 
-def lane_sizes(lanes: int, n: int) -> list[int]:
+def lane_sizes(lanes: int, n: int, least: int = MIN_LANE) -> list[int]:
     """How n instances are shared out over up to ``lanes`` thread lanes: contiguous,
-    as even as can be, each of at least ``MIN_LANE`` (all in one when n is small)."""
-    k = max(1, min(lanes, n // MIN_LANE))
+    as even as can be, each of at least ``least`` (all in one when n is small)."""
+    k = max(1, min(lanes, n // max(1, least)))
     return [n * (j + 1) // k - n * j // k for j in range(k)]
 
 

@@ -9,7 +9,8 @@ Two ways to use the lanes:
 
 - ``run`` from one thread cuts the batch into contiguous parts, runs the first on
   the calling thread and the others on persistent helper threads
-  (``Rollout.rollout`` releases the GIL while it steps);
+  (``Rollout.rollout`` releases the GIL while it steps), each part of at least
+  ``MIN_LANE_STEPS`` MuJoCo steps (a small batch stays on the calling thread);
 - ``lane(k)`` is an engine of lane k alone, for a thread that steps its own group
   of instances (``collect_rollouts`` plays one group per lane, policy included, so
   no thread waits for another at every step).
@@ -34,12 +35,19 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
-from regrow.core.envs.base import lane_sizes
+from regrow.core.envs.base import MIN_LANE, lane_sizes
 from regrow.core.envs.render import MjFrames, TopDown
 
 FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
 CTRL = int(mujoco.mjtState.mjSTATE_CTRL)
 MAX_THREADS = 64
+MIN_LANE_STEPS = 64
+"""Fewest MuJoCo steps (instances x steps per call) worth handing a lane of ``run``'s cut:
+below it the helper thread's hand-off costs more than the physics it takes over. Measured
+on SparseReacher (2 steps a call), 2 lanes against 1 (``docs/algorithm.md``, "a sixth
+machine"): 0.66-0.70x at 25 instances, 0.84-0.90x at 32, 1.07-1.11x at 64. On the Maze (a
+push of 10 steps, then settle chunks of 5) the cut was within noise of one lane from 16 to
+32 instances under this rule and under the old one (8 instances a lane), 1.13-1.20x at 64."""
 
 
 class Lane:
@@ -146,7 +154,8 @@ class MjBatch:
         out = self._out.get((n, nstep))
         if out is None:
             out = self._out[(n, nstep)] = np.zeros((n, nstep, self.nstate))
-        sizes = lane_sizes(self.nthread, n)
+        least = max(MIN_LANE, -(-MIN_LANE_STEPS // max(1, nstep)))   # instances a part
+        sizes = lane_sizes(self.nthread, n, least)
         if len(sizes) == 1:
             self._lanes[0].run(states, controls, out)
         else:
