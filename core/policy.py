@@ -16,23 +16,61 @@ from torch import nn
 LOG_2PI = math.log(2.0 * math.pi)
 
 
+def _numpy_tanh_runs_avx512(dtype: type) -> bool:
+    """Whether NumPy's tanh loop for ``dtype`` runs its AVX-512 kernel on this CPU (NumPy's
+    own dispatch report, ``numpy.lib.introspect.opt_func_info``; NumPy >= 2.0)."""
+    try:
+        from numpy.lib.introspect import opt_func_info
+    except ImportError:
+        return False
+    loops = opt_func_info(func_name="^tanh$", signature=f"^{np.dtype(dtype).name}$")
+    targets = [loop["current"] for loop in loops.get("tanh", {}).values()]
+    return any("AVX512" in t or "X86_V4" in t for t in targets)
+
+
+NUMPY_TANH = {dtype: _numpy_tanh_runs_avx512(dtype) for dtype in (np.float32, np.float64)}
+"""Per dtype: True where ``tanh_`` is NumPy's tanh, False where it is 2 sigmoid(2x) - 1.
+Fixed for a machine (its CPU and NumPy build), so a run stays a function of its seed."""
+
+
+def tanh_(x: np.ndarray) -> np.ndarray:
+    """x <- tanh(x) in place, for a float32 or float64 array; returns x.
+
+    Two forms, chosen per machine (``NUMPY_TANH``), both within 2e-7 of tanh in float32
+    and 4e-16 in float64: NumPy's tanh where its loop runs AVX-512, and otherwise
+    2 sigmoid(2x) - 1 with torch's sigmoid. On AVX-512 machines NumPy's tanh was the
+    fastest form measured (float32, 5,121 x 64: 53 us against 692 us for ``torch.tanh``
+    and 154 us for the sigmoid form on one; 113 us against 119 us and 508 us on another).
+    On an AVX2 machine (an AMD EPYC of family 23, 2026-12-16) NumPy's AVX2 tanh ran at
+    3.4 ns an element, and the sigmoid form at 0.44x its time in float32 (6,000 x 64:
+    773 against 1,752 us) and 0.21-0.32x in float64 (100 x 64: 34 against 107 us):
+    ``docs/algorithm.md``, "The update's cost".
+    """
+    if NUMPY_TANH[x.dtype.type]:
+        return np.tanh(x, out=x)
+    t = torch.from_numpy(x)
+    t.mul_(2.0).sigmoid_().mul_(2.0).sub_(1.0)
+    return x
+
+
 def tanh(x: torch.Tensor) -> torch.Tensor:
-    """tanh(x), by NumPy's tanh when no gradient is asked for (see ``Tanh``)."""
+    """tanh(x), by ``tanh_`` when no gradient is asked for (see ``Tanh``)."""
     if x.requires_grad and torch.is_grad_enabled():
         return torch.tanh(x)
-    return torch.from_numpy(np.tanh(x.detach().numpy()))
+    x = x.detach()
+    if NUMPY_TANH[x.numpy().dtype.type]:
+        return torch.from_numpy(np.tanh(x.numpy()))
+    return (x * 2.0).sigmoid_().mul_(2.0).sub_(1.0)    # tanh_'s other form
 
 
 class Tanh(nn.Module):
     """The tanh layer of the MLPs.
 
     Without autograd (acting, the line search, ``MlpPasses``: every pass of the TRPO
-    update) it is NumPy's float32 tanh. torch 2.13's CPU tanh is fast on some of the
-    project's machines and about 10x slower than its sigmoid on others; NumPy's was the
-    fastest of the three forms on both (float32, 5,121 x 64: 53 us against 692 us for
-    ``torch.tanh`` and 154 us for 2 sigmoid(2x) - 1 on one; 113 us against 119 us and
-    508 us on the other: ``docs/algorithm.md``). The two agree to 6e-8. With autograd it
-    is ``torch.tanh``. No parameters: state dicts are those of ``nn.Tanh`` MLPs.
+    update) it is ``tanh_``: NumPy's float32 tanh, or 2 sigmoid(2x) - 1 where NumPy's
+    is slow. torch 2.13's CPU tanh was the slowest or next to it on every machine
+    measured. With autograd it is ``torch.tanh``. No parameters: state dicts are those
+    of ``nn.Tanh`` MLPs.
     """
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -82,7 +120,7 @@ class MlpPasses:
         for k, m in enumerate(linears):
             h = torch.addmm(m.bias.detach(), h, self.weights[k].T)
             if k < len(linears) - 1:
-                np.tanh(h.numpy(), out=h.numpy())   # h is addmm's fresh output
+                tanh_(h.numpy())   # h is addmm's fresh output
                 self.slopes.append(1.0 - h * h)
                 self.inputs.append(h)
         self.out = h
@@ -194,7 +232,7 @@ class NumpyActor:
         for W, b in self.layers[:-1]:
             h = h @ W           # a fresh array: the bias and tanh go in place
             h += b
-            np.tanh(h, out=h)
+            tanh_(h)
         W, b = self.layers[-1]
         h = h @ W
         h += b

@@ -16,10 +16,13 @@ One update, for a batch of (x, a, log pi_old(a|x), A):
 
 from __future__ import annotations
 
+import math
+
 from collections.abc import Callable
 from dataclasses import dataclass, replace
-from typing import Any, Protocol
+from typing import Any, Protocol, TypeVar
 
+import numpy as np
 import torch
 from torch.nn.utils import parameters_to_vector, vector_to_parameters
 
@@ -34,6 +37,9 @@ from regrow.core.policy import (
     gaussian_log_prob,
 )
 from regrow.core.value_fit import FitProcess, ValueFit
+
+Vector = TypeVar("Vector", torch.Tensor, np.ndarray)
+"""A flat vector of the policy's parameters: a torch tensor or a NumPy array."""
 
 
 @dataclass
@@ -75,19 +81,21 @@ class Learner(Protocol):
 
 
 def conjugate_gradient(
-    Av: Callable[[torch.Tensor], torch.Tensor],
-    b: torch.Tensor,
+    Av: Callable[[Vector], Vector],
+    b: Vector,
     iters: int,
     residual_tol: float = 1e-10,
-) -> torch.Tensor:
+) -> Vector:
     """Solve A x = b for symmetric positive-definite A given only v -> A v.
 
     Standard CG (Nocedal & Wright, Alg. 5.2) from x0 = 0, stopping after
-    ``iters`` iterations or when r^T r < residual_tol.
+    ``iters`` iterations or when r^T r < residual_tol. ``b`` and what ``Av`` returns are
+    both torch tensors or both NumPy arrays (TRPO's update runs it in NumPy: on vectors of
+    a few thousand floats each torch call's dispatch costs more than its arithmetic).
     """
-    x = torch.zeros_like(b)
-    r = b.clone()
-    p = b.clone()
+    x = b * 0.0
+    r = b * 1.0
+    p = b * 1.0
     rr = r @ r
     for _ in range(iters):
         if rr < residual_tol:
@@ -109,7 +117,7 @@ def fisher_vector_product(
     log_std_old: torch.Tensor,
     damping: float,
     passes: MlpPasses | None = None,
-) -> Callable[[torch.Tensor], torch.Tensor]:
+) -> Callable[[Vector], Vector]:
     """v -> (F + damping I) v, F the Fisher matrix of pi_old on ``obs``, in closed form.
 
     For N(mu_theta(s), diag(std)^2) with a state-independent log std, F is the Hessian
@@ -119,26 +127,62 @@ def fisher_vector_product(
             [ 0                                      2 I ]    (log std)
 
     with J_s = d mu_theta(s) / d theta. F v is one forward-mode pass (J v) and one
-    reverse pass (J^T u) through the MLP by hand (``MlpPasses``): 0.74 ms per product
-    on 1,024 samples of a 64-64 policy, against 1.03 ms for the double-backward
-    Hessian-vector product it replaced. F is taken at the policy's current parameters,
-    which are theta_old when TRPO calls this; in closed form it does not need
-    ``mean_old``, which the signature keeps for its callers and tests. ``passes``: the
-    policy's forward pass on ``obs`` if already made (TRPO slices its full-batch pass).
+    reverse pass (J^T u) through the MLP by hand (the formulas of ``MlpPasses``), in
+    NumPy on the passes' arrays: on the few hundred rows TRPO gives it (every
+    ``fvp_stride``-th sample) a product is some 15 small matrix products and
+    element-wise operations, where torch's per-call dispatch cost more than the
+    arithmetic (``docs/algorithm.md``, "The update's cost"). The function takes and
+    returns a torch tensor or a NumPy array, whichever it is given. F is taken at the
+    policy's current parameters, which are theta_old when TRPO calls this; in closed
+    form it does not need ``mean_old``, which the signature keeps for its callers and
+    tests. ``passes``: the policy's forward pass on ``obs`` if already made (TRPO slices
+    its full-batch pass).
     """
     params = list(policy.parameters())
     if params[0] is not policy.log_std:  # a module's own parameters come before its children's
         raise ValueError("the flat parameter vector must start with log_std")
     if passes is None:
         passes = MlpPasses(policy.mean_net, obs)
-    sizes = [p.numel() for p in params]
-    shapes = [p.shape for p in params]
-    weight = torch.exp(-2.0 * log_std_old) / len(obs)     # diag(1/std^2), and the mean
+    weights = [W.numpy() for W in passes.weights]
+    inputs = [h.numpy() for h in passes.inputs]
+    slopes = [s.numpy() for s in passes.slopes]
+    cuts = np.cumsum([0] + [p.numel() for p in params]).tolist()
+    shapes = [tuple(p.shape) for p in params]
+    dtype = inputs[0].dtype
+    weight = (torch.exp(-2.0 * log_std_old) / len(obs)).numpy().astype(dtype)  # diag(1/std^2)/n
+    ones = np.ones(len(inputs[0]), dtype)
 
-    def fvp(v: torch.Tensor) -> torch.Tensor:
-        pieces = [t.view(shape) for t, shape in zip(v.split(sizes), shapes, strict=True)]
-        grads = passes.vjp(passes.jvp(pieces[1:]) * weight)
-        return torch.cat([2.0 * pieces[0]] + [g.reshape(-1) for g in grads]) + damping * v
+    def pieces(flat: np.ndarray) -> list[np.ndarray]:
+        return [flat[a:b].reshape(shape) for a, b, shape in
+                zip(cuts[:-1], cuts[1:], shapes, strict=True)]
+
+    def product(v: np.ndarray) -> np.ndarray:
+        dv, out = pieces(v), np.empty_like(v)
+        grads = pieces(out)
+        dh = None
+        for k, W in enumerate(weights):      # J v, forward mode
+            dz = inputs[k] @ dv[1 + 2 * k].T
+            dz += dv[2 + 2 * k]
+            if dh is not None:
+                dz += dh @ W.T
+            if k < len(slopes):
+                dz *= slopes[k]
+                dh = dz
+        u = dz * weight
+        for k in range(len(weights) - 1, -1, -1):     # J^T u, reverse mode
+            np.matmul(u.T, inputs[k], out=grads[1 + 2 * k])
+            np.matmul(ones, u, out=grads[2 + 2 * k])
+            if k:
+                u = u @ weights[k]
+                u *= slopes[k - 1]
+        np.multiply(dv[0], 2.0, out=grads[0])
+        out += damping * v
+        return out
+
+    def fvp(v: Vector) -> Vector:
+        if isinstance(v, torch.Tensor):
+            return torch.from_numpy(product(v.detach().numpy()))
+        return product(v)
 
     return fvp
 
@@ -229,13 +273,13 @@ class TRPO:
         sub = slice(None, None, cfg.fvp_stride)
         fvp = fisher_vector_product(self.policy, batch.obs[sub], mean_old[sub], log_std_old,
                                     cfg.cg_damping, passes=passes.rows(sub))
-        x = conjugate_gradient(fvp, g, cfg.cg_iters)
-        xFx = x @ fvp(x)
+        x = conjugate_gradient(fvp, g.numpy(), cfg.cg_iters)
+        xFx = float(x @ fvp(x))
 
         old_params = parameters_to_vector(params).detach().clone()
         accepted, backtracks, kl, gain = False, 0, 0.0, 0.0
-        if torch.isfinite(xFx) and xFx > 0:
-            step = torch.sqrt(2.0 * cfg.max_kl / xFx) * x
+        if math.isfinite(xFx) and xFx > 0:
+            step = math.sqrt(2.0 * cfg.max_kl / xFx) * torch.from_numpy(x)
             for k in range(cfg.ls_tries):
                 vector_to_parameters(old_params + cfg.ls_shrink**k * step, params)
                 self.last_mean = None

@@ -37,7 +37,7 @@ from torch import nn
 
 from regrow.core import child
 from regrow.core.child import Child
-from regrow.core.policy import Tanh
+from regrow.core.policy import Tanh, tanh_
 
 
 class AdamCore:
@@ -92,7 +92,7 @@ class AdamCore:
             h = h @ W.T
             h += b
             if k < len(weights) - 1:
-                np.tanh(h, out=h)
+                tanh_(h)
                 inputs.append(h)
         residual = h[:, 0] - r
         u = (residual * np.float32(2.0 / len(r)))[:, None]

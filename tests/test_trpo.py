@@ -5,8 +5,16 @@ import pytest
 import torch
 from torch.nn.utils import parameters_to_vector
 
+from regrow.core import policy as policy_module
 from regrow.core.config import TRPOConfig
-from regrow.core.policy import GaussianPolicy, MlpPasses, ValueFunction, gaussian_kl
+from regrow.core.policy import (
+    GaussianPolicy,
+    MlpPasses,
+    Tanh,
+    ValueFunction,
+    gaussian_kl,
+    tanh_,
+)
 from regrow.core.trpo import (
     TRPO,
     Batch,
@@ -384,3 +392,30 @@ def test_passes_restricted_to_rows_are_the_passes_of_those_rows():
     sliced = fisher_vector_product(policy, x[sub], part.out, log_std, 0.1, passes=part)(v)
     own = fisher_vector_product(policy, x[sub], alone.out, log_std, 0.1)(v)
     np.testing.assert_allclose(sliced.numpy(), own.numpy(), rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("numpy_form", [True, False])
+@pytest.mark.parametrize("dtype, atol", [(np.float32, 2e-7), (np.float64, 4e-16)])
+def test_both_tanh_forms_are_tanh_in_place(monkeypatch, numpy_form, dtype, atol):
+    """``tanh_`` is NumPy's tanh or 2 sigmoid(2x) - 1, by machine; each must be tanh."""
+    monkeypatch.setitem(policy_module.NUMPY_TANH, dtype, numpy_form)
+    x = (np.random.default_rng(3).standard_normal((300, 64)) * 4).astype(dtype)
+    x[0, :4] = [0.0, 1e-30, -50.0, 50.0]
+    exact = np.tanh(x.astype(np.float64))
+    out = tanh_(x)
+    assert out is x and x.dtype == dtype
+    np.testing.assert_allclose(x, exact, rtol=0, atol=atol)
+    assert x[0, 0] == 0.0 and x[0, 2] == -1.0 and x[0, 3] == 1.0
+    t = torch.from_numpy((np.random.default_rng(4).standard_normal((50, 8)) * 4).astype(dtype))
+    np.testing.assert_allclose(Tanh()(t).numpy(), np.tanh(t.numpy().astype(np.float64)),
+                               rtol=0, atol=atol)
+
+
+def test_the_tanh_form_follows_numpy_s_own_dispatch_report():
+    """NumPy's tanh where its loop runs AVX-512, by NumPy's report, never by a timing."""
+    from numpy.lib.introspect import opt_func_info
+
+    for dtype, loop in ((np.float32, "ff"), (np.float64, "dd")):
+        target = opt_func_info(func_name="^tanh$")["tanh"][loop]["current"]
+        avx512 = "AVX512" in target or "X86_V4" in target
+        assert policy_module.NUMPY_TANH[dtype] is avx512
