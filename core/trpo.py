@@ -17,7 +17,6 @@ One update, for a batch of (x, a, log pi_old(a|x), A):
 from __future__ import annotations
 
 import math
-
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any, Protocol, TypeVar
@@ -143,22 +142,37 @@ def fisher_vector_product(
         raise ValueError("the flat parameter vector must start with log_std")
     if passes is None:
         passes = MlpPasses(policy.mean_net, obs)
-    weights = [W.numpy() for W in passes.weights]
-    inputs = [h.numpy() for h in passes.inputs]
-    slopes = [s.numpy() for s in passes.slopes]
-    cuts = np.cumsum([0] + [p.numel() for p in params]).tolist()
-    shapes = [tuple(p.shape) for p in params]
-    dtype = inputs[0].dtype
-    weight = (torch.exp(-2.0 * log_std_old) / len(obs)).numpy().astype(dtype)  # diag(1/std^2)/n
-    ones = np.ones(len(inputs[0]), dtype)
+    log_std = log_std_old.detach()
+    return FisherProduct(passes, [p.shape for p in params],
+                         (torch.exp(-2.0 * log_std) / len(obs)).numpy(), damping)
 
-    def pieces(flat: np.ndarray) -> list[np.ndarray]:
+
+class FisherProduct:
+    """v -> (F + damping I) v of ``fisher_vector_product``, in NumPy on the passes' arrays:
+    J v forward through the layers, u = diag(1/std^2) J v / n, then J^T u back, and 2 v for
+    log std. Takes and returns a torch tensor or a NumPy array, whichever it is given."""
+
+    def __init__(self, passes: MlpPasses, shapes: list[torch.Size], weight: np.ndarray,
+                 damping: float):
+        self.weights = [W.numpy() for W in passes.weights]
+        self.inputs = [h.numpy() for h in passes.inputs]
+        self.slopes = [s.numpy() for s in passes.slopes]
+        dtype = self.inputs[0].dtype
+        self.cuts = np.cumsum([0] + [int(np.prod(shape)) for shape in shapes]).tolist()
+        self.shapes = [tuple(shape) for shape in shapes]
+        self.weight = weight.astype(dtype)      # diag(1 / std_old^2) / n
+        self.ones = np.ones(len(self.inputs[0]), dtype)
+        self.damping = damping
+
+    def pieces(self, flat: np.ndarray) -> list[np.ndarray]:
+        """``flat`` viewed as the parameters (log std, then weight and bias per layer)."""
         return [flat[a:b].reshape(shape) for a, b, shape in
-                zip(cuts[:-1], cuts[1:], shapes, strict=True)]
+                zip(self.cuts[:-1], self.cuts[1:], self.shapes, strict=True)]
 
-    def product(v: np.ndarray) -> np.ndarray:
-        dv, out = pieces(v), np.empty_like(v)
-        grads = pieces(out)
+    def product(self, v: np.ndarray) -> np.ndarray:
+        weights, inputs, slopes = self.weights, self.inputs, self.slopes
+        dv, out = self.pieces(v), np.empty_like(v)
+        grads = self.pieces(out)
         dh = None
         for k, W in enumerate(weights):      # J v, forward mode
             dz = inputs[k] @ dv[1 + 2 * k].T
@@ -168,23 +182,21 @@ def fisher_vector_product(
             if k < len(slopes):
                 dz *= slopes[k]
                 dh = dz
-        u = dz * weight
+        u = dz * self.weight
         for k in range(len(weights) - 1, -1, -1):     # J^T u, reverse mode
             np.matmul(u.T, inputs[k], out=grads[1 + 2 * k])
-            np.matmul(ones, u, out=grads[2 + 2 * k])
+            np.matmul(self.ones, u, out=grads[2 + 2 * k])
             if k:
                 u = u @ weights[k]
                 u *= slopes[k - 1]
         np.multiply(dv[0], 2.0, out=grads[0])
-        out += damping * v
+        out += self.damping * v
         return out
 
-    def fvp(v: Vector) -> Vector:
+    def __call__(self, v: Vector) -> Vector:
         if isinstance(v, torch.Tensor):
-            return torch.from_numpy(product(v.detach().numpy()))
-        return product(v)
-
-    return fvp
+            return torch.from_numpy(self.product(v.detach().numpy()))
+        return self.product(v)
 
 
 def surrogate_gradient(passes: MlpPasses, log_std: torch.Tensor, batch: Batch,
