@@ -220,13 +220,11 @@ class TRPOConfig:
     """Discount factor."""
     gae_lambda: Unit = 0.97
     """GAE lambda."""
-    vf_lr: Positive = 2e-3
-    """Value-network learning rate (Adam): 2e-3 with 2 epochs since 2026-12-16 (1e-3 with
-    3 before), the same error on the next batch's returns in a third less of the fit's
-    time (``bench/value_fit.py``; ``docs/algorithm.md``, "The update's cost")."""
-    vf_epochs: Small = 2
-    """Passes over the batch when fitting the value network (2 since 2026-12-16, at
-    ``vf_lr`` 2e-3; 3, as OpenAI Baselines' TRPO, before; 5 until 2026-12-12:
+    vf_lr: Positive = 1e-3
+    """Value-network learning rate (Adam)."""
+    vf_epochs: Small = 3
+    """Passes over the batch when fitting the value network (3, as OpenAI Baselines' TRPO;
+    5 until 2026-12-12, when 3 learnt as well in 40% less of the value fit's time:
     ``docs/algorithm.md``, "The update's cost")."""
     vf_minibatch: Steps = 512
     """Minibatch size when fitting the value network."""
