@@ -13,7 +13,9 @@ steps/s each with the default pools and at 67,000 with one thread
 from __future__ import annotations
 
 import torch
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController, threadpool_limits
+
+_controller: ThreadpoolController | None = None
 
 
 def use_one_thread() -> None:
@@ -21,3 +23,16 @@ def use_one_thread() -> None:
     MKL) at one thread, for the rest of the process."""
     torch.set_num_threads(1)
     threadpool_limits(1, user_api="blas")
+
+
+def one_blas_thread():
+    """A context in which every BLAS library loaded runs one thread, whatever the caller's
+    pools: TRPO's update runs in it (``core/trpo.py``), so a run's numbers do not depend on
+    them. NumPy's OpenBLAS computes some products differently threaded: on a 2-core machine
+    (580, 64) x (64, 64) and (64, 580) x (580, 64), the Fisher-vector product's shapes, gave
+    other float32 roundings with 2 threads than with 1, while (512, 64) x (64, 64) did not.
+    The libraries are looked up once, at the first call."""
+    global _controller
+    if _controller is None:
+        _controller = ThreadpoolController()
+    return _controller.limit(limits=1, user_api="blas")

@@ -35,6 +35,7 @@ from regrow.core.policy import (
     gaussian_kl,
     gaussian_log_prob,
 )
+from regrow.core.threads import one_blas_thread
 from regrow.core.value_fit import FitProcess, ValueFit
 
 Vector = TypeVar("Vector", torch.Tensor, np.ndarray)
@@ -258,6 +259,10 @@ class TRPO:
         return gaussian_kl(mean_old, log_std_old, self.last_mean, self.policy.log_std).mean()
 
     def update_policy(self, batch: Batch) -> dict[str, float]:
+        with one_blas_thread():     # the same numbers whatever the caller's BLAS pool
+            return self._update(batch)
+
+    def _update(self, batch: Batch) -> dict[str, float]:
         if self._fit_process is None:
             stats = self._policy_step(batch)
             stats[M.VALUE_LOSS] = self._fit_value(batch)

@@ -419,3 +419,25 @@ def test_the_tanh_form_follows_numpy_s_own_dispatch_report():
         target = opt_func_info(func_name="^tanh$")["tanh"][loop]["current"]
         avx512 = "AVX512" in target or "X86_V4" in target
         assert policy_module.NUMPY_TANH[dtype] is avx512
+
+
+def test_the_update_does_not_depend_on_the_caller_s_blas_threads():
+    """OpenBLAS rounds some of the Fisher-vector product's shapes differently threaded;
+    the update runs them at one thread whatever pool its caller left."""
+    from threadpoolctl import threadpool_limits
+
+    results = []
+    for threads in (1, 2):
+        _, _, batch = fixed_batch(seed=4, n=5800)
+        policy = GaussianPolicy(4, 2, (64, 64), init_log_std=-0.5)
+        value = ValueFunction(4, (64, 64))
+        with torch.no_grad():
+            batch = Batch(obs=batch.obs, actions=batch.actions,
+                          log_prob=policy.log_prob(batch.obs, batch.actions),
+                          advantages=batch.advantages, returns=batch.returns)
+        trpo = TRPO(policy, value, TRPOConfig(), torch.Generator().manual_seed(0))
+        with threadpool_limits(threads, user_api="blas"):
+            trpo.update_policy(batch)
+        results.append(parameters_to_vector(list(policy.parameters()) +
+                                            list(value.parameters())).detach())
+    assert torch.equal(results[0], results[1])
