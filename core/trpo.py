@@ -90,8 +90,8 @@ def conjugate_gradient(
 
     Standard CG (Nocedal & Wright, Alg. 5.2) from x0 = 0, stopping after
     ``iters`` iterations or when r^T r < residual_tol. ``b`` and what ``Av`` returns are
-    both torch tensors or both NumPy arrays (TRPO's update runs it in NumPy: on vectors of
-    a few thousand floats each torch call's dispatch costs more than its arithmetic).
+    both torch tensors or both NumPy arrays (TRPO's update runs it in NumPy, beside its
+    NumPy Fisher-vector products).
     """
     x = b * 0.0
     r = b * 1.0
@@ -130,8 +130,9 @@ def fisher_vector_product(
     reverse pass (J^T u) through the MLP by hand (the formulas of ``MlpPasses``), in
     NumPy on the passes' arrays: on the few hundred rows TRPO gives it (every
     ``fvp_stride``-th sample) a product is some 15 small matrix products and
-    element-wise operations, where torch's per-call dispatch cost more than the
-    arithmetic (``docs/algorithm.md``, "The update's cost"). The function takes and
+    element-wise operations, and torch's per-call dispatch was about a third of its
+    time (0.55 against 0.86 ms a product, paired: ``docs/algorithm.md``, "The update's
+    cost"). The function takes and
     returns a torch tensor or a NumPy array, whichever it is given. F is taken at the
     policy's current parameters, which are theta_old when TRPO calls this; in closed
     form it does not need ``mean_old``, which the signature keeps for its callers and
