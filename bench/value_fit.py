@@ -59,7 +59,7 @@ def kept_batches(seed: int, warmup: int, batches: int):
     update = learner.update_policy
 
     def keep(batch: trpo.Batch) -> dict[str, float]:
-        if len(kept) == 0 and not start:
+        if not start:
             start.append((copy.deepcopy(learner.value),
                           copy.deepcopy(learner.vf_optimizer.state_dict())))
         kept.append((batch.obs.clone(), batch.returns.clone()))

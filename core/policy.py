@@ -46,21 +46,24 @@ def tanh_(x: np.ndarray) -> np.ndarray:
     773 against 1,752 us) and 0.21-0.32x in float64 (100 x 64: 34 against 107 us):
     ``docs/algorithm.md``, "The update's cost".
     """
+    return tanh_into(x, x)
+
+
+def tanh_into(x: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """out <- tanh(x) by ``tanh_``'s form for the dtype (``out`` may be ``x``); returns out."""
     if NUMPY_TANH[x.dtype.type]:
-        return np.tanh(x, out=x)
-    t = torch.from_numpy(x)
-    t.mul_(2.0).sigmoid_().mul_(2.0).sub_(1.0)
-    return x
+        return np.tanh(x, out=out)
+    t = torch.from_numpy(out)
+    torch.mul(torch.from_numpy(x), 2.0, out=t).sigmoid_().mul_(2.0).sub_(1.0)
+    return out
 
 
 def tanh(x: torch.Tensor) -> torch.Tensor:
     """tanh(x), by ``tanh_`` when no gradient is asked for (see ``Tanh``)."""
     if x.requires_grad and torch.is_grad_enabled():
         return torch.tanh(x)
-    x = x.detach()
-    if NUMPY_TANH[x.numpy().dtype.type]:
-        return torch.from_numpy(np.tanh(x.numpy()))
-    return (x * 2.0).sigmoid_().mul_(2.0).sub_(1.0)    # tanh_'s other form
+    a = x.detach().numpy()
+    return torch.from_numpy(tanh_into(a, np.empty_like(a)))
 
 
 class Tanh(nn.Module):
