@@ -22,18 +22,26 @@ Three targets (issue 14), each printed with "meets" or "MISSES":
 3. 2 thread lanes (``env_kwargs.nthread = 2``) >= 1.3x the 1-lane rate, paired: 1 and 2
    lanes alternate, ``--repeats`` pairs, the median of the pairs' ratios.
 
+With ``--ceiling`` each pair gets a third member: two independent 1-lane runs at once, in
+two processes started together, their rates summed. Over the 1-lane rate that is what a
+second core gives this very workload on this machine at that moment (no hand-offs, no
+shared work), so the lanes' ratio can be read against it: on a host whose second vCPU is
+contended, no split of one run can beat it.
+
 Beside (1) it prints MuJoCo's share of regrow's wall time (time inside ``Rollout.rollout``)
 and the ceiling that share sets: the rate regrow would reach if everything but the physics
 took no time.
 
-    python bench/train.py [--repeats 3] [--seconds 20] [--skip-sb3] [--skip-lanes]
+    python bench/train.py [--repeats 3] [--seconds 20] [--skip-sb3] [--skip-lanes] [--ceiling]
 """
 
 from __future__ import annotations
 
 import argparse
+import multiprocessing
 import statistics
 import time
+from collections.abc import Callable
 
 import gymnasium as gym
 
@@ -45,11 +53,13 @@ from regrow.core.threads import use_one_thread
 PARTS = (M.TIME_SAMPLING, M.TIME_ROLLOUTS, M.TIME_UPDATE, M.TIME_EVAL)
 
 
-def regrow_rate(seconds: float, seed: int, nthread: int = 1
+def regrow_rate(seconds: float, seed: int, nthread: int = 1,
+                ready: Callable[[], object] | None = None
                 ) -> tuple[float, float, list[float], float]:
     """(learner env steps/s, sampler env steps/s, each iteration's update share, the
     MuJoCo physics' seconds per second of wall time: time inside ``Rollout.rollout`` for
-    the learner's rollouts, evaluation and the sampler, summed over lanes)."""
+    the learner's rollouts, evaluation and the sampler, summed over lanes). ``ready`` is
+    called after the warm-up iteration, just before the clock starts."""
     trainer = Trainer(TrainConfig(env="SparseReacher", env_kwargs={"nthread": nthread},
                                   iterations=100_000, variant=Variant.adaptive_sigma()),
                       seed=seed)
@@ -57,6 +67,8 @@ def regrow_rate(seconds: float, seed: int, nthread: int = 1
     steps0, sampler0 = trainer.env_steps, trainer.sampler_env_steps
     engine = trainer.env.engine  # type: ignore[attr-defined]  # SparseReacher's
     physics0 = engine.seconds
+    if ready is not None:
+        ready()
     shares = []
     t0 = time.perf_counter()
     while time.perf_counter() - t0 < seconds:
@@ -113,15 +125,49 @@ def against_sb3(repeats: int, seconds: float) -> list[tuple[str, bool]]:
             (f"update < 25% of an iteration (measured {100 * share:.1f}%)", share < 0.25)]
 
 
-def lanes(repeats: int, seconds: float) -> list[tuple[str, bool]]:
-    ratios = []
+def _one_of_two(seconds: float, seed: int, barrier, rates) -> None:
+    """One of ``two_at_once``'s processes: a 1-lane run, its clock started with the other's."""
+    use_one_thread()
+    rates.put(regrow_rate(seconds, seed, 1, ready=barrier.wait)[0])
+
+
+def two_at_once(seconds: float, seed: int) -> float:
+    """The summed env steps/s of two independent 1-lane runs (seeds ``seed`` and ``seed``
+    + 1000) in two processes whose clocks start together."""
+    context = multiprocessing.get_context("spawn")
+    barrier, rates = context.Barrier(2), context.Queue()
+    runs = [context.Process(target=_one_of_two, args=(seconds, s, barrier, rates))
+            for s in (seed, seed + 1000)]
+    for run in runs:
+        run.start()
+    total = rates.get() + rates.get()
+    for run in runs:
+        run.join()
+    return total
+
+
+def lanes(repeats: int, seconds: float, ceiling: bool = False) -> list[tuple[str, bool]]:
+    ratios, ceilings = [], []
     for k in range(repeats):
-        order = (1, 2) if k % 2 == 0 else (2, 1)
-        rate = {n: regrow_rate(seconds, seed=k, nthread=n)[0] for n in order}
+        order = [1, 2, "two"] if ceiling else [1, 2]
+        order = order[k % len(order):] + order[:k % len(order)]   # each first in turn
+        rate = {n: (two_at_once(seconds, seed=k) if n == "two"
+                    else regrow_rate(seconds, seed=k, nthread=n)[0]) for n in order}
         ratios.append(rate[2] / rate[1])
-        print(f"  pair {k}: 1 lane {rate[1]:,.0f}, 2 lanes {rate[2]:,.0f} env steps/s "
-              f"({ratios[-1]:.2f}x)", flush=True)
+        line = (f"  pair {k}: 1 lane {rate[1]:,.0f}, 2 lanes {rate[2]:,.0f} env steps/s "
+                f"({ratios[-1]:.2f}x)")
+        if ceiling:
+            ceilings.append(rate["two"] / rate[1])
+            line += f"; two 1-lane runs at once {rate['two']:,.0f} ({ceilings[-1]:.2f}x)"
+        print(line, flush=True)
     ratio = statistics.median(ratios)
+    if ceiling:
+        top = statistics.median(ceilings)
+        reach = (f"; 2 lanes reach {(ratio - 1) / (top - 1):.0%} of the gain it allows"
+                 if top > 1 else "; a second core gave this workload nothing")
+        print(f"The second core's ceiling for this workload (two 1-lane runs at once over "
+              f"one alone, paired): median {top:.2f}x ({min(ceilings):.2f}-"
+              f"{max(ceilings):.2f}x){reach}")
     return [(f"2 lanes >= 1.3x 1 lane, paired (measured {ratio:.2f}x)", ratio >= 1.3)]
 
 
@@ -131,13 +177,16 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=20.0)
     parser.add_argument("--skip-sb3", action="store_true")
     parser.add_argument("--skip-lanes", action="store_true")
+    parser.add_argument("--ceiling", action="store_true",
+                        help="add two 1-lane runs at once to each lanes pair (the machine's "
+                             "two-core ceiling for this workload)")
     args = parser.parse_args()
     use_one_thread()
     verdicts = []
     if not args.skip_sb3:
         verdicts += against_sb3(args.repeats, args.seconds)
     if not args.skip_lanes:
-        verdicts += lanes(args.repeats, args.seconds)
+        verdicts += lanes(args.repeats, args.seconds, args.ceiling)
     print("Targets:")
     for name, ok in verdicts:
         print(f"  {'meets' if ok else 'MISSES'}: {name}")
