@@ -207,11 +207,12 @@ class TRPOConfig:
     """Conjugate-gradient iterations for solving F x = g."""
     cg_damping: NonNegative = 0.1
     """Damping added to the Fisher-vector product: (F + damping I) v."""
-    fvp_stride: Small = 10
+    fvp_stride: Small = 20
     """Fisher-vector products use every fvp_stride-th sample of the batch: F is an average,
-    so a subsample estimates it at a fraction of the cost. 10 since 2026-12-13 (5, as OpenAI
-    Baselines, until then): conjugate gradient's products at about half the cost, with
-    learning judged equal in paired runs (``docs/algorithm.md``, "a seventh machine")."""
+    so a subsample estimates it at a fraction of the cost. 20 since 2026-12-17, 10 from
+    2026-12-13, 5 (as OpenAI Baselines) before: each step halved conjugate gradient's
+    products, with learning judged equal in paired runs by a rule written before them
+    (``docs/algorithm.md``, "a seventh machine" and "a tenth machine")."""
     ls_shrink: Annotated[float, Field(gt=0.0, lt=1.0, allow_inf_nan=False)] = 0.8
     """Backtracking line search: step fraction multiplied by this after each rejection."""
     ls_tries: Small = 10
