@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import argparse
 import multiprocessing
+import queue
 import statistics
 import time
 from collections.abc import Callable
@@ -140,7 +141,13 @@ def two_at_once(seconds: float, seed: int) -> float:
             for s in (seed, seed + 1000)]
     for run in runs:
         run.start()
-    total = rates.get() + rates.get()
+    try:   # a run that dies never reports: say so instead of waiting for ever
+        total = rates.get(timeout=seconds + 300) + rates.get(timeout=seconds + 300)
+    except queue.Empty:
+        codes = [run.exitcode for run in runs]
+        for run in runs:
+            run.kill()
+        raise RuntimeError(f"a run of two_at_once did not report (exit codes {codes})") from None
     for run in runs:
         run.join()
     return total
