@@ -212,7 +212,10 @@ class TRPOConfig:
     so a subsample estimates it at a fraction of the cost. 20 since 2026-12-17, 10 from
     2026-12-13, 5 (as OpenAI Baselines) before: each step halved conjugate gradient's
     products, with learning judged equal in paired runs by a rule written before them
-    (``docs/algorithm.md``, "a seventh machine" and "a tenth machine")."""
+    (``docs/algorithm.md``, "a seventh machine" and "a tenth machine"). A longer check
+    afterwards (6 seeds, 4M env steps) put stride 20 below stride 5 by 0.019 in evaluation
+    success, within the line drawn before it but lower on most seeds: set 5 or 10 where
+    learning matters more than about 2 ms an update."""
     ls_shrink: Annotated[float, Field(gt=0.0, lt=1.0, allow_inf_nan=False)] = 0.8
     """Backtracking line search: step fraction multiplied by this after each rejection."""
     ls_tries: Small = 10
