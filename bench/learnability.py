@@ -51,7 +51,7 @@ def main() -> None:
           f"seed {args.seed}, {budget} on 1 core"
           + (f", {', '.join(args.set)}" if args.set else ""), flush=True)
     print("iteration  env_steps  minutes  train_success  sigma  eval_success  "
-          "eval_mean_action", flush=True)
+          "eval_mean_action  policy_std", flush=True)
 
     def more() -> bool:
         if args.env_steps:
@@ -63,8 +63,8 @@ def main() -> None:
         m = rec.metrics
         if M.EVAL_SUCCESS in m:
             print(f"{rec.iteration:9d}  {rec.env_steps:9d}  {(time.monotonic() - t0) / 60:7.1f}  "
-                  f"{m[M.SUCCESS_RATE]:13.2f}  {m[M.SIGMA]:5.2f}  {m[M.EVAL_SUCCESS]:12.2f}  "
-                  f"{m[M.EVAL_SUCCESS_MEAN_ACTION]:16.2f}", flush=True)
+                  f"{m[M.SUCCESS_RATE]:13.3f}  {m[M.SIGMA]:5.2f}  {m[M.EVAL_SUCCESS]:12.3f}  "
+                  f"{m[M.EVAL_SUCCESS_MEAN_ACTION]:16.3f}  {m[M.POLICY_STD]:10.3f}", flush=True)
 
 
 if __name__ == "__main__":

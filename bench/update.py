@@ -24,13 +24,14 @@ before and after on one machine (``docs/algorithm.md``, "The update's cost"), e.
     /tmp/old-venv/bin/pip install -e '/tmp/old[worker]' threadpoolctl
     /tmp/old-venv/bin/python bench/update.py      # from this checkout: its bench, their code
 
-    python bench/update.py [--iteration 9] [--repeats 30]
+    python bench/update.py [--iteration 9] [--repeats 30] [--set trpo.fvp_stride=1]
 """
 
 from __future__ import annotations
 
 import argparse
 import copy
+import json
 import statistics
 import time
 from collections import defaultdict
@@ -97,10 +98,17 @@ def main() -> None:
     parser.add_argument("--iteration", type=int, default=9,
                         help="the iteration whose batch is profiled")
     parser.add_argument("--repeats", type=int, default=30)
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=JSON",
+                        help="override a config field, e.g. trpo.fvp_stride=1")
     args = parser.parse_args()
     use_one_thread()
-    trainer = Trainer(TrainConfig(env="SparseReacher", iterations=args.iteration,
-                                  variant=Variant.adaptive_sigma()), seed=0)
+    cfg = TrainConfig(env="SparseReacher", iterations=args.iteration,
+                      variant=Variant.adaptive_sigma())
+    if args.set:
+        from compare import arm_config
+        cfg = arm_config(cfg.to_dict(), [(k, json.loads(v)) for k, v in
+                                         (s.split("=", 1) for s in args.set)])
+    trainer = Trainer(cfg, seed=0)
     learner = trainer.learner
     assert isinstance(learner, trpo.TRPO)
     kept: list[tuple[trpo.Batch, dict]] = []

@@ -208,14 +208,16 @@ class TRPOConfig:
     cg_damping: NonNegative = 0.1
     """Damping added to the Fisher-vector product: (F + damping I) v."""
     fvp_stride: Small = 20
-    """Fisher-vector products use every fvp_stride-th sample of the batch: F is an average,
-    so a subsample estimates it at a fraction of the cost. 20 since 2026-12-17, 10 from
-    2026-12-13, 5 (as OpenAI Baselines) before: each step halved conjugate gradient's
-    products, with learning judged equal in paired runs by a rule written before them
-    (``docs/algorithm.md``, "a seventh machine" and "a tenth machine"). A longer check
-    afterwards (6 seeds, 4M env steps) put stride 20 below stride 5 by 0.019 in evaluation
-    success, within the line drawn before it but lower on most seeds: set 5 or 10 where
-    learning matters more than about 2 ms an update."""
+    """Conjugate gradient's Fisher-vector products use n / fvp_stride of the batch's n
+    rows (1: the whole batch). F is an average over states, so an unbiased subsample
+    estimates it at a fraction of the cost; which rows is ``fvp_rows``."""
+    fvp_rows: Literal["random", "strided"] = "random"
+    """How the Fisher subsample is drawn: ``random``, n / fvp_stride rows without
+    replacement from the run's own generator at every update (unbiased: every state of
+    the batch is equally likely); ``strided``, every fvp_stride-th row. A batch's rows
+    are ordered step by step over the environment slots, so a stride that shares a
+    factor with the number of slots sees only a few slots (aliased); it is kept for the
+    experiments that ran with it."""
     ls_shrink: Annotated[float, Field(gt=0.0, lt=1.0, allow_inf_nan=False)] = 0.8
     """Backtracking line search: step fraction multiplied by this after each rejection."""
     ls_tries: Small = 10

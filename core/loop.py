@@ -77,10 +77,12 @@ class Trainer:
         self._owns_env = env is None
         self.env = env if env is not None else make_env(config.env, **config.env_kwargs)
         env = self.env
-        streams = np.random.SeedSequence(self.seed).spawn(4)
+        # spawn(n)'s k-th child is the same for every n: a stream added later (the
+        # Fisher rows, the fifth) leaves the others' numbers as they were.
+        streams = np.random.SeedSequence(self.seed).spawn(5)
         self.rng = np.random.default_rng(streams[0])
         eval_rng = np.random.default_rng(streams[1])
-        torch_seeds = [int(s.generate_state(1, dtype=np.uint64)[0] >> 1) for s in streams[2:]]
+        torch_seeds = [int(s.generate_state(1, dtype=np.uint64)[0] >> 1) for s in streams[2:4]]
         self.action_generator = torch.Generator().manual_seed(torch_seeds[0])
 
         in_dim = input_dim(env, config.trpo.relative_goal)
@@ -91,7 +93,7 @@ class Trainer:
             value = ValueFunction(in_dim, config.trpo.hidden)
         self.learner = TRPO(policy, value, config.trpo,
                             torch.Generator().manual_seed(torch_seeds[1] + 1),
-                            threads=env.threads)
+                            threads=env.threads, rows_rng=np.random.default_rng(streams[4]))
         # With thread lanes, rollout groups 1..k-1 play in processes of their own, which
         # build the environment from the config; an ``env`` given here may have been made
         # otherwise, so its groups play on threads (the same results, more slowly).
@@ -254,6 +256,7 @@ class Trainer:
             M.ENV_STEPS: float(n_train),
             M.SAMPLER_ENV_STEPS: float(self.sampler_env_steps),
             **update_stats,
+            M.POLICY_STD: float(self.learner.policy.log_std.detach().exp().mean()),
             M.TIME_SAMPLING: t1 - t0,
             M.TIME_ROLLOUTS: t2 - t1,
             M.TIME_UPDATE: t3 - t2,

@@ -129,7 +129,7 @@ class MlpPasses:
         self.out = h
         """The network's output on x."""
 
-    def rows(self, index: slice) -> MlpPasses:
+    def rows(self, index: slice | torch.Tensor) -> MlpPasses:
         """The same passes restricted to the inputs' rows ``index`` (copied contiguous):
         a forward pass on x[index] without computing it again."""
         part = object.__new__(MlpPasses)

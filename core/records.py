@@ -39,6 +39,9 @@ LS_ACCEPTED = "trpo/ls_accepted"
 LS_BACKTRACKS = "trpo/ls_backtracks"
 ENTROPY = "trpo/entropy"
 VALUE_LOSS = "trpo/value_loss"
+POLICY_STD = "policy/std"
+"""The Gaussian policy's std after the update, mean over action dimensions: how much
+its exploration noise has shrunk (or grown) from ``trpo.init_log_std``."""
 # The real objective, every E iterations, on the same fixed pairs: the Gaussian policy
 # with sampled actions (the headline), and its mean action.
 EVAL_SUCCESS = "eval/success_rate"

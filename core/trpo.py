@@ -5,7 +5,7 @@ One update, for a batch of (x, a, log pi_old(a|x), A):
 1. the surrogate L(theta) = mean[pi_theta(a|x) / pi_old(a|x) * A] and its gradient g;
 2. the natural direction x ~= F^{-1} g by conjugate gradient on Fisher-vector
    products, F v = grad(grad(KL(pi_old || pi_theta)) . v) + damping * v, with F
-   estimated on every ``fvp_stride``-th sample;
+   estimated on n / ``fvp_stride`` rows of the batch drawn at random (``fisher_rows``);
 3. the full step beta * x with beta = sqrt(2 delta / (x^T F x)), which puts the
    quadratic model of the KL on the trust-region bound delta (``max_kl``);
 4. a backtracking line search over shrink^k * step, k = 0..tries-1, accepting the
@@ -129,7 +129,7 @@ def fisher_vector_product(
     with J_s = d mu_theta(s) / d theta. F v is one forward-mode pass (J v) and one
     reverse pass (J^T u) through the MLP by hand (the formulas of ``MlpPasses``), in
     NumPy on the passes' arrays: on the few hundred rows TRPO gives it (every
-    ``fvp_stride``-th sample) a product is some 15 small matrix products and
+    ``fvp_stride``-th of the batch) a product is some 15 small matrix products and
     element-wise operations, and torch's per-call dispatch was about a third of its
     time (0.55 against 0.86 ms a product, paired: ``docs/algorithm.md``, "The update's
     cost"). The function takes and
@@ -223,19 +223,41 @@ def surrogate_gradient(passes: MlpPasses, log_std: torch.Tensor, batch: Batch,
     return w.sum(), torch.cat([g_log_std] + [t.reshape(-1) for t in grads])
 
 
+def fisher_rows(n: int, config: TRPOConfig, rng: np.random.Generator) -> slice | np.ndarray:
+    """The rows of an n-row batch on which conjugate gradient estimates F.
+
+    F = mean_s J_s^T diag(1/std^2) J_s is an average over the batch's states, so any
+    subsample whose rows are equally likely estimates it without bias: ``random`` draws
+    ceil(n / fvp_stride) rows without replacement (sorted, for memory order);
+    ``strided`` takes every fvp_stride-th row, which aliases with the batch's layout
+    (rows step by step over the environment slots); fvp_stride 1 is the whole batch.
+    """
+    stride = config.fvp_stride
+    if stride == 1:
+        return slice(None)
+    if config.fvp_rows == "strided":
+        return slice(None, None, stride)
+    return np.sort(rng.choice(n, size=-(-n // stride), replace=False))
+
+
 class TRPO:
     """TRPO actor update plus a separately fitted value network."""
 
     def __init__(self, policy: GaussianPolicy, value: ValueFunction, config: TRPOConfig,
-                 generator: torch.Generator, threads: int = 1):
+                 generator: torch.Generator, threads: int = 1,
+                 rows_rng: np.random.Generator | None = None):
         """``threads`` > 1 (an environment with thread lanes): the value fit runs in a
         process of its own (``FitProcess``) while the policy step runs on this thread.
         The two touch disjoint networks and only the value fit draws from ``generator``,
-        so the results are those of one thread exactly."""
+        so the results are those of one thread exactly. ``rows_rng`` draws the Fisher
+        subsample (``fisher_rows``): a stream of its own for the same reason (default:
+        seeded from ``generator``'s seed)."""
         self.policy = policy
         self.value = value
         self.config = config
         self.generator = generator
+        self.rows_rng = (rows_rng if rows_rng is not None
+                         else np.random.default_rng(generator.initial_seed()))
         self.vf_optimizer = torch.optim.Adam(value.parameters(), lr=config.vf_lr, fused=True)
         """Holds the value fit's Adam state (``ValueFit`` steps it), in Adam's format."""
         self.value_fit = ValueFit(value.net, self.vf_optimizer)
@@ -288,7 +310,8 @@ class TRPO:
             batch = replace(batch, log_prob=gaussian_log_prob(mean_old, log_std_old,
                                                               batch.actions))
         surrogate_old, g = surrogate_gradient(passes, log_std_old, batch, adv)
-        sub = slice(None, None, cfg.fvp_stride)
+        rows = fisher_rows(len(batch.obs), cfg, self.rows_rng)
+        sub = torch.from_numpy(rows) if isinstance(rows, np.ndarray) else rows
         fvp = fisher_vector_product(self.policy, batch.obs[sub], mean_old[sub], log_std_old,
                                     cfg.cg_damping, passes=passes.rows(sub))
         x = conjugate_gradient(fvp, g.numpy(), cfg.cg_iters)
@@ -340,6 +363,7 @@ class TRPO:
             "value": self.value.state_dict(),
             "vf_optimizer": self.vf_optimizer.state_dict(),
             "generator": self.generator.get_state(),
+            "rows_rng": self.rows_rng.bit_generator.state,
         }
 
     def load_state_dict(self, state: dict) -> None:
@@ -347,3 +371,5 @@ class TRPO:
         self.value.load_state_dict(state["value"])
         self.vf_optimizer.load_state_dict(state["vf_optimizer"])
         self.generator.set_state(state["generator"])
+        if "rows_rng" in state:  # checkpoints from before the random Fisher rows lack it
+            self.rows_rng.bit_generator.state = state["rows_rng"]

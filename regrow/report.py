@@ -74,8 +74,13 @@ FIGURES = (
     Figure("eval_mean_action", M.EVAL_SUCCESS_MEAN_ACTION, "env_steps",
            "Evaluation success, uniform start-goal pairs (mean action)"),
     Figure("sigma", M.SIGMA, "iteration", "Sampling sigma"),
+    Figure("policy_std", M.POLICY_STD, "iteration",
+           "Policy std (mean over action dimensions)"),
 )
-SUMMARY_METRICS = (M.SUCCESS_RATE, M.EVAL_SUCCESS, M.EVAL_SUCCESS_MEAN_ACTION, M.SIGMA)
+SUMMARY_METRICS = (M.SUCCESS_RATE, M.EVAL_SUCCESS, M.EVAL_SUCCESS_MEAN_ACTION, M.SIGMA,
+                   M.POLICY_STD)
+UNIT_RANGE = frozenset({M.SUCCESS_RATE, M.EVAL_SUCCESS, M.EVAL_SUCCESS_MEAN_ACTION})
+"""Metrics plotted on [0, 1]; the others (sigma, the policy's std) on their own scale."""
 
 
 def _progress(k: int, n: int, what: str) -> None:
@@ -323,7 +328,7 @@ def write_figures(out: Path, runs: list[RunSeries], title: str) -> list[Path]:
         ax.set_xlabel("iteration" if fig_spec.x == "iteration" else "env steps")
         ax.set_ylabel(fig_spec.metric)
         ax.set_title(f"{fig_spec.title}\n{title}", fontsize=9)
-        if fig_spec.metric != M.SIGMA:
+        if fig_spec.metric in UNIT_RANGE:
             ax.set_ylim(-0.02, 1.02)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)

@@ -19,7 +19,9 @@ const METRICS = [
   { name: "eval/success_rate", y: "success rate", title: "Evaluation success on uniform start-goal pairs (sampled actions)" },
   { name: "eval/success_rate_mean_action", y: "success rate", title: "Evaluation success, mean action",
     empty: "No data yet (runs from before this metric existed never record it)." },
-  { name: "sampler/sigma", y: "sigma", title: "Sampling sigma", empty: "No region variant reports sigma yet." },
+  { name: "sampler/sigma", y: "sigma", title: "Sampling sigma", empty: "No region variant reports sigma yet.", auto: true },
+  { name: "policy/std", y: "std", title: "Policy std (mean over action dimensions)", auto: true,
+    empty: "No data yet (runs from before this metric existed never record it)." },
 ];
 
 // State the browser tests read.
@@ -158,7 +160,7 @@ function chartOptions(metric, variants, width, seeds = []) {
   return {
     width, height: 240, series, bands,
     legend: { show: false },
-    scales: { x: { time: false }, y: metric.name === "sampler/sigma" ? { auto: true } : { range: [0, 1.02] } },
+    scales: { x: { time: false }, y: metric.auto ? { auto: true } : { range: [0, 1.02] } },
     axes: [{ label: series[0].label, values: (u, ticks) => ticks.map(compact) },
            { label: metric.y, size: 56 }],
     cursor: { drag: { x: true, y: false } },

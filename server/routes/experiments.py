@@ -26,7 +26,8 @@ from regrow.server.errors import BadRequest, documented
 router = APIRouter(prefix="/api/v1/experiments", tags=["experiments"],
                    responses=documented(400, 401, 404, 413, 500))
 
-DEFAULT_CURVES = [M.SUCCESS_RATE, M.EVAL_SUCCESS, M.EVAL_SUCCESS_MEAN_ACTION, M.SIGMA]
+DEFAULT_CURVES = [M.SUCCESS_RATE, M.EVAL_SUCCESS, M.EVAL_SUCCESS_MEAN_ACTION, M.SIGMA,
+                  M.POLICY_STD]
 
 
 @router.post("", status_code=status.HTTP_201_CREATED, response_model=ExperimentDetail,
