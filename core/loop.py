@@ -284,7 +284,8 @@ class Trainer:
 
     def evaluate(self) -> dict[str, float]:
         """Success on the fixed evaluation pairs, sampled actions and mean action (with
-        lane processes, the two kinds side by side: the same outcomes)."""
+        lane processes, the two kinds side by side: the same outcomes); for a Maze also
+        the sampled actions' success split by whether the goal is in the corridor."""
         n = len(self.eval_starts)
         starts, goals = (np.concatenate([self.eval_starts] * 2),
                          np.concatenate([self.eval_goals] * 2))
@@ -300,8 +301,16 @@ class Trainer:
                 deterministic=mean_action,
                 generator=torch.Generator().manual_seed(self.eval_action_seed),
                 relative_goal=relative)
-        return {M.EVAL_SUCCESS: float(reached[:n].mean()),
-                M.EVAL_SUCCESS_MEAN_ACTION: float(reached[n:].mean())}
+        out = {M.EVAL_SUCCESS: float(reached[:n].mean()),
+               M.EVAL_SUCCESS_MEAN_ACTION: float(reached[n:].mean())}
+        if hasattr(self.env, "in_corridor"):
+            inside = self.env.in_corridor(self.eval_goals)
+            sampled = reached[:n]
+            out[M.EVAL_SUCCESS_CORRIDOR] = (float(sampled[inside].mean()) if inside.any()
+                                            else float("nan"))
+            out[M.EVAL_SUCCESS_OUTSIDE] = (float(sampled[~inside].mean()) if (~inside).any()
+                                           else float("nan"))
+        return out
 
     def video_due(self, i: int) -> bool:
         """Whether evaluation iteration i renders a video: the last one, and every

@@ -46,6 +46,10 @@ its exploration noise has shrunk (or grown) from ``trpo.init_log_std``."""
 # with sampled actions (the headline), and its mean action.
 EVAL_SUCCESS = "eval/success_rate"
 EVAL_SUCCESS_MEAN_ACTION = "eval/success_rate_mean_action"
+# The headline split by where the goal lies, for an environment with a central corridor
+# (the Maze): the pairs whose goal is inside it, and the others (NaN where a run has none).
+EVAL_SUCCESS_CORRIDOR = "eval/success_rate_corridor"
+EVAL_SUCCESS_OUTSIDE = "eval/success_rate_outside_corridor"
 # Machine-dependent.
 TIME_SAMPLING = "time/sampling"
 TIME_ROLLOUTS = "time/rollouts"

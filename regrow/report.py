@@ -77,8 +77,8 @@ FIGURES = (
     Figure("policy_std", M.POLICY_STD, "iteration",
            "Policy std (mean over action dimensions)"),
 )
-SUMMARY_METRICS = (M.SUCCESS_RATE, M.EVAL_SUCCESS, M.EVAL_SUCCESS_MEAN_ACTION, M.SIGMA,
-                   M.POLICY_STD)
+SUMMARY_METRICS = (M.SUCCESS_RATE, M.EVAL_SUCCESS, M.EVAL_SUCCESS_MEAN_ACTION,
+                   M.EVAL_SUCCESS_CORRIDOR, M.EVAL_SUCCESS_OUTSIDE, M.SIGMA, M.POLICY_STD)
 UNIT_RANGE = frozenset({M.SUCCESS_RATE, M.EVAL_SUCCESS, M.EVAL_SUCCESS_MEAN_ACTION})
 """Metrics plotted on [0, 1]; the others (sigma, the policy's std) on their own scale."""
 

@@ -57,6 +57,20 @@ def test_record_contents_and_region_bookkeeping():
     assert recs[1].metrics[M.N_S_OLD] == 1  # {s_seed} until the first filter
 
 
+def test_the_policy_std_after_each_update_is_logged():
+    cfg = small(iterations=3, variant=Variant.adaptive_sigma(0.1))
+    trainer = Trainer(cfg, seed=0)
+    stds = []
+    for _ in range(3):
+        rec = trainer.step()
+        now = float(trainer.learner.policy.log_std.detach().exp().mean())
+        assert rec.metrics[M.POLICY_STD] == pytest.approx(now, rel=1e-6)
+        stds.append(now)
+    # It starts from exp(init_log_std) and moves with the updates.
+    assert stds[0] != pytest.approx(float(np.exp(cfg.trpo.init_log_std)), abs=1e-9)
+    assert abs(stds[0] - np.exp(cfg.trpo.init_log_std)) < 0.05
+
+
 def test_constant_sigma_stays_constant_and_uniform_has_no_region():
     recs = list(Trainer(small(iterations=4, variant=Variant.constant(0.5)), seed=0))
     assert {r.metrics[M.SIGMA] for r in recs} == {0.5}

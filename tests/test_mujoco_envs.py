@@ -318,10 +318,50 @@ def test_wrapper_single_goal_and_vectorised_compute_reward():
         env.reset(options={"start": np.zeros(3)})
 
 
+def test_maze_v1_is_v0_on_a_larger_table_with_a_smaller_radius():
+    v0, v1 = make_env("Maze"), make_env("Maze-v1")
+    assert (v0.params.h_table, v0.epsilon) == (1.0, 0.03)
+    assert (v1.params.h_table, v1.epsilon) == (1.5, 0.01)
+    assert v1.name == "Maze-v1" and v1.geometry()["bounds"] == [-0.75, 0.75, -0.75, 0.75]
+    # The seed stays at the corridor's dead end, and the corridor is v0's.
+    np.testing.assert_array_equal(v1.seed_state, v0.seed_state)
+    assert v1.params.corridor_width == v0.params.corridor_width
+    assert gym.spec("regrow/Maze-v1").kwargs == {"env_name": "Maze-v1", "goal_mode": "multi"}
+
+
+def test_maze_in_corridor_is_the_corridor_s_inside(maze):
+    p = maze.params
+    w = p.corridor_width / 2
+    goals = np.array([[0.0, 0.2], [0.9 * w, p.corridor_top - 0.01], [1.1 * w, 0.2],
+                      [0.0, p.corridor_bottom - 0.01], [0.0, p.corridor_top + 0.01]])
+    np.testing.assert_array_equal(maze.in_corridor(goals), [True, True, False, False, False])
+
+
+def test_chance_solves_maze_v0_often_and_maze_v1_rarely():
+    """``bench/chance.py``'s measure, on fewer pairs: a random policy (std 0.6, 50 steps) on
+    uniform start-goal pairs. v0's success is several percent; v1's under 2% here (0.25-0.6%
+    on 1,000 pairs with the bench)."""
+    import importlib.util
+    from pathlib import Path
+    spec = importlib.util.spec_from_file_location(
+        "chance", Path(__file__).parents[1] / "bench" / "chance.py")
+    chance = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(chance)
+    rates = {}
+    for name in ("Maze", "Maze-v1"):
+        env = make_env(name)
+        rng = np.random.default_rng(0)
+        starts = env.sample_uniform_states(300, rng)
+        goals = env.goal_of(env.sample_uniform_states(300, rng))
+        done, _ = chance.random_success(env, starts, goals, 0.6, 50, np.random.default_rng(1))
+        rates[name] = done.mean()
+    assert rates["Maze"] > 0.04 and rates["Maze-v1"] < 0.02, rates
+
+
 def test_training_loop_runs_on_both(rng):
     from regrow.core.config import CurriculumConfig, EvalConfig, RolloutConfig, TrainConfig
     from regrow.core.loop import Trainer
-    for name in ("SparseReacher", "Maze"):
+    for name in ("SparseReacher", "Maze", "Maze-v1"):
         cfg = TrainConfig(env=name, iterations=2,
                           rollout=RolloutConfig(batch_size=200, n_envs=16, horizon=10),
                           curriculum=CurriculumConfig(K=2, n_oversample=200),

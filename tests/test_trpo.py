@@ -441,3 +441,50 @@ def test_the_update_does_not_depend_on_the_caller_s_blas_threads():
         results.append(parameters_to_vector(list(policy.parameters()) +
                                             list(value.parameters())).detach())
     assert torch.equal(results[0], results[1])
+
+
+def test_fisher_rows_random_strided_and_whole():
+    from regrow.core.trpo import fisher_rows
+    rng = np.random.default_rng(0)
+    rows = fisher_rows(1000, TRPOConfig(fvp_stride=20), rng)
+    assert isinstance(rows, np.ndarray) and len(rows) == 50        # ceil(1000 / 20)
+    assert len(np.unique(rows)) == 50 and np.all(np.diff(rows) > 0)  # no repeats, sorted
+    assert len(fisher_rows(1001, TRPOConfig(fvp_stride=20), rng)) == 51
+    assert fisher_rows(1000, TRPOConfig(fvp_stride=20, fvp_rows="strided"), rng) == slice(
+        None, None, 20)
+    assert fisher_rows(1000, TRPOConfig(fvp_stride=1), rng) == slice(None)
+    # The same generator state, the same rows: a run stays a function of its seed.
+    a = fisher_rows(500, TRPOConfig(fvp_stride=10), np.random.default_rng(7))
+    np.testing.assert_array_equal(a, fisher_rows(500, TRPOConfig(fvp_stride=10),
+                                                 np.random.default_rng(7)))
+
+
+def test_random_fisher_rows_are_unbiased_where_a_stride_aliases_with_the_slots():
+    """A batch's row t * 100 + k is step t of environment slot k: every 20th row sees
+    slots {0, 20, 40, 60, 80} only. Random rows see every slot, each row equally often."""
+    from regrow.core.trpo import fisher_rows
+    n, slots = 5800, 100
+    strided = np.arange(n)[fisher_rows(n, TRPOConfig(fvp_stride=20, fvp_rows="strided"),
+                                       np.random.default_rng(0))]
+    assert sorted(set(strided % slots)) == [0, 20, 40, 60, 80]
+    rng = np.random.default_rng(1)
+    counts = np.zeros(n)
+    draws = 400
+    for _ in range(draws):
+        counts[fisher_rows(n, TRPOConfig(fvp_stride=20), rng)] += 1
+    # Each row is drawn with probability 290 / 5800 = 1/20: 20 of 400 draws on average.
+    assert counts.mean() == pytest.approx(draws / 20)
+    per_slot = np.bincount(np.arange(n) % slots, weights=counts) / (n / slots)
+    assert per_slot.min() > 0.8 * draws / 20 and per_slot.max() < 1.2 * draws / 20
+
+
+def test_the_fisher_rows_generator_is_part_of_the_learner_state():
+    policy = GaussianPolicy(3, 2, (8,), -0.5)
+    learner = TRPO(policy, ValueFunction(3, (8,)), TRPOConfig(),
+                   torch.Generator().manual_seed(0), rows_rng=np.random.default_rng(5))
+    learner.rows_rng.random(3)
+    state = learner.state_dict()
+    other = TRPO(GaussianPolicy(3, 2, (8,), -0.5), ValueFunction(3, (8,)), TRPOConfig(),
+                 torch.Generator().manual_seed(0), rows_rng=np.random.default_rng(99))
+    other.load_state_dict(state)
+    assert other.rows_rng.random() == learner.rows_rng.random()

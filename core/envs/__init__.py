@@ -14,6 +14,7 @@ ENVIRONMENTS: dict[str, str] = {
     "PointRoom": "regrow.core.envs.point_room:PointRoom",
     "SparseReacher": "regrow.core.envs.sparse_reacher:SparseReacher",
     "Maze": "regrow.core.envs.maze:Maze",
+    "Maze-v1": "regrow.core.envs.maze:MazeV1",
 }
 
 

@@ -11,6 +11,8 @@ limit: the default episode horizon, 50 steps.
 | ``regrow/SparseReacherSingle-v0`` | SparseReacher | the seed state's goal |
 | ``regrow/Maze-v0`` | Maze | uniform |
 | ``regrow/MazeSingle-v0`` | Maze | the seed state's goal |
+| ``regrow/Maze-v1`` | Maze-v1 (1.5 m table, 1 cm radius) | uniform |
+| ``regrow/MazeSingle-v1`` | Maze-v1 | the seed state's goal |
 
 Observation: a dict with ``observation`` (the environment's observation),
 ``achieved_goal`` and ``desired_goal``. A goal is f_g (the position the paper's goals

@@ -16,6 +16,8 @@ ENV_IDS: dict[str, tuple[str, str]] = {
     "regrow/SparseReacherSingle-v0": ("SparseReacher", "single"),
     "regrow/Maze-v0": ("Maze", "multi"),
     "regrow/MazeSingle-v0": ("Maze", "single"),
+    "regrow/Maze-v1": ("Maze-v1", "multi"),
+    "regrow/MazeSingle-v1": ("Maze-v1", "single"),
 }
 """id -> (environment, goal mode)."""
 MAX_EPISODE_STEPS = 50

@@ -304,3 +304,29 @@ class Maze(MjLanes, BatchedEnv):
     def geometry(self) -> dict:
         L = self.params.h_table / 2
         return {**super().geometry(), "bounds": [-L, L, -L, L], "walls": self.walls.tolist()}
+
+    def in_corridor(self, goals: np.ndarray) -> np.ndarray:
+        """Whether each goal (x, y) lies inside the central corridor: the hardest part of
+        the task (the paper's "narrow corridor entrance"), reported on its own."""
+        p = self.params
+        return ((np.abs(goals[:, 0]) < p.corridor_width / 2)
+                & (goals[:, 1] > p.corridor_bottom) & (goals[:, 1] < p.corridor_top))
+
+
+class MazeV1(Maze):
+    """Maze-v1: the same maze on a table of 1.5 m (2.25 times the area) with a success
+    radius of 1 cm, so that chance no longer solves it.
+
+    On v0 (1 m, 3 cm) a random policy (std 0.6, 50 steps) succeeds on 7-10% of uniform
+    start-goal pairs; on v1 on 0.25-0.6% (``bench/chance.py Maze-v1``), the paper's "the
+    probability to encounter the target by chance is very small". The seed state stays at
+    the dead end of the central corridor; every other setting is v0's. v0 stays as it
+    was, for the experiments that ran on it (a changed task is a new version, as in
+    Gymnasium).
+    """
+
+    name = "Maze-v1"
+    camera = TopDown(lookat=(0.0, 0.0, 0.0), distance=2.0)
+
+    def __init__(self, *, epsilon: float = 0.01, h_table: float = 1.5, **kwargs):
+        super().__init__(epsilon=epsilon, h_table=h_table, **kwargs)

@@ -1,13 +1,37 @@
-"""Experiment presets: spec files for the paper's experiments and the short demo."""
+"""Experiment presets: spec files for the paper's experiments and the short demo.
+
+Every preset states each learner, sampler, rollout and evaluation setting it runs with
+(``PINNED``), so that a later change of a default never changes a preset's experiment:
+``pinned`` fills a spec's sections with today's values, and a test checks that every
+preset file equals its pinned form.
+"""
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
+from pydantic import TypeAdapter
+
+from regrow.core.config import CurriculumConfig, EvalConfig, RolloutConfig, TRPOConfig
 from regrow.core.spec import ExperimentSpec
 
 HERE = Path(__file__).parent
+PINNED = {"curriculum": CurriculumConfig, "trpo": TRPOConfig, "rollout": RolloutConfig,
+          "eval": EvalConfig}
+"""The sections of a spec whose every field a preset states."""
+
+
+def pinned(data: dict[str, Any]) -> dict[str, Any]:
+    """A spec (as JSON data) with every field of its ``PINNED`` sections written out: the
+    values it states, and today's defaults for the rest."""
+    out = dict(data)
+    for section, cls in PINNED.items():
+        adapter: TypeAdapter[Any] = TypeAdapter(cls)
+        out[section] = adapter.dump_python(adapter.validate_python(data.get(section, {})),
+                                           mode="json")
+    return out
 
 
 def preset_names() -> list[str]:
