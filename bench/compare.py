@@ -33,7 +33,7 @@ import numpy as np
 
 from regrow.core import records as M
 from regrow.core.config import TrainConfig
-from regrow.core.threads import use_one_thread
+from regrow.core.fast.threads import use_one_thread
 
 
 def _set(tree: dict[str, Any], dotted: str, value: Any) -> None:

@@ -12,7 +12,7 @@ The Reacher's model is the one SparseReacher simulates (``physics_model``: reach
 without its target and geoms, no collision detection, the same motion bit for bit);
 raw ``mj_step`` of reacher.xml unchanged is printed beside it, for what that saves.
 Every reference steps under the same MuJoCo profiling clock as the candidates (regrow's
-cheap one, ``core/envs/mj_clock.py``, installed by the first engine, which is made before
+cheap one, ``core/fast/mj_clock.py``, installed by the first engine, which is made before
 any reference runs), so no ratio counts the clock's saving.
 
 The table gives medians over ``--repeats`` rounds. The targets' ratios are paired:
@@ -51,9 +51,10 @@ from regrow.core.envs import make_env
 from regrow.core.envs.base import lane_sizes
 from regrow.core.envs.maze import reference_step
 from regrow.core.envs.sparse_reacher import REACHER_XML
-from regrow.core.policy import GaussianPolicy, NumpyActor
+from regrow.core.fast.passes import NumpyActor
+from regrow.core.fast.threads import use_one_thread
+from regrow.core.policy import GaussianPolicy
 from regrow.core.rollouts import policy_input, run_in_lanes
-from regrow.core.threads import use_one_thread
 
 BATCHES = (1, 16, 64, 256)
 
@@ -203,7 +204,7 @@ def paired(reference, candidate, block: float, pairs: int) -> tuple[float, float
 def no_cliff(reacher, policy: GaussianPolicy, B: float, P: int, verdicts: list) -> None:
     """Batch 256 against batch 64 with the policy, paired, on a quiet machine and with
     the other core busy (as with two workers): NumPy's BLAS at one thread
-    (``core/threads.py``) removes the cliff that the busy core caused."""
+    (``core/fast/threads.py``) removes the cliff that the busy core caused."""
     for busy in (False, True):
         spinner = busy_core() if busy else None
         try:

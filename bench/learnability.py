@@ -19,8 +19,8 @@ from compare import arm_config
 
 from regrow.core import records as M
 from regrow.core.config import EvalConfig, RolloutConfig, TrainConfig, Variant
+from regrow.core.fast.threads import use_one_thread
 from regrow.core.loop import Trainer
-from regrow.core.threads import use_one_thread
 
 
 def main() -> None:

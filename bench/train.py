@@ -7,7 +7,7 @@ updates. regrow: the adaptive-sigma variant with its defaults (5,000 steps per
 iteration, 100 environments stepped together); the Brownian sampler's steps are
 reported separately and not counted. sb3-contrib: ``TRPO("MlpPolicy", env)`` with
 its defaults (2,048 steps per update). One torch thread (one BLAS thread) throughout.
-Both step MuJoCo under regrow's cheap profiling clock (``core/envs/mj_clock.py``: the
+Both step MuJoCo under regrow's cheap profiling clock (``core/fast/mj_clock.py``: the
 callback is process-wide and regrow's first engine installs it before sb3-contrib's first
 repeat), which made ``gym.make("Reacher-v5")``'s own steps 1.30x as fast on the machine it
 was measured on: the reference is, if anything, faster here than in a process of its own.
@@ -48,8 +48,8 @@ import gymnasium as gym
 
 from regrow.core import records as M
 from regrow.core.config import TrainConfig, Variant
+from regrow.core.fast.threads import use_one_thread
 from regrow.core.loop import Trainer
-from regrow.core.threads import use_one_thread
 
 PARTS = (M.TIME_SAMPLING, M.TIME_ROLLOUTS, M.TIME_UPDATE, M.TIME_EVAL)
 

@@ -24,8 +24,8 @@ import numpy as np
 from regrow.core import records as M
 from regrow.core.config import EvalConfig, TrainConfig, Variant
 from regrow.core.envs import PointRoom
+from regrow.core.fast.threads import use_one_thread
 from regrow.core.loop import Trainer
-from regrow.core.threads import use_one_thread
 
 
 def raw_step_rate(n_envs: int, seconds: float = 1.0) -> float:

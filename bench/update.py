@@ -38,13 +38,13 @@ from collections import defaultdict
 from collections.abc import Callable
 
 from regrow.core import records as M
-from regrow.core import trpo
 from regrow.core.config import TrainConfig, Variant
+from regrow.core.fast import trpo
 from regrow.core.loop import Trainer
 
 try:
-    from regrow.core.threads import use_one_thread
-except ImportError:     # a checkout from before core/threads.py (issue 14's "before")
+    from regrow.core.fast.threads import use_one_thread
+except ImportError:     # a checkout from before core/fast/threads.py (issue 14's "before")
     def use_one_thread() -> None:
         import torch
         from threadpoolctl import threadpool_limits
@@ -72,7 +72,7 @@ class Timers:
         return timed
 
 
-def instrument(timers: Timers, learner: trpo.TRPO) -> None:
+def instrument(timers: Timers, learner: trpo.FastTRPO) -> None:
     """Wrap what ``update_policy`` calls: module functions where ``_policy_step`` looks
     them up, the learner's own methods on the instance. A name an older checkout lacks
     (``MlpPasses`` and ``surrogate_gradient`` came with issue 14) is left out: its time
@@ -110,7 +110,7 @@ def main() -> None:
                                          (s.split("=", 1) for s in args.set)])
     trainer = Trainer(cfg, seed=0)
     learner = trainer.learner
-    assert isinstance(learner, trpo.TRPO)
+    assert isinstance(learner, trpo.FastTRPO)
     kept: list[tuple[trpo.Batch, dict]] = []
     update = learner.update_policy
 

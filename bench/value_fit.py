@@ -11,7 +11,7 @@ batch i's returns,
     E_i = mean_j (V(x_ij) - R_ij)^2 / Var_j(R_ij),
 
 the error GAE would see from it, then it fits batch i with its own settings
-(``core/value_fit.py``). The returns are the reference run's own (its value network
+(``core/fast/value_fit.py``). The returns are the reference run's own (its value network
 bootstrapped them), the same targets for every setting. Printed per setting: the mean of
 E_i over batches 2.., its ratio to the defaults' (per seed and pooled), and the median
 fit time. The first batch is left out: every setting scores the same network on it.
@@ -28,11 +28,11 @@ import time
 
 import torch
 
-from regrow.core import trpo
 from regrow.core.config import TrainConfig, Variant
+from regrow.core.fast import trpo
+from regrow.core.fast.threads import use_one_thread
+from regrow.core.fast.value_fit import ValueFit
 from regrow.core.loop import Trainer
-from regrow.core.threads import use_one_thread
-from regrow.core.value_fit import ValueFit
 
 FIELDS = {"vf_epochs": int, "vf_minibatch": int, "vf_lr": float}
 
@@ -53,7 +53,7 @@ def kept_batches(seed: int, warmup: int, batches: int):
     trainer = Trainer(TrainConfig(env="SparseReacher", iterations=warmup + batches,
                                   variant=Variant.adaptive_sigma()), seed=seed)
     learner = trainer.learner
-    assert isinstance(learner, trpo.TRPO)
+    assert isinstance(learner, trpo.FastTRPO)
     kept: list[tuple[torch.Tensor, torch.Tensor]] = []
     start: list = []
     update = learner.update_policy

@@ -20,8 +20,8 @@ import statistics
 import time
 
 from regrow.core import records as M
+from regrow.core.fast.threads import use_one_thread
 from regrow.core.presets import load_spec
-from regrow.core.threads import use_one_thread
 
 PRESETS = ("demo", "repro_reacher_multi", "repro_maze_multi")
 

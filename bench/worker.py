@@ -31,10 +31,10 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
 sys.path.insert(0, str(_HERE.parent / "tests"))
 from live_server import LiveServer  # noqa: E402
 
+from regrow.core.fast.threads import use_one_thread  # noqa: E402
 from regrow.core.loop import Trainer  # noqa: E402
 from regrow.core.mcap_log import RunLogWriter, load_run  # noqa: E402
 from regrow.core.spec import ExperimentSpec  # noqa: E402
-from regrow.core.threads import use_one_thread  # noqa: E402
 from regrow.worker.client import ServerClient  # noqa: E402
 from regrow.worker.job import JobOptions, Outcome, claim_and_run  # noqa: E402
 

@@ -201,6 +201,10 @@ class TRPOConfig:
     """Keys of earlier versions, accepted and dropped so old specs and checkpoints load:
     ``vf_optimizer`` had the one choice ``adam``, which the value network always uses."""
 
+    implementation: Literal["fast", "reference"] = "fast"
+    """Which TRPO runs the update (``core/learner.py``): ``reference``, autograd and
+    ``torch.optim`` (``core/trpo.py``, any network), or ``fast``, the same update to
+    float32 rounding with closed-form products in NumPy (``core/fast/trpo.py``)."""
     max_kl: Positive = 0.01
     """Trust-region bound delta on the mean KL(pi_old || pi_new)."""
     cg_iters: Small = 10

@@ -10,8 +10,8 @@ import argparse
 
 from regrow.core import records as M
 from regrow.core.config import TrainConfig, Variant
+from regrow.core.fast.threads import use_one_thread
 from regrow.core.loop import Trainer
-from regrow.core.threads import use_one_thread
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -36,8 +36,10 @@ from regrow.core import records as M
 from regrow.core.config import TrainConfig
 from regrow.core.envs import BatchedEnv, make_env
 from regrow.core.envs.render import render_fps
-from regrow.core.lanes import LaneProcesses
-from regrow.core.policy import GaussianPolicy, NumpyActor, ValueFunction
+from regrow.core.fast.lanes import LaneProcesses
+from regrow.core.fast.passes import NumpyActor
+from regrow.core.learner import make_learner
+from regrow.core.policy import GaussianPolicy, ValueFunction
 from regrow.core.records import IterationRecord, RegionSnapshot
 from regrow.core.rollouts import collect_rollouts, evaluate_policy, input_dim
 from regrow.core.sampler import (
@@ -50,7 +52,6 @@ from regrow.core.sampler import (
     sample_uniform_pairs,
     update_variance,
 )
-from regrow.core.trpo import TRPO
 from regrow.core.video import EvalVideo
 from regrow.core.video import record as record_video
 
@@ -91,9 +92,10 @@ class Trainer:
             policy = GaussianPolicy(in_dim, env.action_dim, config.trpo.hidden,
                                     config.trpo.init_log_std)
             value = ValueFunction(in_dim, config.trpo.hidden)
-        self.learner = TRPO(policy, value, config.trpo,
-                            torch.Generator().manual_seed(torch_seeds[1] + 1),
-                            threads=env.threads, rows_rng=np.random.default_rng(streams[4]))
+        self.learner = make_learner(policy, value, config.trpo,
+                                    torch.Generator().manual_seed(torch_seeds[1] + 1),
+                                    threads=env.threads,
+                                    rows_rng=np.random.default_rng(streams[4]))
         # With thread lanes, rollout groups 1..k-1 play in processes of their own, which
         # build the environment from the config; an ``env`` given here may have been made
         # otherwise, so its groups play on threads (the same results, more slowly).

@@ -3,7 +3,7 @@
 ``n_envs`` instances run side by side; the policy is called once per step on
 every instance still running (on an environment with k thread lanes: k groups of
 instances, each stepping on its own thread, or in the training loop in its own process
-(``core/lanes.py``), the policy once per step per group).
+(``core/fast/lanes.py``), the policy once per step per group).
 Each instance plays whole episodes: when one ends (success, or the horizon T) it
 starts the next start-goal pair from ``sample_pairs`` while fewer than
 ``batch_size`` steps have been collected, and otherwise stops. An iteration
@@ -31,13 +31,14 @@ import numpy as np
 import torch
 
 from regrow.core.envs.base import BatchedEnv, lane_sizes
+from regrow.core.fast.passes import NumpyActor
 from regrow.core.gae import gae
-from regrow.core.policy import GaussianPolicy, NumpyActor, ValueFunction
+from regrow.core.learner import Batch
+from regrow.core.policy import GaussianPolicy, ValueFunction
 from regrow.core.sampler import PairSource
-from regrow.core.trpo import Batch
 
 if TYPE_CHECKING:
-    from regrow.core.lanes import LaneProcesses
+    from regrow.core.fast.lanes import LaneProcesses
 
 PairSampler = Callable[[int, np.random.Generator], tuple[np.ndarray, np.ndarray, np.ndarray]]
 """(n, rng) -> (starts, goals, start_index): start_index is the row of s, or -1 outside a
@@ -262,7 +263,7 @@ def collect_rollouts(
     seeded from ``rng`` and ``generator``, and a share of ``batch_size``. Results then
     depend on (seed, k), never on thread timing: groups are joined in a fixed order.
     With ``lanes`` (and a ``PairSource``) groups 1..k-1 play in processes of their own
-    instead of threads (``core/lanes.py``), with the same results.
+    instead of threads (``core/fast/lanes.py``), with the same results.
 
     ``sample_pairs``: (n, rng) -> pairs, or a ``PairSource`` (drawn on each lane's env).
     """

@@ -287,7 +287,7 @@ class PairSource:
     Algorithm 1 (``sample_region_pairs`` from s and s_old), or, with ``s`` None, the
     ``uniform`` baseline (``sample_uniform_pairs``, start_index -1). Calling it with
     (env, n, rng) draws n pairs; it holds no environment, so it pickles, and a lane's
-    process (``core/lanes.py``) draws exactly what the trainer would."""
+    process (``core/fast/lanes.py``) draws exactly what the trainer would."""
 
     s: np.ndarray | None
     s_old: np.ndarray | None

@@ -1,25 +1,29 @@
-"""TRPO (Schulman et al., 2015), the learner behind ``update_policy(batch)``.
+"""TRPO (Schulman et al., 2015), the reference learner: ``UpdatePolicy`` of Algorithm 1.
 
-One update, for a batch of (x, a, log pi_old(a|x), A):
+One update from a batch of (x, a, log pi_old(a|x), A), with autograd throughout:
 
-1. the surrogate L(theta) = mean[pi_theta(a|x) / pi_old(a|x) * A] and its gradient g;
-2. the natural direction x ~= F^{-1} g by conjugate gradient on Fisher-vector
-   products, F v = grad(grad(KL(pi_old || pi_theta)) . v) + damping * v, with F
-   estimated on n / ``fvp_stride`` rows of the batch drawn at random (``fisher_rows``);
-3. the full step beta * x with beta = sqrt(2 delta / (x^T F x)), which puts the
-   quadratic model of the KL on the trust-region bound delta (``max_kl``);
-4. a backtracking line search over shrink^k * step, k = 0..tries-1, accepting the
-   first that keeps the mean KL <= delta *and* improves L; if none does, the old
-   parameters are restored;
-5. the separate value network fitted to the GAE returns with Adam.
+1. the surrogate L(theta) = mean[pi_theta(a|x) / pi_old(a|x) * A], with A standardised
+   over the batch, and its gradient g;
+2. the natural direction x ~= F^{-1} g by conjugate gradient on Fisher-vector products
+   F v = grad((grad KL(pi_old || pi_theta)) . v) + damping * v, the Hessian of the mean KL
+   at theta_old (Schulman et al., Appendix C), on the rows ``fisher_rows`` draws;
+3. the full step beta * x with beta = sqrt(2 delta / (x^T F x)), which puts the quadratic
+   model of the KL on the trust-region bound delta (``max_kl``);
+4. a backtracking line search over shrink^k * step, k = 0 .. tries - 1, accepting the first
+   step that keeps the mean KL <= delta **and** improves L; if none does, the old
+   parameters are restored (the "line search failed" branch);
+5. the separate value network fitted to the GAE returns: ``vf_epochs`` passes in a random
+   order, minibatches of ``vf_minibatch``, ``torch.optim.Adam`` on mean (V(x) - R)^2.
+
+The names follow sb3-contrib's ``TRPO`` and Spinning Up's ``trpo``. Any ``nn.Module``
+networks work here; ``core/fast/trpo.py`` is the same update, faster, for the tanh MLPs of
+``core/policy.py`` (``trpo.implementation``, ``core/learner.py``).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, replace
-from typing import Any, Protocol, TypeVar
 
 import numpy as np
 import torch
@@ -27,335 +31,137 @@ from torch.nn.utils import parameters_to_vector, vector_to_parameters
 
 from regrow.core import records as M
 from regrow.core.config import TRPOConfig
+from regrow.core.learner import Batch, conjugate_gradient, fisher_rows
 from regrow.core.policy import (
     GaussianPolicy,
-    MlpPasses,
     ValueFunction,
     gaussian_entropy,
     gaussian_kl,
     gaussian_log_prob,
 )
-from regrow.core.threads import one_blas_thread
-from regrow.core.value_fit import FitProcess, ValueFit
-
-Vector = TypeVar("Vector", torch.Tensor, np.ndarray)
-"""A flat vector of the policy's parameters: a torch tensor or a NumPy array."""
 
 
-@dataclass
-class Batch:
-    """One iteration's training data, flattened over time and environments."""
-
-    obs: torch.Tensor
-    """Policy inputs [obs(s_t), g], shape (n, in_dim)."""
-    actions: torch.Tensor
-    """Actions taken (before clipping by the environment), shape (n, action_dim)."""
-    log_prob: torch.Tensor | None
-    """log pi_old(a_t | s_t, g) under the policy that collected the batch, shape (n,); None
-    when that policy is the learner's current one (``collect_rollouts``): the update then
-    takes it from its own forward pass at theta_old instead of a pass of its own."""
-    advantages: torch.Tensor
-    """GAE advantages, shape (n,)."""
-    returns: torch.Tensor
-    """Value targets A_t + V(s_t), shape (n,)."""
+def flat_grad(y: torch.Tensor, params: list[torch.nn.Parameter],
+              create_graph: bool = False) -> torch.Tensor:
+    """dy/dtheta as one vector, laid out as ``parameters_to_vector(params)``."""
+    grads = torch.autograd.grad(y, params, create_graph=create_graph, retain_graph=True)
+    return torch.cat([g.reshape(-1) for g in grads])
 
 
-class Learner(Protocol):
-    """What Algorithm 1 needs of its learner: the paper is agnostic to the RL method."""
-
-    policy: GaussianPolicy
-    value: ValueFunction
-
-    def update_policy(self, batch: Batch) -> dict[str, float]:
-        """UpdatePolicy: one improvement step from ``batch`` (``batch.log_prob`` None: the
-        current policy collected it); returns named statistics."""
-        ...
-
-    def state_dict(self) -> dict: ...
-
-    def load_state_dict(self, state: dict) -> None: ...
-
-    def close(self) -> None:
-        """Free what the learner holds (threads, processes); it is unusable after."""
-        ...
-
-
-def conjugate_gradient(
-    Av: Callable[[Vector], Vector],
-    b: Vector,
-    iters: int,
-    residual_tol: float = 1e-10,
-) -> Vector:
-    """Solve A x = b for symmetric positive-definite A given only v -> A v.
-
-    Standard CG (Nocedal & Wright, Alg. 5.2) from x0 = 0, stopping after
-    ``iters`` iterations or when r^T r < residual_tol. ``b`` and what ``Av`` returns are
-    both torch tensors or both NumPy arrays (TRPO's update runs it in NumPy, beside its
-    NumPy Fisher-vector products).
-    """
-    x = b * 0.0
-    r = b * 1.0
-    p = b * 1.0
-    rr = r @ r
-    for _ in range(iters):
-        if rr < residual_tol:
-            break
-        Ap = Av(p)
-        alpha = rr / (p @ Ap + 1e-12)
-        x += alpha * p
-        r -= alpha * Ap
-        rr_new = r @ r
-        p = r + (rr_new / (rr + 1e-12)) * p
-        rr = rr_new
-    return x
-
-
-def fisher_vector_product(
-    policy: GaussianPolicy,
-    obs: torch.Tensor,
-    mean_old: torch.Tensor,
-    log_std_old: torch.Tensor,
-    damping: float,
-    passes: MlpPasses | None = None,
-) -> Callable[[Vector], Vector]:
-    """v -> (F + damping I) v, F the Fisher matrix of pi_old on ``obs``, in closed form.
-
-    For N(mu_theta(s), diag(std)^2) with a state-independent log std, F is the Hessian
-    of mean_s KL(pi_old || pi_theta) at theta_old, and block-diagonal:
-
-        F = [ mean_s J_s^T diag(1 / std_old^2) J_s    0  ]    (the mean's parameters)
-            [ 0                                      2 I ]    (log std)
-
-    with J_s = d mu_theta(s) / d theta. F v is one forward-mode pass (J v) and one
-    reverse pass (J^T u) through the MLP by hand (the formulas of ``MlpPasses``), in
-    NumPy on the passes' arrays: on the few hundred rows TRPO gives it (every
-    ``fvp_stride``-th of the batch) a product is some 15 small matrix products and
-    element-wise operations, and torch's per-call dispatch was about a third of its
-    time (0.55 against 0.86 ms a product, paired: ``docs/algorithm.md``, "The update's
-    cost"). The function takes and
-    returns a torch tensor or a NumPy array, whichever it is given. F is taken at the
-    policy's current parameters, which are theta_old when TRPO calls this; in closed
-    form it does not need ``mean_old``, which the signature keeps for its callers and
-    tests. ``passes``: the policy's forward pass on ``obs`` if already made (TRPO slices
-    its full-batch pass).
-    """
+def fisher_vector_product(policy: GaussianPolicy, obs: torch.Tensor, mean_old: torch.Tensor,
+                          log_std_old: torch.Tensor, damping: float
+                          ) -> Callable[[torch.Tensor], torch.Tensor]:
+    """v -> (F + damping I) v, F the Hessian of mean_s KL(pi_old || pi_theta) at theta_old
+    on ``obs``: the gradient of (grad KL) . v, by double backward."""
     params = list(policy.parameters())
-    if params[0] is not policy.log_std:  # a module's own parameters come before its children's
-        raise ValueError("the flat parameter vector must start with log_std")
-    if passes is None:
-        passes = MlpPasses(policy.mean_net, obs)
-    log_std = log_std_old.detach()
-    return FisherProduct(passes, [p.shape for p in params],
-                         (torch.exp(-2.0 * log_std) / len(obs)).numpy(), damping)
+    kl = gaussian_kl(mean_old, log_std_old, policy(obs), policy.log_std).mean()
+    grad_kl = flat_grad(kl, params, create_graph=True)
 
+    def Fv(v: torch.Tensor) -> torch.Tensor:
+        return flat_grad(grad_kl @ v, params) + damping * v
 
-class FisherProduct:
-    """v -> (F + damping I) v of ``fisher_vector_product``, in NumPy on the passes' arrays:
-    J v forward through the layers, u = diag(1/std^2) J v / n, then J^T u back, and 2 v for
-    log std. Takes and returns a torch tensor or a NumPy array, whichever it is given."""
-
-    def __init__(self, passes: MlpPasses, shapes: list[torch.Size], weight: np.ndarray,
-                 damping: float):
-        self.weights = [W.numpy() for W in passes.weights]
-        self.inputs = [h.numpy() for h in passes.inputs]
-        self.slopes = [s.numpy() for s in passes.slopes]
-        dtype = self.inputs[0].dtype
-        self.cuts = np.cumsum([0] + [int(np.prod(shape)) for shape in shapes]).tolist()
-        self.shapes = [tuple(shape) for shape in shapes]
-        self.weight = weight.astype(dtype)      # diag(1 / std_old^2) / n
-        self.ones = np.ones(len(self.inputs[0]), dtype)
-        self.damping = damping
-
-    def pieces(self, flat: np.ndarray) -> list[np.ndarray]:
-        """``flat`` viewed as the parameters (log std, then weight and bias per layer)."""
-        return [flat[a:b].reshape(shape) for a, b, shape in
-                zip(self.cuts[:-1], self.cuts[1:], self.shapes, strict=True)]
-
-    def product(self, v: np.ndarray) -> np.ndarray:
-        weights, inputs, slopes = self.weights, self.inputs, self.slopes
-        dv, out = self.pieces(v), np.empty_like(v)
-        grads = self.pieces(out)
-        dh = None
-        for k, W in enumerate(weights):      # J v, forward mode
-            dz = inputs[k] @ dv[1 + 2 * k].T
-            dz += dv[2 + 2 * k]
-            if dh is not None:
-                dz += dh @ W.T
-            if k < len(slopes):
-                dz *= slopes[k]
-                dh = dz
-        u = dz * self.weight
-        for k in range(len(weights) - 1, -1, -1):     # J^T u, reverse mode
-            np.matmul(u.T, inputs[k], out=grads[1 + 2 * k])
-            np.matmul(self.ones, u, out=grads[2 + 2 * k])
-            if k:
-                u = u @ weights[k]
-                u *= slopes[k - 1]
-        np.multiply(dv[0], 2.0, out=grads[0])
-        out += self.damping * v
-        return out
-
-    def __call__(self, v: Vector) -> Vector:
-        if isinstance(v, torch.Tensor):
-            return torch.from_numpy(self.product(v.detach().numpy()))
-        return self.product(v)
-
-
-def surrogate_gradient(passes: MlpPasses, log_std: torch.Tensor, batch: Batch,
-                       advantages: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """L(theta) = mean_i[rho_i A_i], rho_i = pi_theta(a_i|x_i) / pi_old(a_i|x_i), and its
-    gradient at theta, in closed form from the policy's forward pass ``passes``:
-
-        dL/dmu_i       = rho_i A_i (a_i - mu_i) / std^2 / n      (then J^T, ``MlpPasses``)
-        dL/dlog std_j  = sum_i rho_i A_i ((a_ij - mu_ij)^2 / std_j^2 - 1) / n
-
-    The flat gradient is laid out as ``policy.parameters()``: log std first.
-    """
-    if batch.log_prob is None:
-        raise ValueError("surrogate_gradient needs the batch's log pi_old (Batch.log_prob)")
-    mean = passes.out
-    diff = batch.actions - mean
-    inv_var = torch.exp(-2.0 * log_std)
-    w = torch.exp(gaussian_log_prob(mean, log_std, batch.actions) - batch.log_prob) * advantages
-    w = w / len(w)
-    grads = passes.vjp(w[:, None] * diff * inv_var)
-    g_log_std = (w[:, None] * (diff * diff * inv_var - 1.0)).sum(0)
-    return w.sum(), torch.cat([g_log_std] + [t.reshape(-1) for t in grads])
-
-
-def fisher_rows(n: int, config: TRPOConfig, rng: np.random.Generator) -> slice | np.ndarray:
-    """The rows of an n-row batch on which conjugate gradient estimates F.
-
-    F = mean_s J_s^T diag(1/std^2) J_s is an average over the batch's states, so any
-    subsample whose rows are equally likely estimates it without bias: ``random`` draws
-    ceil(n / fvp_stride) rows without replacement (sorted, for memory order);
-    ``strided`` takes every fvp_stride-th row, which aliases with the batch's layout
-    (rows step by step over the environment slots); fvp_stride 1 is the whole batch.
-    """
-    stride = config.fvp_stride
-    if stride == 1:
-        return slice(None)
-    if config.fvp_rows == "strided":
-        return slice(None, None, stride)
-    return np.sort(rng.choice(n, size=-(-n // stride), replace=False))
+    return Fv
 
 
 class TRPO:
     """TRPO actor update plus a separately fitted value network."""
 
     def __init__(self, policy: GaussianPolicy, value: ValueFunction, config: TRPOConfig,
-                 generator: torch.Generator, threads: int = 1,
-                 rows_rng: np.random.Generator | None = None):
-        """``threads`` > 1 (an environment with thread lanes): the value fit runs in a
-        process of its own (``FitProcess``) while the policy step runs on this thread.
-        The two touch disjoint networks and only the value fit draws from ``generator``,
-        so the results are those of one thread exactly. ``rows_rng`` draws the Fisher
-        subsample (``fisher_rows``): a stream of its own for the same reason (default:
-        seeded from ``generator``'s seed)."""
+                 generator: torch.Generator, rows_rng: np.random.Generator | None = None):
+        """``generator`` draws the value fit's minibatch order; ``rows_rng`` the Fisher
+        rows (default: seeded from ``generator``'s seed)."""
         self.policy = policy
         self.value = value
         self.config = config
         self.generator = generator
         self.rows_rng = (rows_rng if rows_rng is not None
                          else np.random.default_rng(generator.initial_seed()))
-        self.vf_optimizer = torch.optim.Adam(value.parameters(), lr=config.vf_lr, fused=True)
-        """Holds the value fit's Adam state (``ValueFit`` steps it), in Adam's format."""
-        self.value_fit = ValueFit(value.net, self.vf_optimizer)
-        self._fit_process = FitProcess(self.value_fit) if threads > 1 else None
-        self.last_mean: torch.Tensor | None = None
+        self.vf_optimizer = torch.optim.Adam(value.parameters(), lr=config.vf_lr)
 
-    def surrogate(self, batch: Batch, advantages: torch.Tensor,
-                  mean: torch.Tensor | None = None) -> torch.Tensor:
-        """L(theta) = mean[exp(log pi_theta - log pi_old) * A]; ``mean`` = mu_theta(obs) if
-        already computed."""
-        if batch.log_prob is None:
-            raise ValueError("surrogate needs the batch's log pi_old (Batch.log_prob)")
-        if mean is None:
-            mean = self.policy(batch.obs)
-        log_prob = gaussian_log_prob(mean, self.policy.log_std, batch.actions)
+    def surrogate(self, batch: Batch, advantages: torch.Tensor) -> torch.Tensor:
+        """L(theta) = mean[exp(log pi_theta(a|x) - log pi_old(a|x)) * A]."""
+        log_prob = self.policy.log_prob(batch.obs, batch.actions)
         return (torch.exp(log_prob - batch.log_prob) * advantages).mean()
 
-    def mean_kl(self, batch: Batch, mean_old: torch.Tensor, log_std_old: torch.Tensor):
-        """mean_s KL(pi_old || pi_theta); keeps mu_theta(obs) as ``last_mean``, so the
-        line search's surrogate of the same try needs no second forward pass."""
-        self.last_mean = self.policy(batch.obs)
-        return gaussian_kl(mean_old, log_std_old, self.last_mean, self.policy.log_std).mean()
+    def mean_kl(self, batch: Batch, mean_old: torch.Tensor,
+                log_std_old: torch.Tensor) -> torch.Tensor:
+        """mean_s KL(pi_old || pi_theta) over the batch."""
+        return gaussian_kl(mean_old, log_std_old, self.policy(batch.obs),
+                           self.policy.log_std).mean()
 
     def update_policy(self, batch: Batch) -> dict[str, float]:
-        with one_blas_thread():     # the same numbers whatever the caller's BLAS pool
-            return self._update(batch)
-
-    def _update(self, batch: Batch) -> dict[str, float]:
-        if self._fit_process is None:
-            stats = self._policy_step(batch)
-            stats[M.VALUE_LOSS] = self._fit_value(batch)
-            return stats
-        value_loss = self._fit_value(batch, self._fit_process.submit)
-        try:
-            stats = self._policy_step(batch)
-        finally:   # the fit's reply is always read: the next update's is then its own
-            loss = value_loss()
-        stats[M.VALUE_LOSS] = loss
+        stats = self.policy_step(batch)
+        stats[M.VALUE_LOSS] = self.fit_value(batch)
         return stats
 
-    def _policy_step(self, batch: Batch) -> dict[str, float]:
+    def policy_step(self, batch: Batch) -> dict[str, float]:
+        """Steps 1-4."""
         cfg = self.config
+        params = list(self.policy.parameters())
         adv = batch.advantages
         adv = (adv - adv.mean()) / (adv.std(correction=0) + 1e-8)
-        params = list(self.policy.parameters())
-        passes = MlpPasses(self.policy.mean_net, batch.obs)
-        mean_old = passes.out
+        with torch.no_grad():
+            mean_old = self.policy(batch.obs)
         log_std_old = self.policy.log_std.detach().clone()
-        if batch.log_prob is None:   # pi_old is the current policy: the same forward pass
-            batch = replace(batch, log_prob=gaussian_log_prob(mean_old, log_std_old,
-                                                              batch.actions))
-        surrogate_old, g = surrogate_gradient(passes, log_std_old, batch, adv)
+        if batch.log_prob is None:      # the current policy collected the batch
+            batch = Batch(batch.obs, batch.actions,
+                          gaussian_log_prob(mean_old, log_std_old, batch.actions),
+                          batch.advantages, batch.returns)
+
+        surrogate_old = self.surrogate(batch, adv)
+        g = flat_grad(surrogate_old, params)
         rows = fisher_rows(len(batch.obs), cfg, self.rows_rng)
         sub = torch.from_numpy(rows) if isinstance(rows, np.ndarray) else rows
-        fvp = fisher_vector_product(self.policy, batch.obs[sub], mean_old[sub], log_std_old,
-                                    cfg.cg_damping, passes=passes.rows(sub))
-        x = conjugate_gradient(fvp, g.numpy(), cfg.cg_iters)
-        xFx = float(x @ fvp(x))
+        Fv = fisher_vector_product(self.policy, batch.obs[sub], mean_old[sub], log_std_old,
+                                   cfg.cg_damping)
+        x = conjugate_gradient(Fv, g, cfg.cg_iters)
+        xFx = float(x @ Fv(x))
 
         old_params = parameters_to_vector(params).detach().clone()
         accepted, backtracks, kl, gain = False, 0, 0.0, 0.0
         if math.isfinite(xFx) and xFx > 0:
-            step = math.sqrt(2.0 * cfg.max_kl / xFx) * torch.from_numpy(x)
-            for k in range(cfg.ls_tries):
-                vector_to_parameters(old_params + cfg.ls_shrink**k * step, params)
-                self.last_mean = None
-                with torch.no_grad():
+            step = math.sqrt(2.0 * cfg.max_kl / xFx) * x.detach()
+            with torch.no_grad():
+                for k in range(cfg.ls_tries):
+                    vector_to_parameters(old_params + cfg.ls_shrink**k * step, params)
                     kl_k = self.mean_kl(batch, mean_old, log_std_old).item()
-                    gain_k = ((self.surrogate(batch, adv, self.last_mean) - surrogate_old).item()
-                              if kl_k <= cfg.max_kl else 0.0)   # the gain only counts then
-                if kl_k <= cfg.max_kl and gain_k > 0.0:
-                    accepted, kl, gain = True, kl_k, gain_k
-                    break
-                backtracks = k + 1
-        if not accepted:
+                    gain_k = (self.surrogate(batch, adv) - surrogate_old).item()
+                    if kl_k <= cfg.max_kl and gain_k > 0.0:
+                        accepted, kl, gain = True, kl_k, gain_k
+                        break
+                    backtracks = k + 1
+        if not accepted:                # line search failed: keep the old parameters
             vector_to_parameters(old_params, params)
-        with torch.no_grad():
-            entropy = gaussian_entropy(self.policy.log_std).item()
         return {
             M.KL: kl,
             M.SURROGATE_GAIN: gain,
             M.LS_ACCEPTED: float(accepted),
             M.LS_BACKTRACKS: float(backtracks),
-            M.ENTROPY: entropy,
+            M.ENTROPY: gaussian_entropy(self.policy.log_std.detach()).item(),
         }
 
-    def _fit_value(self, batch: Batch, fit: Callable[..., Any] | None = None) -> Any:
-        """Adam on mean (V(x) - R)^2 for ``vf_epochs`` passes (``core/value_fit.py``):
-        ``fit`` is ``ValueFit.fit`` (returns the last pass's loss) or
-        ``FitProcess.submit`` (returns the function that waits for it)."""
+    def fit_value(self, batch: Batch) -> float:
+        """Step 5; returns the mean squared error of the last pass (before each step)."""
         cfg = self.config
-        return (fit or self.value_fit.fit)(batch.obs, batch.returns, epochs=cfg.vf_epochs,
-                                           minibatch=cfg.vf_minibatch, generator=self.generator)
+        n = len(batch.obs)
+        orders = [torch.randperm(n, generator=self.generator) for _ in range(cfg.vf_epochs)]
+        last = 0.0
+        for epoch, order in enumerate(orders):
+            total = 0.0
+            for start in range(0, n, cfg.vf_minibatch):
+                idx = order[start:start + cfg.vf_minibatch]
+                residual = self.value(batch.obs[idx]) - batch.returns[idx]
+                loss = (residual ** 2).mean()
+                self.vf_optimizer.zero_grad()
+                loss.backward()
+                self.vf_optimizer.step()
+                if epoch == len(orders) - 1:
+                    total += float((residual.detach() ** 2).sum())
+            last = total / n
+        return last
 
     def close(self) -> None:
-        """End the value fit's process, if any."""
-        if self._fit_process is not None:
-            self._fit_process.close()
+        """Nothing to free: the reference runs in the caller's process."""
 
     def state_dict(self) -> dict:
         return {
@@ -371,5 +177,5 @@ class TRPO:
         self.value.load_state_dict(state["value"])
         self.vf_optimizer.load_state_dict(state["vf_optimizer"])
         self.generator.set_state(state["generator"])
-        if "rows_rng" in state:  # checkpoints from before the random Fisher rows lack it
+        if "rows_rng" in state:
             self.rows_rng.bit_generator.state = state["rows_rng"]

@@ -23,7 +23,8 @@ import numpy as np
 import torch
 
 from regrow.core.envs.base import BatchedEnv
-from regrow.core.policy import GaussianPolicy, NumpyActor
+from regrow.core.fast.passes import NumpyActor
+from regrow.core.policy import GaussianPolicy
 from regrow.core.rollouts import policy_input
 
 BORDER = 3

@@ -1,15 +1,15 @@
-"""The helper process a run owns (core/child.py): replies, a failure in it, its end."""
+"""The helper process a run owns (core/fast/child.py): replies, a failure in it, its end."""
 
 import os
 import signal
 
 import pytest
 
-from regrow.core.child import Child, ChildEnded
+from regrow.core.fast.child import Child, ChildEnded
 
 
 def test_a_child_replies_raises_what_failed_in_it_and_ends_with_close():
-    c = Child("from regrow.core.child import serve; serve({fd}, int)", "parser")
+    c = Child("from regrow.core.fast.child import serve; serve({fd}, int)", "parser")
     c.send("42")
     assert c.recv() == 42
     c.send("forty-two")
@@ -26,7 +26,7 @@ def test_a_child_replies_raises_what_failed_in_it_and_ends_with_close():
 
 
 def test_a_child_that_was_killed_is_a_clear_error():
-    c = Child("from regrow.core.child import serve; serve({fd}, int)", "parser")
+    c = Child("from regrow.core.fast.child import serve; serve({fd}, int)", "parser")
     c.process.kill()
     c.process.wait()
     with pytest.raises(ChildEnded, match=r"the parser process .*exit code -9"):
@@ -37,7 +37,7 @@ def test_a_child_that_was_killed_is_a_clear_error():
 
 def test_a_child_is_not_stopped_by_ctrl_c_meant_for_its_caller():
     """In a session of its own, ignoring SIGINT: the caller decides when it ends."""
-    c = Child("from regrow.core.child import serve; serve({fd}, int)", "parser")
+    c = Child("from regrow.core.fast.child import serve; serve({fd}, int)", "parser")
     c.send("1")
     assert c.recv() == 1                          # started, SIGINT ignored from here
     assert os.getsid(c.process.pid) != os.getsid(0)

@@ -10,7 +10,8 @@ import torch
 from regrow.core.envs import PointRoom, make_env
 from regrow.core.envs.base import lane_sizes
 from regrow.core.envs.mj_batch import MIN_LANE_STEPS
-from regrow.core.policy import GaussianPolicy, NumpyActor, ValueFunction
+from regrow.core.fast.passes import NumpyActor
+from regrow.core.policy import GaussianPolicy, ValueFunction
 from regrow.core.rollouts import collect_rollouts, run_in_lanes
 from regrow.core.sampler import sample_uniform_pairs
 
@@ -204,7 +205,7 @@ def lane_collect(env, source, lanes=None, seed=0):
 
 @pytest.mark.parametrize("name, k", [("SparseReacher", 2), ("Maze", 2), ("SparseReacher", 3)])
 def test_lane_processes_play_the_threads_batch_bit_for_bit(name, k):
-    from regrow.core.lanes import LaneProcesses
+    from regrow.core.fast.lanes import LaneProcesses
     from regrow.core.sampler import PairSource
     env = make_env(name, nthread=k)
     region = env.sample_uniform_states(6, np.random.default_rng(1))
@@ -233,8 +234,8 @@ def test_lane_processes_play_the_threads_batch_bit_for_bit(name, k):
 
 
 def test_a_lane_process_failure_is_raised_and_the_next_call_works(two):
-    from regrow.core.child import ChildEnded
-    from regrow.core.lanes import LaneProcesses
+    from regrow.core.fast.child import ChildEnded
+    from regrow.core.fast.lanes import LaneProcesses
     from regrow.core.sampler import PairSource
     lanes = LaneProcesses("SparseReacher", {"nthread": 2}, 2)
     try:
@@ -307,7 +308,7 @@ def test_a_packed_group_unpacks_array_for_array(one):
 
 
 def test_lane_processes_evaluate_as_one_call_on_all_rows(two):
-    from regrow.core.lanes import LaneProcesses
+    from regrow.core.fast.lanes import LaneProcesses
     from regrow.core.rollouts import evaluate_policy
     torch.manual_seed(1)
     policy = GaussianPolicy(two.obs_dim + two.goal_dim, 2, (16,), init_log_std=-0.5)

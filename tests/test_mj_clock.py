@@ -1,4 +1,4 @@
-"""MuJoCo's cheap profiling clock (core/envs/mj_clock.py): installed by the engines, the
+"""MuJoCo's cheap profiling clock (core/fast/mj_clock.py): installed by the engines, the
 same physics bit for bit, and out of the way of a callback or an opt-out."""
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from regrow.core.envs import make_env
-from regrow.core.envs.mj_clock import KEEP_TIMERS, cheap_clock, use_cheap_clock
+from regrow.core.fast.mj_clock import KEEP_TIMERS, cheap_clock, use_cheap_clock
 
 
 @pytest.fixture

@@ -123,7 +123,7 @@ def test_evaluate_policy_with_both_kinds_in_one_batch_equals_two_calls():
 
 
 def test_numpy_actor_acts_as_the_torch_policy():
-    from regrow.core.policy import NumpyActor
+    from regrow.core.fast.passes import NumpyActor
     torch.manual_seed(3)
     policy = GaussianPolicy(6, 2, (16, 16), init_log_std=-0.3)
     with torch.no_grad():

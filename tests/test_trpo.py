@@ -5,23 +5,27 @@ import pytest
 import torch
 from torch.nn.utils import parameters_to_vector
 
-from regrow.core import policy as policy_module
+from regrow.core import trpo as reference
 from regrow.core.config import TRPOConfig
-from regrow.core.policy import (
-    GaussianPolicy,
-    MlpPasses,
-    Tanh,
-    ValueFunction,
-    gaussian_kl,
-    tanh_,
-)
-from regrow.core.trpo import (
-    TRPO,
-    Batch,
-    conjugate_gradient,
+from regrow.core.fast import tanh as tanh_module
+from regrow.core.fast.passes import MlpPasses
+from regrow.core.fast.tanh import tanh_
+from regrow.core.fast.trpo import (
+    FastTRPO,
     fisher_vector_product,
     surrogate_gradient,
 )
+from regrow.core.learner import Batch, conjugate_gradient, fisher_rows, make_learner
+from regrow.core.policy import (
+    GaussianPolicy,
+    Tanh,
+    ValueFunction,
+    gaussian_kl,
+)
+
+TRPO = FastTRPO
+BOTH = pytest.mark.parametrize("learner_class", [FastTRPO, reference.TRPO],
+                               ids=["fast", "reference"])
 
 
 def test_conjugate_gradient_matches_a_direct_solve():
@@ -85,17 +89,19 @@ def explicit_fisher(policy, obs):
     return F
 
 
-def test_fisher_vector_product_equals_the_explicit_fisher_matrix():
+@pytest.mark.parametrize("product", [fisher_vector_product, reference.fisher_vector_product],
+                         ids=["closed form", "autograd"])
+def test_fisher_vector_product_equals_the_explicit_fisher_matrix(product):
     policy = tiny_policy()
     obs = torch.randn(6, 3, dtype=torch.float64)
     with torch.no_grad():
         mean_old = policy(obs)
         log_std_old = policy.log_std.clone()
-    fvp = fisher_vector_product(policy, obs, mean_old, log_std_old, damping=0.0)
+    fvp = product(policy, obs, mean_old, log_std_old, damping=0.0)
     F = explicit_fisher(policy, obs)
     v = torch.randn(F.shape[0], dtype=torch.float64)
     np.testing.assert_allclose(fvp(v).numpy(), (F @ v).numpy(), rtol=1e-8, atol=1e-10)
-    damped = fisher_vector_product(policy, obs, mean_old, log_std_old, damping=0.1)
+    damped = product(policy, obs, mean_old, log_std_old, damping=0.1)
     np.testing.assert_allclose(damped(v).numpy(), (F @ v + 0.1 * v).numpy(), rtol=1e-8)
 
 
@@ -119,10 +125,11 @@ def normalised(adv):
     return (adv - adv.mean()) / (adv.std(correction=0) + 1e-8)
 
 
-def test_trpo_step_respects_the_kl_bound_and_improves_the_surrogate():
+@BOTH
+def test_trpo_step_respects_the_kl_bound_and_improves_the_surrogate(learner_class):
     policy, value, batch = fixed_batch()
     cfg = TRPOConfig(max_kl=0.01)
-    learner = TRPO(policy, value, cfg, torch.Generator().manual_seed(0))
+    learner = learner_class(policy, value, cfg, torch.Generator().manual_seed(0))
     with torch.no_grad():
         mean_old = policy(batch.obs)
         log_std_old = policy.log_std.clone()
@@ -161,10 +168,11 @@ def test_a_batch_without_log_prob_takes_it_from_the_current_policy_exactly():
         learner.surrogate(batch, batch.advantages)
 
 
-def test_failed_line_search_restores_the_parameters():
+@BOTH
+def test_failed_line_search_restores_the_parameters(learner_class):
     policy, value, batch = fixed_batch(seed=1)
     cfg = TRPOConfig(ls_tries=4)
-    learner = TRPO(policy, value, cfg, torch.Generator().manual_seed(0))
+    learner = learner_class(policy, value, cfg, torch.Generator().manual_seed(0))
     before = parameters_to_vector(policy.parameters()).detach().clone()
     tried = []
 
@@ -183,11 +191,12 @@ def test_failed_line_search_restores_the_parameters():
     assert torch.equal(parameters_to_vector(policy.parameters()), before)
 
 
-def test_value_fit_reduces_the_loss():
+@BOTH
+def test_value_fit_reduces_the_loss(learner_class):
     policy, value, batch = fixed_batch(seed=2)
     batch.returns = batch.obs[:, 0] * 2.0 + 1.0
-    learner = TRPO(policy, value, TRPOConfig(vf_epochs=30, vf_minibatch=64),
-                   torch.Generator().manual_seed(0))
+    learner = learner_class(policy, value, TRPOConfig(vf_epochs=30, vf_minibatch=64),
+                            torch.Generator().manual_seed(0))
     with torch.no_grad():
         loss_before = (value(batch.obs) - batch.returns).pow(2).mean().item()
     loss_after = learner.update_policy(batch)["trpo/value_loss"]
@@ -287,7 +296,7 @@ def test_a_failed_policy_step_still_collects_its_value_fit():
 
 
 def fit_and_process(seed=0):
-    from regrow.core.value_fit import FitProcess, ValueFit
+    from regrow.core.fast.value_fit import FitProcess, ValueFit
     torch.manual_seed(seed)
     value = ValueFunction(6, (16, 16))
     optimizer = torch.optim.Adam(value.parameters(), lr=1e-2)
@@ -341,7 +350,7 @@ def test_value_fit_equals_torch_adam_on_the_autograd_loss(dtype, rtol):
     """ValueFit (NumPy, in the network's dtype) follows torch.optim.Adam on the autograd
     loss mean (V - R)^2 over the same minibatches, to rounding, and leaves Adam's state
     in Adam's format."""
-    from regrow.core.value_fit import ValueFit
+    from regrow.core.fast.value_fit import ValueFit
     torch.manual_seed(0)
     nets = [ValueFunction(5, (7, 6)).to(dtype) for _ in range(2)]
     nets[1].load_state_dict(nets[0].state_dict())
@@ -398,7 +407,7 @@ def test_passes_restricted_to_rows_are_the_passes_of_those_rows():
 @pytest.mark.parametrize("dtype, atol", [(np.float32, 2e-7), (np.float64, 4e-16)])
 def test_both_tanh_forms_are_tanh_in_place(monkeypatch, numpy_form, dtype, atol):
     """``tanh_`` is NumPy's tanh or 2 sigmoid(2x) - 1, by machine; each must be tanh."""
-    monkeypatch.setitem(policy_module.NUMPY_TANH, dtype, numpy_form)
+    monkeypatch.setitem(tanh_module.NUMPY_TANH, dtype, numpy_form)
     x = (np.random.default_rng(3).standard_normal((300, 64)) * 4).astype(dtype)
     x[0, :4] = [0.0, 1e-30, -50.0, 50.0]
     exact = np.tanh(x.astype(np.float64))
@@ -418,7 +427,7 @@ def test_the_tanh_form_follows_numpy_s_own_dispatch_report():
     for dtype, loop in ((np.float32, "ff"), (np.float64, "dd")):
         target = opt_func_info(func_name="^tanh$")["tanh"][loop]["current"]
         avx512 = "AVX512" in target or "X86_V4" in target
-        assert policy_module.NUMPY_TANH[dtype] is avx512
+        assert tanh_module.NUMPY_TANH[dtype] is avx512
 
 
 def test_the_update_does_not_depend_on_the_caller_s_blas_threads():
@@ -444,7 +453,6 @@ def test_the_update_does_not_depend_on_the_caller_s_blas_threads():
 
 
 def test_fisher_rows_random_strided_and_whole():
-    from regrow.core.trpo import fisher_rows
     rng = np.random.default_rng(0)
     rows = fisher_rows(1000, TRPOConfig(fvp_stride=20), rng)
     assert isinstance(rows, np.ndarray) and len(rows) == 50        # ceil(1000 / 20)
@@ -462,7 +470,6 @@ def test_fisher_rows_random_strided_and_whole():
 def test_random_fisher_rows_are_unbiased_where_a_stride_aliases_with_the_slots():
     """A batch's row t * 100 + k is step t of environment slot k: every 20th row sees
     slots {0, 20, 40, 60, 80} only. Random rows see every slot, each row equally often."""
-    from regrow.core.trpo import fisher_rows
     n, slots = 5800, 100
     strided = np.arange(n)[fisher_rows(n, TRPOConfig(fvp_stride=20, fvp_rows="strided"),
                                        np.random.default_rng(0))]
@@ -488,3 +495,64 @@ def test_the_fisher_rows_generator_is_part_of_the_learner_state():
                  torch.Generator().manual_seed(0), rows_rng=np.random.default_rng(99))
     other.load_state_dict(state)
     assert other.rows_rng.random() == learner.rows_rng.random()
+
+
+@pytest.mark.parametrize("rows", ["random", "strided"])
+def test_the_fast_and_the_reference_trpo_give_the_same_update(rows):
+    """The same batch, networks, generators and settings: the same step, statistics and
+    value network, to float32 rounding, over three updates in a row."""
+    runs = []
+    for implementation in ("fast", "reference"):
+        policy, value, batch = fixed_batch(seed=4, n=1500)
+        cfg = TRPOConfig(implementation=implementation, fvp_stride=5, fvp_rows=rows)
+        learner = make_learner(policy, value, cfg, torch.Generator().manual_seed(3),
+                               rows_rng=np.random.default_rng(8))
+        assert isinstance(learner, FastTRPO if implementation == "fast" else reference.TRPO)
+        stats = [learner.update_policy(Batch(batch.obs, batch.actions, None,
+                                             batch.advantages * (1 + k), batch.returns))
+                 for k in range(3)]
+        runs.append((stats, parameters_to_vector(policy.parameters()).detach(),
+                     parameters_to_vector(value.parameters()).detach()))
+    (s_fast, p_fast, v_fast), (s_ref, p_ref, v_ref) = runs
+    assert [s["trpo/ls_accepted"] for s in s_fast] == [s["trpo/ls_accepted"] for s in s_ref]
+    assert [s["trpo/ls_backtracks"] for s in s_fast] == [s["trpo/ls_backtracks"] for s in s_ref]
+    for a, b in zip(s_fast, s_ref, strict=True):
+        assert a.keys() == b.keys()
+        for k in a:
+            assert a[k] == pytest.approx(b[k], rel=2e-3, abs=1e-6), k
+    # float32 rounding, compounded over three updates (conjugate gradient amplifies it)
+    torch.testing.assert_close(p_fast, p_ref, rtol=1e-3, atol=5e-5)
+    torch.testing.assert_close(v_fast, v_ref, rtol=1e-3, atol=5e-5)
+    before = fixed_batch(seed=4, n=1500)[0]
+    assert not torch.allclose(p_fast, parameters_to_vector(before.parameters()).detach())
+
+
+def test_a_network_only_the_reference_runs_is_refused_by_the_fast_trpo_naming_it():
+    policy, value, batch = fixed_batch(seed=5)
+    policy.mean_net = torch.nn.Sequential(torch.nn.Linear(4, 16), torch.nn.ReLU(),
+                                          torch.nn.Linear(16, 2))
+    with pytest.raises(TypeError, match="trpo.implementation = 'reference'"):
+        FastTRPO(policy, value, TRPOConfig(), torch.Generator().manual_seed(0))
+    learner = make_learner(policy, value, TRPOConfig(implementation="reference"),
+                           torch.Generator().manual_seed(0))
+    before = parameters_to_vector(policy.parameters()).detach().clone()
+    stats = learner.update_policy(batch)
+    assert stats["trpo/ls_accepted"] == 1.0
+    assert not torch.equal(parameters_to_vector(policy.parameters()), before)
+
+
+def test_a_checkpoint_of_the_fast_trpo_resumes_in_the_reference():
+    policy, value, batch = fixed_batch(seed=6)
+    fast = FastTRPO(policy, value, TRPOConfig(), torch.Generator().manual_seed(1),
+                    rows_rng=np.random.default_rng(2))
+    fast.update_policy(batch)
+    state = fast.state_dict()
+    p2, v2, _ = fixed_batch(seed=7)
+    ref = reference.TRPO(p2, v2, TRPOConfig(), torch.Generator().manual_seed(9))
+    ref.load_state_dict(state)
+    a = fast.update_policy(batch)
+    b = ref.update_policy(batch)
+    assert a["trpo/kl"] == pytest.approx(b["trpo/kl"], rel=2e-3)
+    torch.testing.assert_close(parameters_to_vector(policy.parameters()).detach(),
+                               parameters_to_vector(p2.parameters()).detach(),
+                               rtol=1e-3, atol=5e-5)

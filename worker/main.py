@@ -20,7 +20,7 @@ import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
-from regrow.core.threads import use_one_thread
+from regrow.core.fast.threads import use_one_thread
 from regrow.worker.client import GaveUp, ServerClient
 from regrow.worker.job import JobOptions, Outcome, claim_and_run
 

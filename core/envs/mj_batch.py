@@ -36,8 +36,8 @@ import numpy as np
 from mujoco import rollout
 
 from regrow.core.envs.base import MIN_LANE, lane_sizes
-from regrow.core.envs.mj_clock import use_cheap_clock
 from regrow.core.envs.render import MjFrames, TopDown
+from regrow.core.fast.mj_clock import use_cheap_clock
 
 FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
 CTRL = int(mujoco.mjtState.mjSTATE_CTRL)
@@ -108,7 +108,7 @@ class MjBatch:
     @classmethod
     def new(cls, model: mujoco.MjModel, nthread: int | None = None) -> MjBatch:
         """An engine with ``nthread`` fresh lanes (default 1), which ``close`` frees. The
-        first one installs MuJoCo's cheap profiling clock (``core/envs/mj_clock.py``)."""
+        first one installs MuJoCo's cheap profiling clock (``core/fast/mj_clock.py``)."""
         use_cheap_clock()
         return cls(model, [Lane(model) for _ in range(check_nthread(nthread))],
                    owns_lanes=True)
@@ -137,7 +137,7 @@ class MjBatch:
 
     def add_counts(self, steps: int, env_steps: int, seconds: float) -> None:
         """Count on lane 0 the work an engine elsewhere did for it (a lane's process,
-        ``core/lanes.py``): MuJoCo steps, environment steps, seconds in MuJoCo."""
+        ``core/fast/lanes.py``): MuJoCo steps, environment steps, seconds in MuJoCo."""
         lane = self._lanes[0]
         lane.steps += steps
         lane.env_steps += env_steps

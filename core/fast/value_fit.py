@@ -36,9 +36,10 @@ import numpy as np
 import torch
 from torch import nn
 
-from regrow.core import child
-from regrow.core.child import Child
-from regrow.core.policy import Tanh, tanh_
+from regrow.core.fast import child
+from regrow.core.fast.child import Child
+from regrow.core.fast.passes import mlp_linears
+from regrow.core.fast.tanh import tanh_
 
 
 class AdamCore:
@@ -126,9 +127,7 @@ class ValueFit:
     ``optimizer`` (a ``torch.optim.Adam`` over ``net.parameters()``, one group)."""
 
     def __init__(self, net: nn.Sequential, optimizer: torch.optim.Adam):
-        for m in net:
-            if not isinstance(m, nn.Linear | Tanh):
-                raise TypeError(f"ValueFit handles Linear and Tanh layers, not {m!r}")
+        mlp_linears(net)   # refuses another network, naming the reference learner
         group = optimizer.param_groups[0]
         if len(optimizer.param_groups) != 1 or group["weight_decay"] or group["amsgrad"]:
             raise ValueError("ValueFit steps plain Adam: one group, no weight decay or AMSGrad")
@@ -188,7 +187,7 @@ def draw_orders(n: int, epochs: int, generator: torch.Generator) -> np.ndarray:
 
 
 class FitProcess:
-    """``ValueFit.fit`` in a process of its own (``core/child.py``), beside the caller's work.
+    """``ValueFit.fit`` in a process of its own (``core/fast/child.py``), beside the caller's work.
 
     With thread lanes the TRPO update runs the value fit beside the policy step. On a
     thread the two slowed each other by half (14.5 and 11.4 ms alone, 21.9 and 17.9 ms side
@@ -212,7 +211,7 @@ class FitProcess:
                minibatch: int, generator: torch.Generator) -> Callable[[], float]:
         fit, core = self.fit, self.fit.core
         if self.child is None:
-            self.child = Child("from regrow.core.value_fit import serve; "
+            self.child = Child("from regrow.core.fast.value_fit import serve; "
                                f"serve({{fd}}, {fit.shapes!r}, {fit.dtype.str!r})", "value fit")
         helper = self.child
         t = fit._load()

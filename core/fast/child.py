@@ -4,7 +4,7 @@ Two streams of small NumPy and torch calls on two threads of one process slowed 
 by half, measured on a 2-core machine: each call needs the interpreter's lock between its
 C parts, and the lock is handed back and forth (``docs/environments.md``, "Threads"). In a
 process of its own the same work ran beside the caller's at 0.95x its speed alone. The
-user of this: the value fit beside the policy step (``core/value_fit.py``).
+user of this: the value fit beside the policy step (``core/fast/value_fit.py``).
 
 ``Child(code)`` runs ``python -c code`` with ``{fd}`` in ``code`` replaced by its end of a
 socket pair, through which the two exchange pickled messages (``Connection``). Not
@@ -85,8 +85,8 @@ class Child:
 def serve(fd: int, handle: Any) -> None:
     """The child's side: ``reply = handle(message)`` for each message on socket ``fd``
     until the caller closes it; an exception is sent back instead of a reply. One BLAS
-    thread, as in the caller (``core/threads.py``)."""
-    from regrow.core.threads import use_one_thread
+    thread, as in the caller (``core/fast/threads.py``)."""
+    from regrow.core.fast.threads import use_one_thread
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     use_one_thread()
     conn = Connection(fd)

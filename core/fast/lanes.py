@@ -10,7 +10,7 @@ against 43-45 ms (31-32 and 11-12) when the two groups played one after the othe
 (``docs/environments.md``, "Threads").
 
 ``LaneProcesses(name, kwargs, k)`` plays group 0 on the calling thread and group j >= 1 in
-helper process j (``core/child.py``), started on first use and kept for the run. A process
+helper process j (``core/fast/child.py``), started on first use and kept for the run. A process
 builds the environment from the run's (name, kwargs) with one lane of its own: the same
 model and the same C code as lane j of the caller's environment. It gets the group's
 actor (``NumpyActor``), its pair source (``PairSource``, data), its share of the batch and
@@ -35,10 +35,10 @@ from typing import Any
 import numpy as np
 import torch
 
-from regrow.core import child
-from regrow.core.child import Child
 from regrow.core.envs import BatchedEnv, make_env
-from regrow.core.policy import NumpyActor
+from regrow.core.fast import child
+from regrow.core.fast.child import Child
+from regrow.core.fast.passes import NumpyActor
 from regrow.core.rollouts import Played, evaluate_actor, play_seeded
 from regrow.core.sampler import PairSource
 
@@ -78,7 +78,7 @@ class LaneProcesses:
         while len(self._children) < j:
             spec = json.dumps([self.name, self.kwargs])
             self._children.append(Child(
-                f"from regrow.core.lanes import serve; serve({{fd}}, {spec!r})",
+                f"from regrow.core.fast.lanes import serve; serve({{fd}}, {spec!r})",
                 f"rollout lane {len(self._children) + 1}"))
         return self._children[j - 1]
 

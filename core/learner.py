@@ -1,0 +1,129 @@
+"""What Algorithm 1 asks of its learner, and what every TRPO shares.
+
+The paper is agnostic to the RL method: ``UpdatePolicy`` is all it needs (``Learner``). The
+TRPO update (Schulman et al., 2015) comes in two implementations of the same algorithm,
+chosen by ``trpo.implementation``:
+
+- ``reference`` (``core/trpo.py``): autograd's Fisher-vector product, ``torch.optim`` for
+  the value fit, any ``nn.Module`` network; the one to read next to the paper and to change;
+- ``fast`` (``core/fast/trpo.py``, the default): the same update with the products in
+  closed form and the value fit in NumPy, for the tanh MLPs of ``core/policy.py``; the same
+  numbers to float32 rounding (tested), about twice as fast an update.
+
+Both take the batch (``Batch``), solve F x = g by ``conjugate_gradient`` on the rows that
+``fisher_rows`` draws, and keep the same state (``state_dict``), so a checkpoint of one
+resumes with the other.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Protocol, TypeVar
+
+import numpy as np
+import torch
+
+from regrow.core.config import TRPOConfig
+from regrow.core.policy import GaussianPolicy, ValueFunction
+
+Vector = TypeVar("Vector", torch.Tensor, np.ndarray)
+"""A flat vector of the policy's parameters: a torch tensor or a NumPy array."""
+
+
+@dataclass
+class Batch:
+    """One iteration's training data, flattened over time and environments."""
+
+    obs: torch.Tensor
+    """Policy inputs [obs(s_t), g], shape (n, in_dim)."""
+    actions: torch.Tensor
+    """Actions taken (before clipping by the environment), shape (n, action_dim)."""
+    log_prob: torch.Tensor | None
+    """log pi_old(a_t | s_t, g) under the policy that collected the batch, shape (n,); None
+    when that policy is the learner's current one (``collect_rollouts``): the update then
+    takes it from its own forward pass at theta_old instead of a pass of its own."""
+    advantages: torch.Tensor
+    """GAE advantages, shape (n,)."""
+    returns: torch.Tensor
+    """Value targets A_t + V(s_t), shape (n,)."""
+
+
+class Learner(Protocol):
+    """What Algorithm 1 needs of its learner: the paper is agnostic to the RL method."""
+
+    policy: GaussianPolicy
+    value: ValueFunction
+
+    def update_policy(self, batch: Batch) -> dict[str, float]:
+        """UpdatePolicy: one improvement step from ``batch`` (``batch.log_prob`` None: the
+        current policy collected it); returns named statistics."""
+        ...
+
+    def state_dict(self) -> dict: ...
+
+    def load_state_dict(self, state: dict) -> None: ...
+
+    def close(self) -> None:
+        """Free what the learner holds (threads, processes); it is unusable after."""
+        ...
+
+
+def conjugate_gradient(
+    Av: Callable[[Vector], Vector],
+    b: Vector,
+    iters: int,
+    residual_tol: float = 1e-10,
+) -> Vector:
+    """Solve A x = b for symmetric positive-definite A given only v -> A v.
+
+    Standard CG (Nocedal & Wright, Alg. 5.2) from x0 = 0, stopping after
+    ``iters`` iterations or when r^T r < residual_tol. ``b`` and what ``Av`` returns are
+    both torch tensors or both NumPy arrays (TRPO's update runs it in NumPy, beside its
+    NumPy Fisher-vector products).
+    """
+    x = b * 0.0
+    r = b * 1.0
+    p = b * 1.0
+    rr = r @ r
+    for _ in range(iters):
+        if rr < residual_tol:
+            break
+        Ap = Av(p)
+        alpha = rr / (p @ Ap + 1e-12)
+        x += alpha * p
+        r -= alpha * Ap
+        rr_new = r @ r
+        p = r + (rr_new / (rr + 1e-12)) * p
+        rr = rr_new
+    return x
+
+
+def fisher_rows(n: int, config: TRPOConfig, rng: np.random.Generator) -> slice | np.ndarray:
+    """The rows of an n-row batch on which conjugate gradient estimates F.
+
+    F = mean_s J_s^T diag(1/std^2) J_s is an average over the batch's states, so any
+    subsample whose rows are equally likely estimates it without bias: ``random`` draws
+    ceil(n / fvp_stride) rows without replacement (sorted, for memory order);
+    ``strided`` takes every fvp_stride-th row, which aliases with the batch's layout
+    (rows step by step over the environment slots); fvp_stride 1 is the whole batch.
+    """
+    stride = config.fvp_stride
+    if stride == 1:
+        return slice(None)
+    if config.fvp_rows == "strided":
+        return slice(None, None, stride)
+    return np.sort(rng.choice(n, size=-(-n // stride), replace=False))
+
+
+def make_learner(policy: GaussianPolicy, value: ValueFunction, config: TRPOConfig,
+                 generator: torch.Generator, *, threads: int = 1,
+                 rows_rng: np.random.Generator | None = None) -> Learner:
+    """The TRPO that ``config.implementation`` names, on ``policy`` and ``value``.
+    ``generator`` draws the value fit's minibatches, ``rows_rng`` the Fisher rows;
+    ``threads`` > 1 lets the fast path fit the value network in a process of its own."""
+    if config.implementation == "reference":
+        from regrow.core.trpo import TRPO
+        return TRPO(policy, value, config, generator, rows_rng=rows_rng)
+    from regrow.core.fast.trpo import FastTRPO
+    return FastTRPO(policy, value, config, generator, threads=threads, rows_rng=rows_rng)
