@@ -80,6 +80,8 @@ class TRPO:
 
     def surrogate(self, batch: Batch, advantages: torch.Tensor) -> torch.Tensor:
         """L(theta) = mean[exp(log pi_theta(a|x) - log pi_old(a|x)) * A]."""
+        if batch.log_prob is None:
+            raise ValueError("the surrogate needs the batch's log pi_old (Batch.log_prob)")
         log_prob = self.policy.log_prob(batch.obs, batch.actions)
         return (torch.exp(log_prob - batch.log_prob) * advantages).mean()
 
