@@ -1,17 +1,18 @@
 """Algorithm 1 (Policy Training) as a resumable iterator of iteration records.
 
-    s_old, s, r <- {s_seed}, {s_seed}, [1]
-    s <- ResampleStates(s, s_old, sigma)
-    for i <- 1 to N:
-        if i mod K = 0:
-            sigma <- UpdateVariance(sigma, r_avg)          # Eq. 2, adaptive variant only
-            s <- FilterStates(s, r, R_min, R_max)
-            s_old <- s_old U s
-            s <- ResampleStates(s, s_old, sigma)
-        s_train, g_train, r, r_avg <- Rollouts(pi_i, s, s_old)
-        pi_{i+1} <- UpdatePolicy(pi_i, s_train, g_train, r)
+     1  s_old, s, r <- {s_seed}, {s_seed}, [1]
+     2  s <- ResampleStates(s, s_old, sigma)
+     3  for i <- 1 to N:
+     4      if i mod K = 0:
+     5          sigma <- UpdateVariance(sigma, r_avg)       # Eq. 2, adaptive variant only
+     6          s <- FilterStates(s, r, R_min, R_max)
+     7          s_old <- s_old U s
+     8          s <- ResampleStates(s, s_old, sigma)
+     9      s_train, g_train, r, r_avg <- Rollouts(pi_i, s, s_old)
+    10      pi_{i+1} <- UpdatePolicy(pi_i, s_train, g_train, r)
 
-The ``uniform`` variant skips lines 1-10 and draws every start and goal
+(The paper's pseudocode, numbered here: the code cites these line numbers.) The
+``uniform`` variant skips lines 1-2 and 4-8 and draws every start and goal
 uniformly over the feasible states. Every ``eval.period`` iterations (and at
 the last) the policy is evaluated on fixed uniform start-goal pairs: the real
 objective, since the training reward depends on the curriculum. It is measured twice on
@@ -28,6 +29,7 @@ from __future__ import annotations
 import io
 import time
 from collections.abc import Iterator
+from contextlib import contextmanager
 
 import numpy as np
 import torch
@@ -38,10 +40,10 @@ from regrow.core.envs import BatchedEnv, make_env
 from regrow.core.envs.render import render_fps
 from regrow.core.fast.lanes import LaneProcesses
 from regrow.core.fast.passes import NumpyActor
-from regrow.core.learner import make_learner
+from regrow.core.learner import Batch, make_learner
 from regrow.core.policy import GaussianPolicy, ValueFunction
 from regrow.core.records import IterationRecord, RegionSnapshot
-from regrow.core.rollouts import collect_rollouts, evaluate_policy, input_dim
+from regrow.core.rollouts import Episodes, collect_rollouts, evaluate_policy, input_dim
 from regrow.core.sampler import (
     PairSource,
     closest_to_band,
@@ -63,6 +65,26 @@ def union_index(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Rows of concatenate([a, b]) that form a U b as sets of rows, in first-seen order."""
     _, first = np.unique(np.concatenate([a, b], axis=0), axis=0, return_index=True)
     return np.sort(first)
+
+
+class Stopwatch:
+    """Seconds spent in each named part of an iteration: ``with clock(name): ...``."""
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+
+    @contextmanager
+    def __call__(self, name: str) -> Iterator[None]:
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.seconds[name] = self.seconds.get(name, 0.0) + time.perf_counter() - t0
+
+    def metrics(self, env_steps: int) -> dict[str, float]:
+        """The parts' seconds, and ``env_steps`` over their total as the iteration's rate."""
+        total = sum(self.seconds.values())
+        return {**self.seconds, M.STEPS_PER_SECOND: env_steps / max(total, 1e-9)}
 
 
 class TrainingDiverged(RuntimeError):
@@ -173,7 +195,7 @@ class Trainer:
         return kept, True
 
     def _update_region(self) -> None:
-        """Lines 4-10 of Algorithm 1."""
+        """Lines 5-8 of Algorithm 1."""
         c = self.config.curriculum
         if self.config.variant.adaptive:
             self.sigma = update_variance(
@@ -203,54 +225,69 @@ class Trainer:
     # -- one iteration -----------------------------------------------------------------
 
     def step(self) -> IterationRecord:
-        """Run iteration i = self.iteration + 1 of Algorithm 1 and report it."""
+        """Run iteration i = self.iteration + 1 of Algorithm 1 (lines 4-10) and report it."""
         cfg = self.config
         i = self.iteration + 1
         if i > cfg.iterations:
             raise RuntimeError(f"all {cfg.iterations} iterations are done")
-        t0 = time.perf_counter()
+        clock = Stopwatch()
         sampler_steps_before = self.sampler_env_steps
-        resampled = self.region and i % cfg.curriculum.K == 0
+        resampled = self.region and i % cfg.curriculum.K == 0       # line 4
         self.on_empty_used = False
-        if resampled:
-            self._update_region()
-        t1 = time.perf_counter()
+        with clock(M.TIME_SAMPLING):
+            if resampled:
+                self._update_region()                                  # lines 5-8
+        with clock(M.TIME_ROLLOUTS):
+            batch, episodes = self.rollouts()                          # line 9
+            self._record_rewards(episodes)
+        with clock(M.TIME_UPDATE):
+            update_stats = self.learner.update_policy(batch)           # line 10
+            self._check_finite(i, update_stats)
+        with clock(M.TIME_EVAL):
+            evaluation = self.evaluate() if self.eval_due(i) else {}
+        with clock(M.TIME_VIDEO):
+            video = self.video(i) if self.video_due(i) else None
+        self.iteration = i
+        self.env_steps += len(batch.obs)
+        steps = len(batch.obs) + self.sampler_env_steps - sampler_steps_before
+        metrics = {**evaluation, **self._learner_metrics(episodes, len(batch.obs), update_stats),
+                   **self._sampler_metrics(resampled), **clock.metrics(steps)}
+        return IterationRecord(iteration=i, env_steps=self.env_steps, metrics=metrics,
+                               snapshot=self._snapshot(), video=video)
 
-        r = cfg.rollout
-        batch, episodes = collect_rollouts(
+    def rollouts(self) -> tuple[Batch, Episodes]:
+        """Rollouts(pi_i, s, s_old): the learner's batch and its finished episodes."""
+        cfg, r = self.config, self.config.rollout
+        return collect_rollouts(
             self.env, self.learner.policy, self.learner.value, self.pair_source(),
             batch_size=r.batch_size, n_envs=r.n_envs, horizon=r.horizon,
             step_penalty=r.step_penalty, gamma=cfg.trpo.gamma, lam=cfg.trpo.gae_lambda,
             rng=self.rng, generator=self.action_generator, relative_goal=cfg.trpo.relative_goal,
             lanes=self.lanes)
+
+    def _record_rewards(self, episodes: Episodes) -> None:
+        """r and r_avg of line 9: each episode's success joins the history of its start."""
+        c = self.config.curriculum
         if self.region:
-            if cfg.curriculum.reward_history == "last_iteration":
+            if c.reward_history == "last_iteration":
                 self._reset_history()
             from_s = episodes.start_index >= 0
             np.add.at(self.r_sum, episodes.start_index[from_s], episodes.success[from_s])
             np.add.at(self.r_count, episodes.start_index[from_s], 1)
-        if cfg.curriculum.r_avg_window == "since_resample" and self.region:
+        if c.r_avg_window == "since_resample" and self.region:
             self.r_avg = float(self.r_sum.sum() / max(self.r_count.sum(), 1))
         else:
             self.r_avg = episodes.success_rate
-        n_train = len(batch.obs)
-        t2 = time.perf_counter()
 
-        update_stats = self.learner.update_policy(batch)
-        self._check_finite(i, update_stats)
-        t3 = time.perf_counter()
+    def eval_due(self, i: int) -> bool:
+        """Whether iteration i evaluates: every ``eval.period``-th, and the last."""
+        return i % self.config.eval.period == 0 or i == self.config.iterations
 
-        metrics: dict[str, float] = {}
-        if i % cfg.eval.period == 0 or i == cfg.iterations:
-            metrics.update(self.evaluate())
-        t4 = time.perf_counter()
-        video = self.video(i) if self.video_due(i) else None   # due only when evaluated
-        t5 = time.perf_counter()
+    # -- what an iteration reports ---------------------------------------------------
 
-        self.iteration = i
-        self.env_steps += n_train
-        iteration_steps = n_train + self.sampler_env_steps - sampler_steps_before
-        metrics.update({
+    def _learner_metrics(self, episodes: Episodes, n_train: int,
+                         update_stats: dict[str, float]) -> dict[str, float]:
+        return {
             M.SUCCESS_RATE: episodes.success_rate,
             M.EPISODE_RETURN: float(episodes.returns.mean()),
             M.EPISODE_LENGTH: float(episodes.lengths.mean()),
@@ -259,30 +296,26 @@ class Trainer:
             M.SAMPLER_ENV_STEPS: float(self.sampler_env_steps),
             **update_stats,
             M.POLICY_STD: float(self.learner.policy.log_std.detach().exp().mean()),
-            M.TIME_SAMPLING: t1 - t0,
-            M.TIME_ROLLOUTS: t2 - t1,
-            M.TIME_UPDATE: t3 - t2,
-            M.TIME_EVAL: t4 - t3,
-            M.TIME_VIDEO: t5 - t4,
-            M.STEPS_PER_SECOND: iteration_steps / max(t5 - t0, 1e-9),
-        })
-        snapshot = None
-        if self.region:
-            metrics.update({
-                M.SIGMA: float(self.sigma),
-                M.R_AVG: float(self.r_avg),
-                M.N_S: float(len(self.s)),
-                M.N_S_OLD: float(len(self.s_old)),
-                M.RESAMPLED: float(resampled),
-                M.ON_EMPTY: float(self.on_empty_used),
-            })
-            snapshot = RegionSnapshot(
-                states=self.s.astype(np.float32),
-                goals=self.env.goal_of(self.s).astype(np.float32),
-                avg_reward=self.r_mean().astype(np.float32),
-            )
-        return IterationRecord(iteration=i, env_steps=self.env_steps, metrics=metrics,
-                               snapshot=snapshot, video=video)
+        }
+
+    def _sampler_metrics(self, resampled: bool) -> dict[str, float]:
+        if not self.region:
+            return {}
+        return {
+            M.SIGMA: float(self.sigma),
+            M.R_AVG: float(self.r_avg),
+            M.N_S: float(len(self.s)),
+            M.N_S_OLD: float(len(self.s_old)),
+            M.RESAMPLED: float(resampled),
+            M.ON_EMPTY: float(self.on_empty_used),
+        }
+
+    def _snapshot(self) -> RegionSnapshot | None:
+        if not self.region:
+            return None
+        return RegionSnapshot(states=self.s.astype(np.float32),
+                              goals=self.env.goal_of(self.s).astype(np.float32),
+                              avg_reward=self.r_mean().astype(np.float32))
 
     def evaluate(self) -> dict[str, float]:
         """Success on the fixed evaluation pairs, sampled actions and mean action (with

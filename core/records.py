@@ -17,7 +17,7 @@ import numpy as np
 if TYPE_CHECKING:  # the server reads records without torch, which the video module needs
     from regrow.core.video import EvalVideo
 
-# Sampler (Algorithm 1, lines 4-10).
+# Sampler (Algorithm 1, lines 4-8, numbered as in core/loop.py).
 SIGMA = "sampler/sigma"
 R_AVG = "sampler/r_avg"
 N_S = "sampler/n_s"
@@ -26,13 +26,13 @@ SAMPLER_ENV_STEPS = "sampler/env_steps"
 RESAMPLED = "sampler/resampled"
 ON_EMPTY = "sampler/on_empty"
 """1 on an iteration whose filter kept no state, so the ``on_empty`` rule chose them."""
-# Learner rollouts (line 13).
+# Learner rollouts (line 9).
 SUCCESS_RATE = "train/success_rate"
 EPISODE_RETURN = "train/episode_return"
 EPISODE_LENGTH = "train/episode_length"
 EPISODES = "train/episodes"
 ENV_STEPS = "train/env_steps"
-# UpdatePolicy (line 14).
+# UpdatePolicy (line 10).
 KL = "trpo/kl"
 SURROGATE_GAIN = "trpo/surrogate_gain"
 LS_ACCEPTED = "trpo/ls_accepted"

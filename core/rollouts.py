@@ -1,4 +1,4 @@
-"""The learner's Rollouts (Algorithm 1, line 13) and policy evaluation, batched.
+"""The learner's Rollouts (Algorithm 1, line 9) and policy evaluation, batched.
 
 ``n_envs`` instances run side by side; the policy is called once per step on
 every instance still running (on an environment with k thread lanes: k groups of

@@ -18,7 +18,6 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Any
 
 import httpx
 
@@ -27,6 +26,7 @@ from regrow.client import CliError, UserClient
 from regrow.core.spec import ExperimentSpec
 from regrow.core.wire import ACTIVE_STATES, RunState
 from regrow.progress import variant_lines
+from regrow.worker.signals import handling
 
 
 def _port_answers(url: str) -> bool:
@@ -123,7 +123,7 @@ class _Interrupts:
         self.told_workers = False
         """SIGTERM has been passed on to the workers: stopping them must not send another
         (a second signal makes a worker exit at once)."""
-        self._previous: dict[int, Any] = {}
+        self._handling = handling(self._handle)
 
     def _handle(self, signum, frame) -> None:
         if self.seen:
@@ -141,13 +141,11 @@ class _Interrupts:
         return None if self.told_workers else signal.SIGTERM
 
     def __enter__(self) -> _Interrupts:
-        self._previous = {s: signal.signal(s, self._handle)
-                          for s in (signal.SIGINT, signal.SIGTERM)}
+        self._handling.__enter__()
         return self
 
     def __exit__(self, *exc) -> None:
-        for s, h in self._previous.items():
-            signal.signal(s, h)
+        self._handling.__exit__(*exc)
 
 
 class _ProgressView:

@@ -17,7 +17,11 @@ def test_sac_with_her_at_its_defaults_trains_and_relabels_rewards_right(env_id):
     env = gym.make(env_id)
     model = SAC("MultiInputPolicy", env, replay_buffer_class=HerReplayBuffer, seed=0,
                 device="cpu")
+    before = [p.detach().clone() for p in model.actor.parameters()]
     model.learn(total_timesteps=300)        # 200 gradient steps after SAC's 100 warm-up ones
+    assert model._n_updates >= 100          # it trained: gradient steps were taken ...
+    assert any(not np.array_equal(a.numpy(), b.detach().numpy())
+               for a, b in zip(before, model.actor.parameters(), strict=True))  # ... and moved it
     buffer = model.replay_buffer
     batch = buffer.sample(512)
     desired = batch.observations["desired_goal"].cpu().numpy()
@@ -25,5 +29,13 @@ def test_sac_with_her_at_its_defaults_trains_and_relabels_rewards_right(env_id):
     rewards = batch.rewards.cpu().numpy().ravel()
     expected = env.unwrapped.compute_reward(achieved_next, desired, [{}] * len(desired))
     np.testing.assert_allclose(rewards, expected, rtol=0, atol=1e-6)
-    # HER did relabel: many sampled goals are not the episode's own (stillness 1) goal
-    assert (desired[:, -1] == 0).any() or len({tuple(g) for g in desired.round(6)}) > 10
+    # HER did relabel: with its "future" strategy and 4 sampled goals, 80% of a batch's goals
+    # are goals the agent achieved; the stored (desired) goals of these uniform or seed
+    # goals almost never are one.
+    n = buffer.size()
+    achieved = {tuple(g) for g in buffer.next_observations["achieved_goal"][:n].reshape(
+        -1, desired.shape[1]).round(6)}
+    stored = buffer.observations["desired_goal"][:n].reshape(-1, desired.shape[1]).round(6)
+    relabelled = np.mean([tuple(g) in achieved for g in desired.round(6)])
+    originally = np.mean([tuple(g) in achieved for g in stored])
+    assert relabelled > 0.5 and originally < 0.2, (relabelled, originally)

@@ -23,6 +23,7 @@ from pathlib import Path
 from regrow.core.fast.threads import use_one_thread
 from regrow.worker.client import GaveUp, ServerClient
 from regrow.worker.job import JobOptions, Outcome, claim_and_run
+from regrow.worker.signals import handling
 
 log = logging.getLogger("regrow.worker")
 
@@ -40,12 +41,8 @@ def graceful_signals(stop: threading.Event, name: str = "worker") -> Iterator[No
                     "(send it again to exit at once)", name, signal.Signals(signum).name)
         stop.set()
 
-    previous = {s: signal.signal(s, handler) for s in (signal.SIGTERM, signal.SIGINT)}
-    try:
+    with handling(handler):
         yield
-    finally:
-        for s, h in previous.items():
-            signal.signal(s, h)
 
 
 class Worker:
@@ -147,12 +144,8 @@ def run_procs(args: argparse.Namespace, argv: list[str]) -> int:
             else:
                 c.kill()
 
-    previous = {s: signal.signal(s, forward) for s in (signal.SIGTERM, signal.SIGINT)}
-    try:
+    with handling(forward):
         codes = [c.wait() for c in children]
-    finally:
-        for s, h in previous.items():
-            signal.signal(s, h)
     return max(codes, default=0)
 
 

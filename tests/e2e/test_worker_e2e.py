@@ -135,12 +135,14 @@ def test_cancel_stops_the_worker_at_its_next_post(server_factory, workers):
     server, api, _, run_id, w = one_run(server_factory, workers, lease=lease, iterations=500)
     proc = w.start("--max-jobs", "1", name="cancelled")
     api.wait(lambda: api.run(run_id)["iteration"] >= 3, what="iteration 3")
-    t0 = time.monotonic()
+    at_cancel = api.run(run_id)["iteration"]
     assert api.http.post(f"/runs/{run_id}/cancel").json()["state"] == "cancelled"
     assert proc.wait(timeout=30) == 0
-    elapsed = time.monotonic() - t0
-    # one post interval (0.1 s here) plus the iteration in flight and the final uploads
-    assert elapsed < 3.0, elapsed
+    # The cancel came back with a post (every 0.1 s here), not with the next heartbeat
+    # (20 s away, time for hundreds of iterations): a few iterations past it at most,
+    # counted, not timed, so a busy machine cannot fail it.
+    after = api.run(run_id)["iteration"] - at_cancel
+    assert 0 <= after < 25, after
     assert "was cancelled" in log_of(proc)
     run = api.run(run_id)
     assert run["state"] == "cancelled"

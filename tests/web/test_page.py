@@ -24,9 +24,14 @@ def test_list_shows_the_experiment(page, seeded, output_dir):
     server, data = seeded
     page.goto(server.url + "/")
     page.wait_for_selector("#experiments tbody tr")
-    row = page.inner_text("#experiments tbody tr")
+    row = " ".join(page.inner_text("#experiments tbody tr").split())
     assert "browser test" in row and "PointRoom" in row and "multi" in row
-    assert "succeeded 2" in row.replace("\n", " ").replace("\t", " ") or "succeeded" in row
+    counts = httpx.get(
+        f"{server.url}/api/v1/experiments/{data['experiment']['id']}").json()["counts"]
+    shown = {state: n for state, n in counts.items() if n}
+    assert shown, counts
+    for state, n in shown.items():      # each state with runs, and how many: the API's
+        assert f"{state} {n}" in row, (state, n, row)
     page.screenshot(path=str(output_dir / "experiments.png"))
 
 
