@@ -211,10 +211,12 @@ class TRPOConfig:
     """Conjugate-gradient iterations for solving F x = g."""
     cg_damping: NonNegative = 0.1
     """Damping added to the Fisher-vector product: (F + damping I) v."""
-    fvp_stride: Small = 20
+    fvp_stride: Small = 10
     """Conjugate gradient's Fisher-vector products use n / fvp_stride of the batch's n
     rows (1: the whole batch). F is an average over states, so an unbiased subsample
-    estimates it at a fraction of the cost; which rows is ``fvp_rows``."""
+    estimates it at a fraction of the cost; which rows is ``fvp_rows``. 10 learnt as well
+    as the whole batch in paired runs at a quarter less of an iteration's time, and 20
+    learnt measurably less (``docs/algorithm.md``, "The Fisher subsample")."""
     fvp_rows: Literal["random", "strided"] = "random"
     """How the Fisher subsample is drawn: ``random``, n / fvp_stride rows without
     replacement from the run's own generator at every update (unbiased: every state of
