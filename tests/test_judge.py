@@ -133,3 +133,17 @@ def test_maze_claims_that_fail():
     assert rows["C5"] == "does not hold"       # adaptive far below the best constant
     assert rows["C6"] == "does not hold"       # uniform never rose, and it is the best
     assert judge.judge_c7_maze(runs)[2] == "partly"   # near the maximum late, not early
+
+
+def test_the_stricter_reading_needs_2_57_standard_errors():
+    """adaptive above sigma 0.1 by 2.3 SE_ab: 'holds' at 2 SE, 'partly' (level) at 2.57."""
+    runs = []
+    for seed, e in enumerate((-0.01, 0.0, 0.01)):
+        # per variant SE = 0.01 / sqrt(3); SE_ab = 0.01 * sqrt(2 / 3) = 0.00816
+        runs += [run("sigma 0.1", seed, flat(0.5 + e)), run("sigma 0.5", seed, flat(0.2 + e)),
+                 run("uniform", seed, flat(0.2 + e)),
+                 run("adaptive", seed, flat(0.5 + 2.3 * 0.01 * math.sqrt(2 / 3) + e))]
+    usual = {c: v for c, _, v in judge.judge_multi(runs, M.SUCCESS_RATE)}
+    strict = {c: v for c, _, v in judge.judge_multi(runs, M.SUCCESS_RATE, judge.STRICT)}
+    assert usual["C2"] == "holds" and strict["C2"] == "partly"
+    assert usual["C1"] == strict["C1"] == "holds"

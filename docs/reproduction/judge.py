@@ -90,38 +90,38 @@ def verdict(holds: bool, partly: bool) -> str:
     return "holds" if holds else "partly" if partly else "does not hold"
 
 
-def judge_multi(runs: list[RunSeries], metric: str) -> list[tuple[str, str, str]]:
+def judge_multi(runs: list[RunSeries], metric: str, k: float = 2.0) -> list[tuple[str, str, str]]:
     """(claim, numbers, verdict) for C1, C2, C3 on ``metric``."""
     F = final(runs, metric)
     lo, hi, uni, ada = F[LOW], F[HIGH], F[UNIFORM], F[ADAPTIVE]
     rows = []
     d, s = lo.mean - hi.mean, se_ab(lo, hi)
     ratio = lo.mean / hi.mean if hi.mean > 0 else math.inf
-    rows.append(("C1", f"F(0.1) = {lo}, F(0.5) = {hi}; difference {d:+.3f}, 2 SE_ab = "
-                 f"{2 * s:.3f}; ratio {ratio:.2f}",
-                 verdict(d > 2 * s + EPS and lo.mean >= 1.5 * hi.mean, d > 2 * s + EPS)))
+    rows.append(("C1", f"F(0.1) = {lo}, F(0.5) = {hi}; difference {d:+.3f}, {k:g} SE_ab = "
+                 f"{k * s:.3f}; ratio {ratio:.2f}",
+                 verdict(d > k * s + EPS and lo.mean >= 1.5 * hi.mean, d > k * s + EPS)))
     best_name = LOW if lo.mean >= hi.mean else HIGH
     best = F[best_name]
     d, s = ada.mean - best.mean, se_ab(ada, best)
     rows.append(("C2", f"F(adaptive) = {ada}, best constant ({best_name}) {best}; "
-                 f"difference {d:+.3f}, 2 SE_ab = {2 * s:.3f}",
-                 "holds" if d > 2 * s + EPS else "partly" if abs(d) <= 2 * s + EPS
+                 f"difference {d:+.3f}, {k:g} SE_ab = {k * s:.3f}",
+                 "holds" if d > k * s + EPS else "partly" if abs(d) <= k * s + EPS
                  else "does not hold"))
     d1, s1 = uni.mean - hi.mean, se_ab(uni, hi)
     d2, s2 = lo.mean - uni.mean, se_ab(lo, uni)
-    level, above = abs(d1) <= 2 * s1 + EPS, d2 > 2 * s2 + EPS
-    rows.append(("C3", f"F(uniform) = {uni}; F(uniform) - F(0.5) = {d1:+.3f} (2 SE_ab "
-                 f"{2 * s1:.3f}); F(0.1) - F(uniform) = {d2:+.3f} (2 SE_ab {2 * s2:.3f})",
+    level, above = abs(d1) <= k * s1 + EPS, d2 > k * s2 + EPS
+    rows.append(("C3", f"F(uniform) = {uni}; F(uniform) - F(0.5) = {d1:+.3f} ({k:g} SE_ab "
+                 f"{k * s1:.3f}); F(0.1) - F(uniform) = {d2:+.3f} ({k:g} SE_ab {k * s2:.3f})",
                  verdict(level and above, level or above)))
     return rows
 
 
-def judge_c7(runs: list[RunSeries]) -> tuple[str, str, str]:
+def judge_c7(runs: list[RunSeries], k: float = 2.0) -> tuple[str, str, str]:
     early, late = sigma_phases(runs)
     d, s = late.mean - early.mean, se_ab(early, late)
     return ("C7", f"sigma_early = {early}, sigma_late = {late}; difference {d:+.3f}, "
-            f"2 SE_ab = {2 * s:.3f}",
-            verdict(early.mean <= 0.2 and d > 2 * s + EPS, early.mean <= 0.2))
+            f"{k:g} SE_ab = {k * s:.3f}",
+            verdict(early.mean <= 0.2 and d > k * s + EPS, early.mean <= 0.2))
 
 
 def judge_single(runs: list[RunSeries], metric: str) -> tuple[str, str, str]:
@@ -157,7 +157,7 @@ def _best(F: dict[str, Estimate], names) -> str:
     return max((v for v in names if v in F), key=lambda v: F[v].mean)
 
 
-def judge_maze(runs: list[RunSeries], metric: str) -> list[tuple[str, str, str]]:
+def judge_maze(runs: list[RunSeries], metric: str, k: float = 2.0) -> list[tuple[str, str, str]]:
     """(claim, numbers, verdict) for C4a, C4b, C5, C6 on ``metric``."""
     F = final(runs, metric)
     rows = []
@@ -165,29 +165,29 @@ def judge_maze(runs: list[RunSeries], metric: str) -> list[tuple[str, str, str]]
     other = _best(F, [v for v in MAZE_CONSTANTS if v != "sigma 1.0"])
     d, s = one.mean - F[other].mean, se_ab(one, F[other])
     rows.append(("C4a", f"F(1.0) = {one}, best other constant ({other}) {F[other]}; "
-                 f"difference {d:+.3f}, 2 SE_ab = {2 * s:.3f}",
-                 "holds" if d > 2 * s + EPS else "partly" if abs(d) <= 2 * s + EPS
+                 f"difference {d:+.3f}, {k:g} SE_ab = {k * s:.3f}",
+                 "holds" if d > k * s + EPS else "partly" if abs(d) <= k * s + EPS
                  else "does not hold"))
     best = _best(F, MAZE_CONSTANTS)
     lo = F["sigma 0.1"]
     d, s = F[best].mean - lo.mean, se_ab(F[best], lo)
     ratio = lo.mean / F[best].mean if F[best].mean > 0 else math.nan
     rows.append(("C4b", f"F(0.1) = {lo}, best constant ({best}) {F[best]}; difference "
-                 f"{d:+.3f}, 2 SE_ab = {2 * s:.3f}; F(0.1) / F(best) = {ratio:.2f}",
-                 verdict(d > 2 * s + EPS and lo.mean <= 0.5 * F[best].mean, d > 2 * s + EPS)))
+                 f"{d:+.3f}, {k:g} SE_ab = {k * s:.3f}; F(0.1) / F(best) = {ratio:.2f}",
+                 verdict(d > k * s + EPS and lo.mean <= 0.5 * F[best].mean, d > k * s + EPS)))
     ada = F[ADAPTIVE]
     d, s = ada.mean - F[best].mean, se_ab(ada, F[best])
     rows.append(("C5", f"F(adaptive) = {ada}, best constant ({best}) {F[best]}; difference "
-                 f"{d:+.3f}, 2 SE_ab = {2 * s:.3f}",
-                 "does not hold" if d < -2 * s - EPS else "holds"))
+                 f"{d:+.3f}, {k:g} SE_ab = {k * s:.3f}",
+                 "does not hold" if d < -k * s - EPS else "holds"))
     uni, start = F[UNIFORM], initial(runs, metric)[UNIFORM]
     d1, s1 = uni.mean - start.mean, se_ab(uni, start)
     region = _best(F, [*MAZE_CONSTANTS, ADAPTIVE])
     d2, s2 = F[region].mean - uni.mean, se_ab(F[region], uni)
-    learns, below = d1 > 2 * s1 + EPS, d2 > 2 * s2 + EPS
+    learns, below = d1 > k * s1 + EPS, d2 > k * s2 + EPS
     rows.append(("C6", f"F(uniform) = {uni}, I(uniform) = {start}: learnt {d1:+.3f} (2 SE_ab "
-                 f"{2 * s1:.3f}); best region variant ({region}) {F[region]}, above uniform "
-                 f"by {d2:+.3f} (2 SE_ab {2 * s2:.3f})",
+                 f"{k * s1:.3f}); best region variant ({region}) {F[region]}, above uniform "
+                 f"by {d2:+.3f} ({k:g} SE_ab {k * s2:.3f})",
                  verdict(learns and below, learns or below)))
     return rows
 
@@ -200,9 +200,16 @@ def judge_c7_maze(runs: list[RunSeries]) -> tuple[str, str, str]:
             f"{near:.2f}", verdict(e.mean >= near - EPS, lt.mean >= near - EPS))
 
 
-def table(rows: list[tuple[str, str, str]]) -> str:
-    return "\n".join(["| claim | numbers | verdict |", "|---|---|---|",
-                      *(f"| {c} | {n} | {v} |" for c, n, v in rows)])
+STRICT = 2.57
+"""The stricter reading beside each verdict: t(5)'s two-sided 5% critical value (six seeds
+per variant) in place of 2 standard errors."""
+
+
+def table(rows: list[tuple[str, str, str]], strict: list[tuple[str, str, str]]) -> str:
+    return "\n".join(["| claim | numbers | verdict (2 SE) | stricter (2.57 SE) |",
+                      "|---|---|---|---|",
+                      *(f"| {c} | {n} | {v} | {w} |"
+                        for (c, n, v), (_, _, w) in zip(rows, strict, strict=True))])
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -220,19 +227,22 @@ def main(argv: list[str] | None = None) -> int:
         p.error("give EXPERIMENT (with --server) or --logs DIR")
     if args.which == "maze":  # judged on evaluation success (REPRODUCTION.md says why)
         for metric in (M.EVAL_SUCCESS, M.SUCCESS_RATE):
-            rows = judge_maze(runs, metric)
+            rows, strict = judge_maze(runs, metric), judge_maze(runs, metric, STRICT)
             if metric == M.EVAL_SUCCESS:
                 rows.append(judge_c7_maze(runs))
+                strict.append(judge_c7_maze(runs))
             role = "the verdict" if metric == M.EVAL_SUCCESS else "beside it"
-            print(f"\n### On `{metric}` ({role})\n\n{table(rows)}")
+            print(f"\n### On `{metric}` ({role})\n\n{table(rows, strict)}")
         return 0
     for metric in METRICS:
-        rows = (judge_multi(runs, metric) if args.which == "multi"
-                else [judge_single(runs, metric)])
+        rows, strict = ((judge_multi(runs, metric), judge_multi(runs, metric, STRICT))
+                        if args.which == "multi"
+                        else ([judge_single(runs, metric)], [judge_single(runs, metric)]))
         if args.which == "multi" and metric == M.SUCCESS_RATE:
             rows.append(judge_c7(runs))
+            strict.append(judge_c7(runs, STRICT))
         role = "the verdict" if metric == M.SUCCESS_RATE else "beside it"
-        print(f"\n### On `{metric}` ({role})\n\n{table(rows)}")
+        print(f"\n### On `{metric}` ({role})\n\n{table(rows, strict)}")
     return 0
 
 
