@@ -19,13 +19,14 @@ from compare import arm_config
 
 from regrow.core import records as M
 from regrow.core.config import EvalConfig, RolloutConfig, TrainConfig, Variant
+from regrow.core.envs import ENVIRONMENTS
 from regrow.core.fast.threads import use_one_thread
 from regrow.core.loop import Trainer
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("env", choices=["PointRoom", "SparseReacher", "Maze"])
+    parser.add_argument("env", choices=sorted(ENVIRONMENTS))
     parser.add_argument("--minutes", type=float, default=25.0)
     parser.add_argument("--env-steps", type=float, default=None,
                         help="stop after this many learner env steps instead of --minutes")
@@ -64,7 +65,9 @@ def main() -> None:
         if M.EVAL_SUCCESS in m:
             print(f"{rec.iteration:9d}  {rec.env_steps:9d}  {(time.monotonic() - t0) / 60:7.1f}  "
                   f"{m[M.SUCCESS_RATE]:13.3f}  {m[M.SIGMA]:5.2f}  {m[M.EVAL_SUCCESS]:12.3f}  "
-                  f"{m[M.EVAL_SUCCESS_MEAN_ACTION]:16.3f}  {m[M.POLICY_STD]:10.3f}", flush=True)
+                  f"{m[M.EVAL_SUCCESS_MEAN_ACTION]:16.3f}  {m[M.POLICY_STD]:10.3f}"
+                  + (f"  corridor {m[M.EVAL_SUCCESS_CORRIDOR]:.3f}" if M.EVAL_SUCCESS_CORRIDOR
+                     in m else ""), flush=True)
 
 
 if __name__ == "__main__":

@@ -54,7 +54,7 @@ def main() -> None:
     print(f"{args.b} - {args.a}: D = {D:+.4f}, SE = {se:.4f}, 2 SE = {2 * se:.4f}; mean E "
           f"{args.a} {st.mean(f['E'] for f in a.values()):.4f}, "
           f"{args.b} {st.mean(f['E'] for f in b.values()):.4f}; "
-          f"{args.b} learns measurably less: {D < -2 * se or D < -0.02}")
+          f"{args.b} learns measurably less: {-2 * se > D or D < -0.02}")
 
 
 if __name__ == "__main__":
