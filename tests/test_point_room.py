@@ -71,5 +71,5 @@ def test_goal_of_is_the_position():
 def test_registry_names_unknown_environments():
     assert isinstance(make_env("PointRoom"), PointRoom)
     with pytest.raises(ValueError,
-                       match="unknown environment 'Nope'; known: Maze, PointRoom, Sparse"):
+                       match="unknown environment 'Nope'; known: Maze, Maze-v1, PointRoom, Sparse"):
         make_env("Nope")
