@@ -17,7 +17,7 @@ Printed: the median of each part in ms and the median whole update; and the iter
 wall time (the median over the iterations played) with the update's share of it.
 
 It also runs against an older checkout installed in a venv of its own, for a profile
-before and after on one machine (``docs/algorithm.md``, "The update's cost"), e.g. issue
+before and after on one machine (``docs/algorithm.md``, "The learner's cost"), e.g. issue
 14's starting code::
 
     git worktree add /tmp/old 112e86e && python3 -m venv /tmp/old-venv

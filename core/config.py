@@ -235,9 +235,8 @@ class TRPOConfig:
     vf_lr: Positive = 1e-3
     """Value-network learning rate (Adam)."""
     vf_epochs: Small = 3
-    """Passes over the batch when fitting the value network (3, as OpenAI Baselines' TRPO;
-    5 until 2026-12-12, when 3 learnt as well in 40% less of the value fit's time:
-    ``docs/algorithm.md``, "The update's cost")."""
+    """Passes over the batch when fitting the value network (3, as OpenAI Baselines' TRPO:
+    it learnt as well as 5 in paired runs, in 40% less of the value fit's time)."""
     vf_minibatch: Steps = 512
     """Minibatch size when fitting the value network."""
     hidden: Annotated[tuple[Width, ...],

@@ -45,8 +45,8 @@ MAX_THREADS = 64
 MIN_LANE_STEPS = 64
 """Fewest MuJoCo steps (instances x steps per call) worth handing a lane of ``run``'s cut:
 below it the helper thread's hand-off costs more than the physics it takes over. Measured
-on SparseReacher (2 steps a call), 2 lanes against 1 (``docs/algorithm.md``, "a sixth
-machine"): 0.66-0.70x at 25 instances, 0.84-0.90x at 32, 1.07-1.11x at 64. On the Maze (a
+on SparseReacher (2 steps a call), 2 lanes against 1: 0.66-0.70x at 25 instances,
+0.84-0.90x at 32, 1.07-1.11x at 64. On the Maze (a
 push of 10 steps, then settle chunks of 5) the cut was within noise of one lane from 16 to
 32 instances under this rule and under the old one (8 instances a lane), 1.13-1.20x at 64."""
 

@@ -4,7 +4,7 @@ With k thread lanes ``collect_rollouts`` plays k groups of instances side by sid
 with the policy in its loop. On threads of one process, the groups' Python (the policy's
 forward pass, the success test, the bookkeeping) runs one thread at a time, and handing
 the interpreter's lock back and forth between two such streams slows both. Measured in
-the training loop (SparseReacher, the defaults, 2 lanes of 50 instances, 2026-12-13): a
+the training loop (SparseReacher, the defaults, 2 lanes of 50 instances): a
 group took 61 ms per iteration on its thread (37 ms inside MuJoCo, 24 ms of Python),
 against 43-45 ms (31-32 and 11-12) when the two groups played one after the other
 (``docs/environments.md``, "Threads").

@@ -3,14 +3,13 @@
 MuJoCo times each stage of a step into ``mjData.timer``, reading a clock at every stage's
 start and end: with no ``mjcb_time`` callback, MuJoCo 4 reads its own monotonic clock,
 about 80 times a step of SparseReacher's RK4 (41 timed stages: four evaluations of ten,
-and the step). On a 2-vCPU AMD EPYC under KVM (2026-12-13, the "seventh machine" of
-``docs/algorithm.md``) a read cost about 30 ns, so the clock took 2.5 us of an 8.6 us
-``mj_step``. The timers change nothing the physics computes: they are statistics for
-profiling.
+and the step). Where a read costs about 30 ns (a virtual machine's clock), the clock
+took 2.5 us of an 8.6 us ``mj_step``. The timers change nothing the physics computes:
+they are statistics for profiling.
 
 ``use_cheap_clock`` sets ``mjcb_time`` to libc's ``drand48``, the cheapest C function of
 the callback's type (``double f(void)``) on hand without compiling anything: a few
-nanoseconds, a value in [0, 1), never NaN. Measured on that machine, alternating blocks:
+nanoseconds, a value in [0, 1), never NaN. Measured there, alternating blocks:
 
     mj_step of SparseReacher's model      8.59 -> 6.61 us  (a clock returning 0: 6.09)
     SparseReacher env.step, batch 64      16.6 -> 13.4 us an env step

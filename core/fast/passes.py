@@ -40,7 +40,7 @@ class MlpPasses:
 
     Gradients and tangents are lists in the order of ``net.parameters()`` (weight, then
     bias, per layer). The products cost a few matrix products each and no autograd graph
-    (``docs/algorithm.md``, "The update's cost").
+    (``docs/algorithm.md``, "The learner's cost").
     """
 
     def __init__(self, net: nn.Sequential, x: torch.Tensor):

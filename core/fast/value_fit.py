@@ -14,11 +14,10 @@ g_W = u^T h, g_b = sum_rows u, u <- (u W) (1 - h^2) down the layers), and the Ad
 on the flat parameter vector. Why NumPy: the fit is 33 steps on (512, 64) float32 arrays,
 where each torch call costs several microseconds of dispatch; the same steps in NumPy take
 0.73x the time of the hand-written torch version with Adam's fused kernel (9.6 against
-13.1 ms per fit of 5,224 samples, paired; ``docs/algorithm.md``). Which is faster for
-the matrix products depends on the machine: NumPy's float32 products of these shapes ran
-1.4x slower than torch's on one (which is why the full-batch passes, ``MlpPasses``, stay
-in torch), 0.8x torch's time on an AMD EPYC of family 23 (512 x 64 x 64: 57 against
-71 us). The network stays a torch module: its parameters are read at the start of a fit
+13.1 ms per fit of 5,224 samples, paired). Which is faster for the matrix products
+depends on the CPU (NumPy's float32 products of these shapes ran from 0.8x to 1.4x
+torch's time), which is why the full-batch passes, ``MlpPasses``, stay in torch. The
+network stays a torch module: its parameters are read at the start of a fit
 and written back at the end, and Adam's moments and step count live in ``optimizer``'s
 state, in the format of ``torch.optim.Adam``, so checkpoints are unchanged. The minibatch
 order is drawn from the torch ``generator`` as before.
