@@ -63,9 +63,9 @@ def fisher_vector_product(
     element-wise operations, and torch's per-call dispatch was about a third of its time
     (0.55 against 0.86 ms a product, paired: ``docs/algorithm.md``, "The learner's
     cost"). The function takes and returns a torch tensor or a NumPy array, whichever it
-    is given. F is taken at the policy's current parameters, which are theta_old when TRPO calls this; in closed
-    form it does not need ``mean_old``, which the signature keeps for its callers and
-    tests. ``passes``: the policy's forward pass on ``obs`` if already made (TRPO slices
+    is given. F is taken at the policy's current parameters, which are theta_old when
+    TRPO calls this; in closed form it does not need ``mean_old``, which the signature
+    keeps for its callers and tests. ``passes``: the policy's forward pass on ``obs`` if already made (TRPO slices
     its full-batch pass).
     """
     params = list(policy.parameters())
