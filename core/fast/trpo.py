@@ -65,8 +65,8 @@ def fisher_vector_product(
     cost"). The function takes and returns a torch tensor or a NumPy array, whichever it
     is given. F is taken at the policy's current parameters, which are theta_old when
     TRPO calls this; in closed form it does not need ``mean_old``, which the signature
-    keeps for its callers and tests. ``passes``: the policy's forward pass on ``obs`` if already made (TRPO slices
-    its full-batch pass).
+    keeps for its callers and tests. ``passes``: the policy's forward pass on ``obs`` if
+    already made (TRPO slices its full-batch pass).
     """
     params = list(policy.parameters())
     if params[0] is not policy.log_std:  # a module's own parameters come before its children's
