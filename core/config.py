@@ -250,7 +250,19 @@ class TRPOConfig:
     @model_validator(mode="before")
     @classmethod
     def _retired(cls, data: Any) -> Any:
-        return _drop_retired_before(cls, data)
+        data = _drop_retired_before(cls, data)
+        if isinstance(data, dict) and "fvp_rows" not in data and _BEFORE_FVP_ROWS <= set(data):
+            # a whole config written before the rows could be drawn at random (a stored
+            # spec or a checkpoint): it ran with every fvp_stride-th row, so it still does
+            data = {**data, "fvp_rows": "strided"}
+        return data
+
+
+_BEFORE_FVP_ROWS = frozenset({
+    "max_kl", "cg_iters", "cg_damping", "fvp_stride", "ls_shrink", "ls_tries", "gamma",
+    "gae_lambda", "vf_lr", "vf_epochs", "vf_minibatch", "hidden", "init_log_std",
+    "relative_goal"})
+"""Every field a stored ``TRPOConfig`` had before ``fvp_rows`` and ``implementation``."""
 
 
 @dataclass(frozen=True, config=CONFIG)

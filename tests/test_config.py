@@ -100,3 +100,15 @@ def test_the_retired_keys_still_load_and_nothing_else_does():
     stored["eval"]["bogus"] = 1
     with pytest.raises(ValidationError, match="bogus"):
         ExperimentSpec.model_validate(stored)
+
+
+def test_a_whole_trpo_section_stored_before_random_fisher_rows_keeps_its_strided_rows():
+
+    stored = TRPOConfig(fvp_stride=5).__dict__.copy()
+    stored = {k: v for k, v in stored.items() if k not in ("fvp_rows", "implementation")}
+    stored["vf_optimizer"] = "adam"              # and a key of that week, retired since
+    old = TrainConfig.from_dict({"trpo": stored}).trpo
+    assert (old.fvp_stride, old.fvp_rows, old.implementation) == (5, "strided", "fast")
+    # a spec that states a few fields gets today's rows
+    assert TrainConfig.from_dict({"trpo": {"fvp_stride": 5}}).trpo.fvp_rows == "random"
+    assert TrainConfig.from_dict({}).trpo.fvp_rows == "random"
