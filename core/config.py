@@ -251,7 +251,7 @@ class TRPOConfig:
     @classmethod
     def _retired(cls, data: Any) -> Any:
         data = _drop_retired_before(cls, data)
-        if isinstance(data, dict) and "fvp_rows" not in data and _BEFORE_FVP_ROWS <= set(data):
+        if isinstance(data, dict) and "fvp_rows" not in data and set(data) >= _BEFORE_FVP_ROWS:
             # a whole config written before the rows could be drawn at random (a stored
             # spec or a checkpoint): it ran with every fvp_stride-th row, so it still does
             data = {**data, "fvp_rows": "strided"}
