@@ -69,6 +69,35 @@ class Learner(Protocol):
         ...
 
 
+class LearnerState:
+    """What a TRPO keeps between updates, as a checkpoint stores it: both networks, the
+    value fit's Adam state, the minibatch generator and the Fisher rows' generator (the
+    same keys for both implementations, so either resumes the other's checkpoint)."""
+
+    policy: GaussianPolicy
+    value: ValueFunction
+    vf_optimizer: torch.optim.Optimizer
+    generator: torch.Generator
+    rows_rng: np.random.Generator
+
+    def state_dict(self) -> dict:
+        return {
+            "policy": self.policy.state_dict(),
+            "value": self.value.state_dict(),
+            "vf_optimizer": self.vf_optimizer.state_dict(),
+            "generator": self.generator.get_state(),
+            "rows_rng": self.rows_rng.bit_generator.state,
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        self.policy.load_state_dict(state["policy"])
+        self.value.load_state_dict(state["value"])
+        self.vf_optimizer.load_state_dict(state["vf_optimizer"])
+        self.generator.set_state(state["generator"])
+        if "rows_rng" in state:  # checkpoints from before the random Fisher rows lack it
+            self.rows_rng.bit_generator.state = state["rows_rng"]
+
+
 def conjugate_gradient(
     Av: Callable[[Vector], Vector],
     b: Vector,

@@ -31,7 +31,7 @@ from torch.nn.utils import parameters_to_vector, vector_to_parameters
 
 from regrow.core import records as M
 from regrow.core.config import TRPOConfig
-from regrow.core.learner import Batch, conjugate_gradient, fisher_rows
+from regrow.core.learner import Batch, LearnerState, conjugate_gradient, fisher_rows
 from regrow.core.policy import (
     GaussianPolicy,
     ValueFunction,
@@ -63,7 +63,7 @@ def fisher_vector_product(policy: GaussianPolicy, obs: torch.Tensor, mean_old: t
     return Fv
 
 
-class TRPO:
+class TRPO(LearnerState):
     """TRPO actor update plus a separately fitted value network."""
 
     def __init__(self, policy: GaussianPolicy, value: ValueFunction, config: TRPOConfig,
@@ -164,20 +164,3 @@ class TRPO:
 
     def close(self) -> None:
         """Nothing to free: the reference runs in the caller's process."""
-
-    def state_dict(self) -> dict:
-        return {
-            "policy": self.policy.state_dict(),
-            "value": self.value.state_dict(),
-            "vf_optimizer": self.vf_optimizer.state_dict(),
-            "generator": self.generator.get_state(),
-            "rows_rng": self.rows_rng.bit_generator.state,
-        }
-
-    def load_state_dict(self, state: dict) -> None:
-        self.policy.load_state_dict(state["policy"])
-        self.value.load_state_dict(state["value"])
-        self.vf_optimizer.load_state_dict(state["vf_optimizer"])
-        self.generator.set_state(state["generator"])
-        if "rows_rng" in state:
-            self.rows_rng.bit_generator.state = state["rows_rng"]

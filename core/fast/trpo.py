@@ -30,7 +30,7 @@ from regrow.core.config import TRPOConfig
 from regrow.core.fast.passes import MlpPasses, mlp_linears
 from regrow.core.fast.threads import one_blas_thread
 from regrow.core.fast.value_fit import FitProcess, ValueFit
-from regrow.core.learner import Batch, Vector, conjugate_gradient, fisher_rows
+from regrow.core.learner import Batch, LearnerState, Vector, conjugate_gradient, fisher_rows
 from regrow.core.policy import (
     GaussianPolicy,
     ValueFunction,
@@ -152,7 +152,7 @@ def surrogate_gradient(passes: MlpPasses, log_std: torch.Tensor, batch: Batch,
     return w.sum(), torch.cat([g_log_std] + [t.reshape(-1) for t in grads])
 
 
-class FastTRPO:
+class FastTRPO(LearnerState):
     """TRPO actor update plus a separately fitted value network, with closed-form products."""
 
     def __init__(self, policy: GaussianPolicy, value: ValueFunction, config: TRPOConfig,
@@ -269,20 +269,3 @@ class FastTRPO:
         """End the value fit's process, if any."""
         if self._fit_process is not None:
             self._fit_process.close()
-
-    def state_dict(self) -> dict:
-        return {
-            "policy": self.policy.state_dict(),
-            "value": self.value.state_dict(),
-            "vf_optimizer": self.vf_optimizer.state_dict(),
-            "generator": self.generator.get_state(),
-            "rows_rng": self.rows_rng.bit_generator.state,
-        }
-
-    def load_state_dict(self, state: dict) -> None:
-        self.policy.load_state_dict(state["policy"])
-        self.value.load_state_dict(state["value"])
-        self.vf_optimizer.load_state_dict(state["vf_optimizer"])
-        self.generator.set_state(state["generator"])
-        if "rows_rng" in state:  # checkpoints from before the random Fisher rows lack it
-            self.rows_rng.bit_generator.state = state["rows_rng"]
