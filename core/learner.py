@@ -74,11 +74,18 @@ class LearnerState:
     value fit's Adam state, the minibatch generator and the Fisher rows' generator (the
     same keys for both implementations, so either resumes the other's checkpoint)."""
 
-    policy: GaussianPolicy
-    value: ValueFunction
     vf_optimizer: torch.optim.Optimizer
-    generator: torch.Generator
-    rows_rng: np.random.Generator
+
+    def __init__(self, policy: GaussianPolicy, value: ValueFunction, config: TRPOConfig,
+                 generator: torch.Generator, rows_rng: np.random.Generator | None = None):
+        """``generator`` draws the value fit's minibatch order; ``rows_rng`` the Fisher
+        rows (default: seeded from ``generator``'s seed)."""
+        self.policy = policy
+        self.value = value
+        self.config = config
+        self.generator = generator
+        self.rows_rng = (rows_rng if rows_rng is not None
+                         else np.random.default_rng(generator.initial_seed()))
 
     def state_dict(self) -> dict:
         return {

@@ -70,12 +70,7 @@ class TRPO(LearnerState):
                  generator: torch.Generator, rows_rng: np.random.Generator | None = None):
         """``generator`` draws the value fit's minibatch order; ``rows_rng`` the Fisher
         rows (default: seeded from ``generator``'s seed)."""
-        self.policy = policy
-        self.value = value
-        self.config = config
-        self.generator = generator
-        self.rows_rng = (rows_rng if rows_rng is not None
-                         else np.random.default_rng(generator.initial_seed()))
+        super().__init__(policy, value, config, generator, rows_rng)
         self.vf_optimizer = torch.optim.Adam(value.parameters(), lr=config.vf_lr)
 
     def surrogate(self, batch: Batch, advantages: torch.Tensor) -> torch.Tensor:

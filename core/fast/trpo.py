@@ -165,12 +165,7 @@ class FastTRPO(LearnerState):
         subsample (``fisher_rows``): a stream of its own for the same reason (default:
         seeded from ``generator``'s seed)."""
         mlp_linears(policy.mean_net)   # another network: an error that names the reference
-        self.policy = policy
-        self.value = value
-        self.config = config
-        self.generator = generator
-        self.rows_rng = (rows_rng if rows_rng is not None
-                         else np.random.default_rng(generator.initial_seed()))
+        super().__init__(policy, value, config, generator, rows_rng)
         self.vf_optimizer = torch.optim.Adam(value.parameters(), lr=config.vf_lr, fused=True)
         """Holds the value fit's Adam state (``ValueFit`` steps it), in Adam's format."""
         self.value_fit = ValueFit(value.net, self.vf_optimizer)

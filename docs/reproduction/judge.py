@@ -228,16 +228,18 @@ def main(argv: list[str] | None = None) -> int:
     if args.which == "maze":  # judged on evaluation success (REPRODUCTION.md says why)
         for metric in (M.EVAL_SUCCESS, M.SUCCESS_RATE):
             rows, strict = judge_maze(runs, metric), judge_maze(runs, metric, STRICT)
-            if metric == M.EVAL_SUCCESS:
-                rows.append(judge_c7_maze(runs))
-                strict.append(judge_c7_maze(runs))
+            if metric == M.EVAL_SUCCESS:     # C7 (Maze) compares with no SE: one reading
+                c7 = judge_c7_maze(runs)
+                rows.append(c7)
+                strict.append(c7)
             role = "the verdict" if metric == M.EVAL_SUCCESS else "beside it"
             print(f"\n### On `{metric}` ({role})\n\n{table(rows, strict)}")
         return 0
     for metric in METRICS:
-        rows, strict = ((judge_multi(runs, metric), judge_multi(runs, metric, STRICT))
-                        if args.which == "multi"
-                        else ([judge_single(runs, metric)], [judge_single(runs, metric)]))
+        if args.which == "multi":
+            rows, strict = judge_multi(runs, metric), judge_multi(runs, metric, STRICT)
+        else:                                # C8 compares with no SE: one reading
+            rows = strict = [judge_single(runs, metric)]
         if args.which == "multi" and metric == M.SUCCESS_RATE:
             rows.append(judge_c7(runs))
             strict.append(judge_c7(runs, STRICT))
