@@ -277,6 +277,10 @@ class RolloutConfig:
     """Episode time limit T; reaching it bootstraps from the value (it is not terminal)."""
     step_penalty: NonNegative = 1e-3
     """The paper's 'very small negative reward for every time step'."""
+    dense_reward: NonNegative = 0.0
+    """w in an extra reward term -w |f_g(s_{t+1}) - g| (the goal's distance, in the goal's
+    units). 0: the paper's sparse reward. Not the method but a reference: with it the same
+    learner is shown the way and still judged on sparse success (docs/REPRODUCTION.md)."""
 
 @dataclass(frozen=True, config=CONFIG)
 class EvalConfig:

@@ -263,7 +263,7 @@ class Trainer:
             batch_size=r.batch_size, n_envs=r.n_envs, horizon=r.horizon,
             step_penalty=r.step_penalty, gamma=cfg.trpo.gamma, lam=cfg.trpo.gae_lambda,
             rng=self.rng, generator=self.action_generator, relative_goal=cfg.trpo.relative_goal,
-            lanes=self.lanes)
+            dense_reward=r.dense_reward, lanes=self.lanes)
 
     def _record_rewards(self, episodes: Episodes) -> None:
         """r and r_avg of line 9: each episode's success joins the history of its start."""

@@ -13,7 +13,11 @@ successes).
 
 Reward (Eq. 1 plus the paper's small time penalty), for the step s_t -> s_{t+1}:
 
-    r_t = 1{s_{t+1} in S^g} - step_penalty
+    r_t = 1{s_{t+1} in S^g} - step_penalty  [ - w_dense |f_g(s_{t+1}) - g| ]
+
+The bracketed term is off by default (``rollout.dense_reward`` = w_dense = 0). It is not
+the method: it is the reference that tells the learner apart from the curriculum, the same
+TRPO given a distance to follow and still judged on sparse success (docs/REPRODUCTION.md).
 
 An episode ends at the first success (terminal: no bootstrap) or after T steps
 (a time limit: GAE bootstraps from V(s_T, g)).
@@ -124,7 +128,8 @@ class Played:
 
 def play(env: BatchedEnv, actor: NumpyActor, sample_pairs: PairSampler, *, quota: int,
          n_envs: int, horizon: int, step_penalty: float, rng: np.random.Generator,
-         generator: torch.Generator, relative_goal: bool = False) -> Played:
+         generator: torch.Generator, relative_goal: bool = False,
+         dense_reward: float = 0.0) -> Played:
     """Step ``n_envs`` instances in whole episodes until at least ``quota`` steps are done.
 
     The policy acts once per step on every instance still running; an instance whose
@@ -156,6 +161,9 @@ def play(env: BatchedEnv, actor: NumpyActor, sample_pairs: PairSampler, *, quota
         t_in_episode[idx] += 1
         truncated = ~success & (t_in_episode[idx] >= horizon)
         reward = success.astype(np.float64) - step_penalty
+        if dense_reward:
+            reward -= dense_reward * np.linalg.norm(env.goal_of(next_states) - goals[idx],
+                                                    axis=1)
         episode_return[idx] += reward
 
         out.slots.append(idx)
@@ -252,6 +260,7 @@ def collect_rollouts(
     rng: np.random.Generator,
     generator: torch.Generator,
     relative_goal: bool = False,
+    dense_reward: float = 0.0,
     lanes: LaneProcesses | None = None,
 ) -> tuple[Batch, Episodes]:
     """One iteration's batch of at least ``batch_size`` steps, in whole episodes.
@@ -272,7 +281,8 @@ def collect_rollouts(
 
     def args(n: int) -> dict[str, Any]:
         return dict(quota=-(-batch_size * n // n_envs), n_envs=n, horizon=horizon,
-                    step_penalty=step_penalty, relative_goal=relative_goal)
+                    step_penalty=step_penalty, relative_goal=relative_goal,
+                    dense_reward=dense_reward)
 
     def pairs_on(lane: BatchedEnv) -> PairSampler:
         if isinstance(sample_pairs, PairSource):

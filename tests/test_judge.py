@@ -147,3 +147,19 @@ def test_the_stricter_reading_needs_2_57_standard_errors():
     strict = {c: v for c, _, v in judge.judge_multi(runs, M.SUCCESS_RATE, judge.STRICT)}
     assert usual["C2"] == "holds" and strict["C2"] == "partly"
     assert usual["C1"] == strict["C1"] == "holds"
+
+
+def test_reference_readings_against_v2s_best_by_hand():
+    def ref(seed, level):
+        m = {k: flat(level) for k in (M.SUCCESS_RATE, M.EVAL_SUCCESS,
+                                      M.EVAL_SUCCESS_MEAN_ACTION)}
+        return RunSeries(judge.REFERENCE, seed, ITS, 1000.0 * ITS, m)
+
+    def reading(levels):
+        rows = judge.judge_reference([ref(s, x) for s, x in enumerate(levels)])
+        return rows[0][2], rows[1][2]
+
+    # E_best = 0.253 (SE 0.016); seeds 0.59/0.60/0.61: SE 0.0058, 2 SE_ab = 0.034
+    assert reading((0.59, 0.60, 0.61)) == ("the learner is not the limit", "solves")
+    assert reading((0.24, 0.25, 0.26)) == ("level", "does not solve (E_ref < 0.5)")
+    assert reading((0.09, 0.10, 0.11))[0] == "the curriculum is ahead"

@@ -27,14 +27,16 @@ def zero_policy():
     return p
 
 
-def run(env, starts, goals, *, horizon, batch_size, n_envs, gamma=0.9, lam=1.0, c=0.5):
+def run(env, starts, goals, *, horizon, batch_size, n_envs, gamma=0.9, lam=1.0, c=0.5,
+        dense_reward=0.0):
     def pairs(n, rng):
         return starts[:n].copy(), goals[:n].copy(), np.arange(n)
 
     return collect_rollouts(env, zero_policy(), ConstantValue(c), pairs, batch_size=batch_size,
                             n_envs=n_envs, horizon=horizon, step_penalty=0.01, gamma=gamma,
                             lam=lam, rng=np.random.default_rng(0),
-                            generator=torch.Generator().manual_seed(0))
+                            generator=torch.Generator().manual_seed(0),
+                            dense_reward=dense_reward)
 
 
 def test_horizon_bootstraps_from_the_value():
@@ -50,6 +52,18 @@ def test_horizon_bootstraps_from_the_value():
             -0.01 + g * 0.5 - 0.5]
     np.testing.assert_allclose(batch.advantages.numpy(), want, rtol=1e-6)
     assert episodes.returns.tolist() == pytest.approx([-0.03])
+
+
+def test_dense_reward_subtracts_the_goal_distance_of_each_step_by_hand():
+    env = PointRoom()
+    starts = np.array([[0.0, 0.0, 0.0, 0.0]])
+    goals = np.array([[0.3, 0.4]])  # 0.5 away; a zero action from rest never moves
+    _, sparse = run(env, starts, goals, horizon=3, batch_size=3, n_envs=1)
+    _, dense = run(env, starts, goals, horizon=3, batch_size=3, n_envs=1, dense_reward=2.0)
+    # r_t = -0.01 - 2 * |(0, 0) - (0.3, 0.4)| = -1.01, three steps; success stays sparse
+    assert sparse.returns.tolist() == pytest.approx([-0.03])
+    assert dense.returns.tolist() == pytest.approx([3 * -1.01])
+    assert not dense.success.any()
 
 
 def test_success_is_terminal_and_ends_the_episode():

@@ -3,6 +3,7 @@
     python docs/reproduction/judge.py multi  EXPERIMENT --server URL   # C1, C2, C3, C7
     python docs/reproduction/judge.py single EXPERIMENT --server URL   # C8
     python docs/reproduction/judge.py maze   EXPERIMENT --server URL   # C4a, C4b, C5, C6, C7
+    python docs/reproduction/judge.py reference EXPERIMENT --server URL  # the dense reference
     (--logs DIR instead of EXPERIMENT --server: from pulled MCAP logs)
 
 Prints a Markdown table per metric judged: training reward (``train/success_rate``, the
@@ -205,6 +206,30 @@ STRICT = 2.57
 per variant) in place of 2 standard errors."""
 
 
+E_BEST = Estimate(0.253, 0.016, 6)
+"""v2's best SparseReacher variant on evaluation (sigma 0.1, ``eval/success_rate``), as
+committed in docs/reproduction/reacher_multi_v2: the reference is read against it."""
+REFERENCE = "uniform, dense reward"
+
+
+def judge_reference(runs: list[RunSeries], k: float = 2.0) -> list[tuple[str, str, str]]:
+    """The reference's readings (REPRODUCTION.md, 'The reference'): D = E_ref - E_best."""
+    F = {m: final(runs, m)[REFERENCE] for m in (*METRICS, M.EVAL_SUCCESS_MEAN_ACTION)}
+    e_ref = F[M.EVAL_SUCCESS]
+    d, s = e_ref.mean - E_BEST.mean, se_ab(e_ref, E_BEST)
+    if d > k * s:
+        reading = "the learner is not the limit"
+    elif d < -k * s:
+        reading = "the curriculum is ahead"
+    else:
+        reading = "level"
+    solves = "solves" if e_ref.mean >= 0.5 else "does not solve (E_ref < 0.5)"
+    numbers = (f"E_ref {e_ref} (mean action {F[M.EVAL_SUCCESS_MEAN_ACTION]}, training "
+               f"{F[M.SUCCESS_RATE]}); E_best {E_BEST}; D = {d:+.3f} ({k:g} SE_ab {k * s:.3f})")
+    return [("reference against sigma 0.1", numbers, reading),
+            ("the learner shown the way", f"E_ref = {e_ref.mean:.3f}", solves)]
+
+
 def table(rows: list[tuple[str, str, str]], strict: list[tuple[str, str, str]]) -> str:
     return "\n".join(["| claim | numbers | verdict (2 SE) | stricter (2.57 SE) |",
                       "|---|---|---|---|",
@@ -214,7 +239,7 @@ def table(rows: list[tuple[str, str, str]], strict: list[tuple[str, str, str]]) 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("which", choices=["multi", "single", "maze"])
+    p.add_argument("which", choices=["multi", "single", "maze", "reference"])
     p.add_argument("experiment", nargs="?", type=int)
     p.add_argument("--server", default="http://127.0.0.1:8000")
     p.add_argument("--logs", type=Path)
@@ -225,6 +250,10 @@ def main(argv: list[str] | None = None) -> int:
         _, runs = from_api(UserClient(args.server), args.experiment)
     else:
         p.error("give EXPERIMENT (with --server) or --logs DIR")
+    if args.which == "reference":
+        rows, strict = judge_reference(runs), judge_reference(runs, STRICT)
+        print(f"\n### The reference\n\n{table(rows, strict)}")
+        return 0
     if args.which == "maze":  # judged on evaluation success (REPRODUCTION.md says why)
         for metric in (M.EVAL_SUCCESS, M.SUCCESS_RATE):
             rows, strict = judge_maze(runs, metric), judge_maze(runs, metric, STRICT)
