@@ -37,3 +37,9 @@ def test_the_v1_reproduction_presets_hold_the_learner_they_ran_with(name):
     products, at 0f6a40d and 1f9e2ab."""
     trpo = load_spec(name).trpo
     assert (trpo.vf_epochs, trpo.fvp_stride, trpo.fvp_rows) == (5, 5, "strided")
+
+
+@pytest.mark.parametrize("name", preset_names())
+def test_every_preset_is_a_valid_spec(name):
+    spec = load_spec(name)
+    assert spec.variants and spec.iterations > 0

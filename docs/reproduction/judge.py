@@ -209,7 +209,7 @@ per variant) in place of 2 standard errors."""
 E_BEST = Estimate(0.253, 0.016, 6)
 """v2's best SparseReacher variant on evaluation (sigma 0.1, ``eval/success_rate``), as
 committed in docs/reproduction/reacher_multi_v2: the reference is read against it."""
-REFERENCE = "uniform, dense reward"
+REFERENCE = "uniform dense"
 
 
 def judge_reference(runs: list[RunSeries], k: float = 2.0) -> list[tuple[str, str, str]]:
