@@ -59,7 +59,7 @@ def test_one_sigterm_ends_a_worker_retrying_an_unreachable_server(tmp_path):
         assert "retrying" in seen, seen
         sent = time.monotonic()
         proc.send_signal(signal.SIGTERM)
-        proc.wait(timeout=20)
+        assert proc.wait(timeout=20) == 75  # ExitCode.RETRY: start it again later
         assert time.monotonic() - sent < 10, "the worker went on retrying after SIGTERM"
     finally:
         if proc.poll() is None:

@@ -1,7 +1,9 @@
 """``regrow worker``: the driver loop around ``claim_and_run``, signals, and --procs.
 
 Two-stage shutdown: the first SIGTERM or SIGINT lets the current iteration finish,
-checkpoints and gives the run back to the queue; a second one exits at once.
+checkpoints and gives the run back to the queue; a second one exits at once. A stop sent
+to the whole process group of ``--procs N`` counts once in every child
+(``worker/signals.py``). Exit statuses: ``worker/exit_codes.py``.
 """
 
 from __future__ import annotations
@@ -21,27 +23,40 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 from regrow.core.fast.threads import use_one_thread
+from regrow.worker import exit_codes
 from regrow.worker.client import GaveUp, ServerClient
 from regrow.worker.job import JobOptions, Outcome, claim_and_run
-from regrow.worker.signals import handling
+from regrow.worker.signals import PASSED_ON, STOP_SIGNALS, blocked_in_child, handling, unblock
 
 log = logging.getLogger("regrow.worker")
 
 
 @contextlib.contextmanager
 def graceful_signals(stop: threading.Event, name: str = "worker") -> Iterator[None]:
-    """First SIGTERM/SIGINT sets ``stop``; the second exits the process immediately.
+    """The first SIGTERM/SIGINT sets ``stop``; the second exits the process immediately
+    (128 + N). ``PASSED_ON`` from a ``--procs`` parent sets ``stop`` and is not counted.
     The previous handlers are restored on exit. Log lines name the worker: with
     ``--procs`` several share one log."""
-    def handler(signum, _frame):
-        if stop.is_set():
-            log.warning("worker %s: second %s: exiting now", name, signal.Signals(signum).name)
-            os._exit(128 + signum)
-        log.warning("worker %s: %s: finishing the current iteration, then giving the run back "
-                    "(send it again to exit at once)", name, signal.Signals(signum).name)
+    told = [0]
+
+    def graceful(why: str) -> None:
+        if not stop.is_set():
+            log.warning("worker %s: %s: finishing the current iteration, then giving the run "
+                        "back (send SIGINT or SIGTERM again to exit at once)", name, why)
         stop.set()
 
-    with handling(handler):
+    def handler(signum, _frame):
+        told[0] += 1
+        if told[0] > 1:
+            log.warning("worker %s: second %s: exiting now", name, signal.Signals(signum).name)
+            os._exit(128 + signum)
+        graceful(signal.Signals(signum).name)
+
+    def passed_on(_signum, _frame):
+        graceful("stop passed on by --procs")
+
+    with handling(handler, STOP_SIGNALS), handling(passed_on, (PASSED_ON,)):
+        unblock()
         yield
 
 
@@ -67,6 +82,8 @@ class Worker:
         self.wait = wait or self.stop.wait
         self.rng = rng or random.Random()
         self.outcomes: list[Outcome] = []
+        self.unreachable = False
+        """The loop stopped because the server stayed unreachable (``--burst``)."""
 
     def run_once(self) -> Outcome | None:
         return claim_and_run(self.client, self.name, self.options, self.stop)
@@ -81,6 +98,7 @@ class Worker:
             except GaveUp as e:
                 log.error("server unreachable: %s", e)
                 if self.burst:
+                    self.unreachable = True
                     break
                 outcome = None
             if outcome is None:
@@ -121,32 +139,48 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
-def run_procs(args: argparse.Namespace, argv: list[str]) -> int:
-    """--procs N: N child workers; signals are passed on to them."""
-    child_argv = list(argv)
-    for i, a in enumerate(child_argv):
+def one_proc(argv: list[str]) -> list[str]:
+    """A child's arguments: the parent's with ``--procs 1``."""
+    out = list(argv)
+    for i, a in enumerate(out):
         if a == "--procs":
-            child_argv[i + 1] = "1"
+            out[i + 1] = "1"
         elif a.startswith("--procs="):
-            child_argv[i] = "--procs=1"
-    children = [subprocess.Popen([sys.executable, "-m", "regrow.worker", *child_argv,
-                                  "--name", f"{args.name or socket.gethostname()}-{k}"])
-                for k in range(args.procs)]
-    signalled = [0]
+            out[i] = "--procs=1"
+    return out
+
+
+def run_procs(args: argparse.Namespace, argv: list[str]) -> int:
+    """--procs N: N child workers. A first SIGINT/SIGTERM is passed on as ``PASSED_ON``
+    (graceful, counted by no child), a second kills them."""
+    child_argv = one_proc(argv)
+    children: list[subprocess.Popen] = []
+    signalled, last = [0], [0]
+
+    def pass_on(c: subprocess.Popen) -> None:
+        if c.poll() is None:
+            if signalled[0] == 1:
+                c.send_signal(PASSED_ON)  # it stops after its current iteration
+            elif signalled[0] > 1:
+                c.kill()
 
     def forward(signum, _frame):
         signalled[0] += 1
+        last[0] = signum
         for c in children:
-            if c.poll() is not None:
-                continue
-            if signalled[0] == 1:
-                c.send_signal(signum)  # each child stops after its current iteration
-            else:
-                c.kill()
+            pass_on(c)
 
-    with handling(forward):
+    with handling(forward):  # before the children start: a stop meanwhile reaches them all
+        for k in range(args.procs):
+            children.append(subprocess.Popen(
+                [sys.executable, "-m", "regrow.worker", *child_argv,
+                 "--name", f"{args.name or socket.gethostname()}-{k}"],
+                preexec_fn=blocked_in_child))  # noqa: PLW1509 - this process has no threads
+            pass_on(children[-1])
         codes = [c.wait() for c in children]
-    return max(codes, default=0)
+    if signalled[0] > 1:
+        return 128 + last[0]  # forced, as a child's own second signal is
+    return exit_codes.of_processes(codes)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -170,4 +204,4 @@ def main(argv: list[str] | None = None) -> int:
     log.info("worker %s done: %d runs in %.0f s (%s)", name, len(outcomes),
              time.monotonic() - started, ", ".join(o.value for o in outcomes) or "none")
     client.close()
-    return 1 if {Outcome.FAILED, Outcome.BROKEN} & set(outcomes) else 0
+    return exit_codes.of_worker(outcomes, stopped=stop.is_set(), unreachable=worker.unreachable)

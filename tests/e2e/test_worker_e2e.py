@@ -15,6 +15,7 @@ from regrow.core.loop import Trainer
 from regrow.core.mcap_log import load_run, read_messages
 from regrow.core.records import TIMING_METRICS
 from regrow.core.spec import ExperimentSpec
+from regrow.worker.exit_codes import ExitCode
 
 
 def uninterrupted(body: dict, variant: str, seed: int) -> dict[int, dict[str, float]]:
@@ -118,7 +119,7 @@ def test_sigterm_gives_the_run_back_without_using_an_attempt(server_factory, wor
     first = w.start(name="polite")
     api.wait(lambda: api.run(run_id)["iteration"] >= 5, what="iteration 5")
     first.send_signal(signal.SIGTERM)
-    assert first.wait(timeout=60) == 0, log_of(first)
+    assert first.wait(timeout=60) == ExitCode.RETRY, log_of(first)
     back = api.run(run_id)
     assert back["state"] == "queued" and back["attempt"] == 1
     assert back["checkpoint_iteration"] == back["iteration"]
@@ -191,7 +192,7 @@ def test_a_worker_that_cannot_write_gives_the_run_back_and_stops(server_factory,
     not_a_dir = tmp_path / "file"
     not_a_dir.write_text("a file where the log directory should be")
     broken = w.start("--log-dir", str(not_a_dir), name="broken")
-    assert broken.wait(timeout=120) == 1, log_of(broken)
+    assert broken.wait(timeout=120) == ExitCode.BROKE, log_of(broken)
     assert "this worker cannot go on" in log_of(broken)
     run = api.run(run_id)
     assert run["state"] == "queued" and run["error"] is None   # not failed: given back
@@ -207,7 +208,7 @@ def test_training_error_fails_the_run_with_the_traceback(server_factory, workers
     exp = api.submit(spec(iterations=3, trpo={"vf_lr": 1e30}))
     w = workers(server.url)
     proc = w.start("--burst", name="unlucky")
-    assert proc.wait(timeout=120) == 1
+    assert proc.wait(timeout=120) == ExitCode.DONE  # the run failed, not the worker
     run = api.runs(exp["id"])[0]
     assert run["state"] == "failed"
     assert "Traceback" in run["error"] and "TrainingDiverged" in run["error"]
