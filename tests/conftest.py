@@ -26,7 +26,7 @@ SLOW_MODULES = {
     "tests/cli/test_cli.py", "tests/cli/test_report.py", "tests/e2e/test_worker_e2e.py",
     "tests/test_packaging.py", "tests/test_readme.py", "tests/test_her.py",
     "tests/test_lanes.py", "tests/web/test_page.py", "tests/api/test_openapi_fuzz.py",
-    "tests/e2e/test_worker_signals.py", "tests/e2e/test_slurm.py",
+    "tests/e2e/test_worker_signals.py", "tests/e2e/test_slurm.py", "tests/e2e/test_multihost.py",
 }
 SLOW_TESTS = {
     "test_region_growing_beats_uniform_sampling_on_the_demo_puck",
