@@ -15,7 +15,7 @@ from fastapi.staticfiles import StaticFiles
 from regrow.server import migrate
 from regrow.server.artifacts import ArtifactStore
 from regrow.server.auth import TokenGate
-from regrow.server.db import Database
+from regrow.server.db import Database, sqlite_file_warning
 from regrow.server.deps import AppState
 from regrow.server.errors import ApiError, CatchAll
 from regrow.server.limits import BodyLimit
@@ -37,6 +37,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @asynccontextmanager
     async def lifespan(app: FastAPI):
         settings.data_dir.mkdir(parents=True, exist_ok=True)
+        if warning := sqlite_file_warning(settings.database_url):
+            log.warning("regrow server: %s", warning)
         db = Database.connect(settings.database_url)
         migrate.upgrade(db.write_engine)
         app.state.regrow = AppState(

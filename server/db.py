@@ -13,15 +13,62 @@ needs none of this: one engine serves both, with row locks.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from pathlib import Path
 from threading import Lock
 
 from sqlalchemy import Engine, create_engine, event, text
 from sqlalchemy.orm import Session, sessionmaker
 
 SQLITE_BUSY_TIMEOUT_MS = 30_000
+NETWORK_FILESYSTEMS = frozenset({
+    "nfs", "nfs4", "cifs", "smb3", "smbfs", "9p", "fuse.sshfs", "lustre", "gpfs", "beegfs",
+    "ceph", "fuse.ceph", "glusterfs", "fuse.glusterfs", "afs", "fuse.s3fs", "fuse.gcsfuse"})
+"""File systems on which SQLite's WAL mode is unsafe: its shared memory (``-shm``) and its
+locks need one host's memory and kernel (sqlite.org/wal.html), and a cluster's home
+directory is often one of these."""
+
+
+MOUNTINFO = Path("/proc/self/mountinfo")
+
+
+def filesystem_of(path: Path, mountinfo: str | None = None) -> str | None:
+    """The type of the file system holding ``path``: the mount with the longest mount point
+    that contains it, from ``MOUNTINFO`` (Linux); None where that is unknown."""
+    if mountinfo is None:
+        try:
+            mountinfo = MOUNTINFO.read_text()
+        except OSError:
+            return None
+    target = os.path.realpath(path)
+    best, fstype = "", None
+    for line in mountinfo.splitlines():
+        left, sep, right = line.partition(" - ")
+        fields = left.split()
+        if not sep or len(fields) < 5 or not right:
+            continue
+        point = fields[4].replace("\\040", " ")
+        inside = target == point or target.startswith(point.rstrip("/") + "/")
+        if inside and len(point) >= len(best):
+            best, fstype = point, right.split()[0]
+    return fstype
+
+
+def sqlite_file_warning(url: str, mountinfo: str | None = None) -> str | None:
+    """What to tell the user when a SQLite database file lies on a network file system."""
+    if not url.startswith("sqlite") or ":///" not in url or ":memory:" in url:
+        return None  # not SQLite, or SQLite in memory
+    path = Path(url.split(":///", 1)[-1].split("?", 1)[0])
+    fstype = filesystem_of(path.parent if not path.exists() else path, mountinfo)
+    if fstype not in NETWORK_FILESYSTEMS:
+        return None
+    return (f"the SQLite database {path} lies on a network file system ({fstype}): SQLite's "
+            "WAL mode needs one host's shared memory and locks, and can lose or corrupt "
+            "data there. Put the file on a local disk, or use PostgreSQL "
+            "(REGROW_DATABASE_URL=postgresql+psycopg://...; docs/scaling.md)")
 
 
 def _sqlite_engine(url: str, *, immediate: bool) -> Engine:
