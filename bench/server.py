@@ -11,15 +11,19 @@ A real server process (uvicorn, loopback) is started per database. Measured:
 - the reference, in the same run: GET /api/v1/health latency (the HTTP floor).
 
 Targets (issue 4): >= 1,000 records/s on SQLite with 8 clients, claim p99 <= 50 ms,
-curves <= 200 ms, and no "database is locked" error. Usage:
+curves <= 200 ms, and no "database is locked" error. At many clients (issue 33: 64 and
+128 workers on PostgreSQL) the targets are no 5xx and no exhausted connection pool
+(SQLAlchemy's "QueuePool limit ... reached" in the server's log); the experiment then has
+enough seeds that every client holds a run. Usage:
 
-    python bench/server.py [--clients 8] [--iterations 500] [--no-postgres]
+    python bench/server.py [--clients 8] [--iterations 500] [--no-postgres | --postgres-only]
 """
 
 from __future__ import annotations
 
 import argparse
 import base64
+import re
 import statistics
 import sys
 import tempfile
@@ -82,9 +86,18 @@ def ingest(base: str, clients: int, iterations: int, errors: list[str]) -> tuple
     lock = threading.Lock()
 
     def client(k: int) -> None:
+        try:
+            run_client(k)
+        except httpx.HTTPError as e:  # a refused or dropped connection counts too
+            errors.append(f"client {k}: {type(e).__name__}: {e}")
+
+    def run_client(k: int) -> None:
         with httpx.Client(timeout=60) as c:
             while (r := c.post(f"{base}/worker/claim",
                                json={"worker": f"bench{k}"})).status_code != 204:
+                if r.status_code != 200:
+                    errors.append(f"claim {r.status_code} {r.text[:200]}")
+                    return
                 job = r.json()
                 rid, attempt = job["run"]["id"], job["attempt"]
                 for start in range(0, iterations, 10):
@@ -136,8 +149,9 @@ def claims(base: str, clients: int, errors: list[str]) -> list[float]:
 def bench(server: LiveServer, clients: int, iterations: int) -> dict:
     base = f"{server.url}/api/v1"
     errors: list[str] = []
+    seeds = list(range(max(6, -(-clients // len(VARIANTS)))))  # a run for every client
     spec = {"name": "bench ingest", "env": "PointRoom", "iterations": iterations,
-            "variants": VARIANTS}
+            "seeds": seeds, "variants": VARIANTS}
     exp = httpx.post(f"{base}/experiments", json=spec, timeout=30).json()
     posted, ingest_s = ingest(base, clients, iterations, errors)
     with httpx.Client(timeout=60) as c:
@@ -145,8 +159,11 @@ def bench(server: LiveServer, clients: int, iterations: int) -> dict:
                      for _ in range(10)]
         health_ms = [timed_ms(c, f"{base}/health", errors) for _ in range(50)]
     latencies = claims(base, clients, errors)
-    locked = server.log.read_text().count("database is locked")
-    return {
+    log = server.log.read_text()
+    locked = log.count("database is locked")
+    return {"runs": len(seeds) * len(VARIANTS), "clients": clients,
+        "pool_exhausted": log.count("QueuePool limit"),
+        "server_errors": sum(bool(re.search(r"(^|\s)5\d\d(\s|$)", e)) for e in errors),
         "records": posted, "ingest_s": ingest_s, "records_per_s": posted / ingest_s,
         "claims": len(latencies), "claim_p50": percentile(latencies, 50),
         "claim_p99": percentile(latencies, 99), "curves_ms": statistics.median(curves_ms),
@@ -154,9 +171,12 @@ def bench(server: LiveServer, clients: int, iterations: int) -> dict:
 
 
 def report(name: str, res: dict) -> bool:
-    ok = (res["claim_p99"] <= 50 and res["curves_ms"] <= 200 and not res["errors"]
-          and not res["locked"] and (name != "sqlite" or res["records_per_s"] >= 1000))
-    print(f"{name}:")
+    if res["clients"] > 8:  # many workers: nothing refused, no pool exhausted
+        ok = not res["errors"] and not res["pool_exhausted"] and not res["locked"]
+    else:
+        ok = (res["claim_p99"] <= 50 and res["curves_ms"] <= 200 and not res["errors"]
+              and not res["locked"] and (name != "sqlite" or res["records_per_s"] >= 1000))
+    print(f"{name}, {res['clients']} clients, {res['runs']} runs:")
     print(f"  ingest: {res['records']} records with 200-state snapshots in "
           f"{res['ingest_s']:.1f} s = {res['records_per_s']:,.0f} records/s (target >= 1,000)")
     print(f"  claim latency over {res['claims']} claims: p50 {res['claim_p50']:.1f} ms, "
@@ -166,7 +186,8 @@ def report(name: str, res: dict) -> bool:
     print(f"  reference GET /health: median {res['health_ms']:.2f} ms; "
           f"curves / health = {res['curves_ms'] / res['health_ms']:.1f}, "
           f"claim p50 / health = {res['claim_p50'] / res['health_ms']:.1f}")
-    print(f"  errors: {len(res['errors'])}, 'database is locked' in the log: {res['locked']}"
+    print(f"  errors: {len(res['errors'])} ({res['server_errors']} 5xx), 'database is locked' "
+          f"in the log: {res['locked']}, pool exhausted: {res['pool_exhausted']}"
           + (f"; first: {res['errors'][0]}" if res["errors"] else ""))
     print(f"  {'meets' if ok else 'MISSES'} the targets")
     return ok
@@ -177,10 +198,12 @@ def main() -> None:
     parser.add_argument("--clients", type=int, default=8)
     parser.add_argument("--iterations", type=int, default=500)
     parser.add_argument("--no-postgres", action="store_true")
+    parser.add_argument("--postgres-only", action="store_true")
     args = parser.parse_args()
-    print(f"{args.clients} concurrent clients, 48 runs x {args.iterations} iterations")
-    with tempfile.TemporaryDirectory() as d, LiveServer(Path(d)) as server:
-        report("sqlite", bench(server, args.clients, args.iterations))
+    print(f"{args.clients} concurrent clients, {args.iterations} iterations a run")
+    if not args.postgres_only:
+        with tempfile.TemporaryDirectory() as d, LiveServer(Path(d)) as server:
+            report("sqlite", bench(server, args.clients, args.iterations))
     if args.no_postgres:
         return
     reason = pg_unreachable()
