@@ -77,9 +77,12 @@ def cmd_status(args: argparse.Namespace) -> int:
     print(f"experiment {exp['id']} '{exp['name']}': {exp['env']}, {exp['goal_mode']}-goal, "
           f"{100 * exp['progress']:.0f}% done")
     rows = [[r["id"], r["variant"], r["seed"], r["state"], r["attempt"],
-             f"{r['iteration']}/{r['iterations']}", (r["error"] or "").strip().split("\n")[-1][:50]]
+             f"{r['iteration']}/{r['iterations']}",
+             (r.get("worker") or "") if r["state"] == "running" else "",
+             (r["error"] or "").strip().split("\n")[-1][:50]]
             for r in runs]
-    print(format_table(["run", "variant", "seed", "state", "attempt", "iteration", "error"], rows))
+    print(format_table(["run", "variant", "seed", "state", "attempt", "iteration", "worker",
+                        "error"], rows))
     from regrow import report
     text = report.outcome(c, runs)
     if text is not None:

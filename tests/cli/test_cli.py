@@ -250,8 +250,12 @@ def test_cli_against_a_server(tmp_path):
         assert r.returncode == 0 and "queued 9" in r.stdout
         r = run_cli("status", "1", *s)
         assert r.returncode == 0 and r.stdout.count("queued") == 9
+        claimed = httpx.post(f"{server.url}/api/v1/worker/claim", json={"worker": "node7-0"})
+        r = run_cli("status", "1", *s)
+        held = next(x for x in r.stdout.splitlines() if " running " in x)
+        assert held.split()[0] == str(claimed.json()["run"]["id"]) and "node7-0" in held
         r = run_cli("cancel", "1", *s)
-        assert r.returncode == 0 and "9 runs cancelled" in r.stdout
+        assert r.returncode == 0 and "9 runs cancelled" in r.stdout, r.stdout
         r = run_cli("logs", "pull", "1", "--out", str(tmp_path / "logs"), *s)
         assert r.returncode == 0 and "no logs yet" in r.stdout
         r = run_cli("presets")
