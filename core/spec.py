@@ -14,7 +14,16 @@ from __future__ import annotations
 import inspect
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, JsonValue, ValidationInfo, field_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    JsonValue,
+    ValidationError,
+    ValidationInfo,
+    field_validator,
+    model_validator,
+)
 
 from regrow.core.config import (
     MAX_ITERATIONS,
@@ -28,6 +37,7 @@ from regrow.core.config import (
     Variant,
 )
 from regrow.core.envs import ENVIRONMENTS, env_class
+from regrow.core.overrides import SHARED, Overrides
 
 __all__ = ["MAX_ITERATIONS", "ExperimentSpec", "VariantSpec"]
 
@@ -45,7 +55,9 @@ class VariantSpec(BaseModel):
 
     Examples: ``{"name": "uniform", "sampler": "uniform"}``,
     ``{"name": "sigma 0.1", "sampler": "region", "sigma": 0.1}``,
-    ``{"name": "adaptive", "sampler": "region", "sigma": "adaptive"}``.
+    ``{"name": "adaptive", "sampler": "region", "sigma": "adaptive"}``,
+    ``{"name": "adaptive R_pref 0.5", "sigma": "adaptive",
+    "overrides": {"curriculum": {"R_pref": 0.5}}}`` (``core/overrides.py``).
     """
 
     # What the rules below say, as JSON Schema (so generated clients and fuzzers know):
@@ -63,6 +75,22 @@ class VariantSpec(BaseModel):
         default=None, description="region only: a constant sigma, or 'adaptive' (Eq. 2)")
     sigma_init: Positive | None = Field(
         default=None, description="adaptive only: the initial sigma (default sigma_min)")
+    overrides: Overrides = Field(
+        default_factory=Overrides,
+        description="this variant's own curriculum, trpo and rollout settings, merged over "
+                    "the experiment's; eval, env, env_kwargs and goal_mode stay shared")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _shared_stay_shared(cls, data: Any) -> Any:
+        if isinstance(data, dict) and isinstance(data.get("overrides"), dict):
+            for key in SHARED:
+                if key in data["overrides"]:
+                    raise ValueError(
+                        f"variant {data.get('name')!r}: overrides.{key} is not allowed: "
+                        f"{key} is shared by every variant, so that all are evaluated on the "
+                        f"same pairs of the same task")
+        return data
 
     def to_variant(self, curriculum: CurriculumConfig) -> Variant:
         if self.sampler == "uniform":
@@ -149,21 +177,11 @@ class ExperimentSpec(BaseModel):
         duplicates = sorted({n for n in names if names.count(n) > 1})
         if duplicates:
             raise ValueError(f"variant names must be unique; repeated: {', '.join(duplicates)}")
-        curriculum = info.data.get("curriculum")
+        base = {k: info.data.get(k) for k in ("curriculum", "trpo", "rollout")}
         for i, v in enumerate(variants):
-            where = f"variants[{i}] ({v.name!r})"
-            if v.sampler == "uniform":
-                if v.sigma is not None or v.sigma_init is not None:
-                    raise ValueError(f"{where}: the uniform sampler takes no sigma")
-                continue
-            if v.sigma is None:
-                raise ValueError(f"{where}: region growing needs sigma: a number or 'adaptive'")
-            if v.sigma != "adaptive" and v.sigma_init is not None:
-                raise ValueError(f"{where}: sigma_init is only for sigma 'adaptive'")
-            if curriculum is not None:
-                problem = v.to_variant(curriculum).sigma_problem(curriculum)
-                if problem:
-                    raise ValueError(f"{where}: {problem}")
+            problem = _variant_problem(v, base)
+            if problem:
+                raise ValueError(f"variants[{i}] ({v.name!r}): {problem}")
         return variants
 
     def variant(self, name: str) -> VariantSpec:
@@ -173,15 +191,48 @@ class ExperimentSpec(BaseModel):
         raise KeyError(f"experiment {self.name!r} has no variant {name!r}")
 
     def train_config(self, variant: str) -> TrainConfig:
-        """The TrainConfig of one variant's runs (the seed is the run's own)."""
+        """The TrainConfig of one variant's runs (the seed is the run's own): the
+        experiment's settings with the variant's overrides merged over them."""
+        v = self.variant(variant)
+        sections = merged_sections(v, {"curriculum": self.curriculum, "trpo": self.trpo,
+                                       "rollout": self.rollout})
         return TrainConfig(
             env=self.env,
             env_kwargs=dict(self.env_kwargs),
             goal_mode=self.goal_mode,
             iterations=self.iterations,
-            variant=self.variant(variant).to_variant(self.curriculum),
-            curriculum=self.curriculum,
-            trpo=self.trpo,
-            rollout=self.rollout,
+            variant=v.to_variant(sections["curriculum"]),
             eval=self.eval,
+            **sections,
         )
+
+
+def _variant_problem(v: VariantSpec, base: dict[str, Any]) -> str | None:
+    """What is wrong with a variant given the experiment's sections (any of them None when
+    that section was itself invalid), or None."""
+    curriculum = base["curriculum"]
+    if None not in base.values():
+        try:
+            curriculum = merged_sections(v, base)["curriculum"]
+        except ValidationError as e:
+            return "with its overrides, " + "; ".join(
+                ".".join(map(str, x["loc"])) + ": " * bool(x["loc"])
+                + x["msg"].removeprefix("Value error, ") for x in e.errors())
+    if v.sampler == "uniform":
+        if v.sigma is not None or v.sigma_init is not None:
+            return "the uniform sampler takes no sigma"
+        return None
+    if v.sigma is None:
+        return "region growing needs sigma: a number or 'adaptive'"
+    if v.sigma != "adaptive" and v.sigma_init is not None:
+        return "sigma_init is only for sigma 'adaptive'"
+    if curriculum is not None:
+        return v.to_variant(curriculum).sigma_problem(curriculum)
+    return None
+
+
+def merged_sections(variant: VariantSpec, base: dict[str, Any]) -> dict[str, Any]:
+    """The experiment's ``curriculum``, ``trpo`` and ``rollout`` with ``variant``'s
+    overrides over them; raises pydantic's ValidationError for a merged config that breaks
+    a rule between fields."""
+    return {k: variant.overrides.merged(k, cfg) for k, cfg in base.items()}

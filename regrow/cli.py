@@ -53,11 +53,37 @@ def _load(target: str):
 
 def cmd_submit(args: argparse.Namespace) -> int:
     spec = _load(args.spec)
+    if args.sweep:
+        spec = _swept(spec, args)
     exp = _client(args).submit(spec.model_dump(mode="json"))
     print(f"submitted experiment {exp['id']} '{exp['name']}': {exp['runs']} runs "
           f"({len(spec.variants)} variants x {len(spec.seeds)} seeds)")
     print(f"page: {args.server.rstrip('/')}/#/experiments/{exp['id']}")
     return 0
+
+
+def _swept(spec, args: argparse.Namespace):
+    """The spec with ``--sweep``s expanded into variants (``core/sweep.py``)."""
+    from pydantic import ValidationError
+
+    from regrow.core.spec import ExperimentSpec
+    from regrow.core.sweep import SweepError, parse_sweep, sweep
+    try:
+        pairs = [parse_sweep(a) for a in args.sweep]
+        keys = [k for k, _ in pairs]
+        if len(set(keys)) != len(keys):
+            raise SweepError(f"a key is swept twice: {', '.join(keys)}")
+        names = args.sweep_variants.split(",") if args.sweep_variants else None
+        data = sweep(spec.model_dump(mode="json"), dict(pairs), names)
+    except SweepError as e:
+        raise CliError(f"--sweep: {e}") from None
+    except ValidationError as e:
+        lines = [f"  {'.'.join(str(p) for p in err['loc'])}: {err['msg']}" for err in e.errors()]
+        raise CliError("--sweep: a swept value is not valid:\n" + "\n".join(lines)) from None
+    swept = ExperimentSpec.model_validate(data)
+    print(f"--sweep: {len(spec.variants)} variants became {len(swept.variants)}: "
+          + ", ".join(v.name for v in swept.variants))
+    return swept
 
 
 def cmd_status(args: argparse.Namespace) -> int:
@@ -76,6 +102,10 @@ def cmd_status(args: argparse.Namespace) -> int:
     runs = c.runs(args.experiment)
     print(f"experiment {exp['id']} '{exp['name']}': {exp['env']}, {exp['goal_mode']}-goal, "
           f"{100 * exp['progress']:.0f}% done")
+    from regrow.core.overrides import describe
+    for v in (exp.get("spec") or {}).get("variants", []):
+        if settings := describe(v.get("overrides")):
+            print(f"  {v['name']}: {settings}")
     rows = [[r["id"], r["variant"], r["seed"], r["state"], r["attempt"],
              f"{r['iteration']}/{r['iterations']}",
              (r.get("worker") or "") if r["state"] == "running" else "",
@@ -201,6 +231,12 @@ def parser() -> argparse.ArgumentParser:
     sub.add_parser("worker", help="run workers", add_help=False)
     sp = sub.add_parser("submit", help="submit an experiment")
     sp.add_argument("spec", help="a preset name or a spec file (JSON)")
+    sp.add_argument("--sweep", action="append", default=[], metavar="KEY=V1,V2,...",
+                    help="sweep a setting (e.g. curriculum.R_pref=0.5,0.7,0.9): each swept "
+                         "variant becomes one variant per value; several --sweep give their "
+                         "product")
+    sp.add_argument("--sweep-variants", metavar="NAME,...",
+                    help="the variants to sweep (default: every region variant)")
     remote(sp)
     sp.set_defaults(func=cmd_submit)
     sp = sub.add_parser("status", help="experiments, or one experiment's runs and outcome")

@@ -20,6 +20,7 @@ extra: ``pip install 'regrow[report]'``.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import math
 import statistics
 import sys
@@ -31,6 +32,7 @@ import numpy as np
 
 from regrow.client import CliError, UserClient
 from regrow.core import records as M
+from regrow.core.overrides import describe
 from regrow.core.wire import ACTIVE_STATES
 from regrow.progress import format_table
 
@@ -48,6 +50,8 @@ class RunSeries:
     env_steps: np.ndarray
     metrics: dict[str, np.ndarray]
     """Aligned with ``iterations``; NaN where an iteration lacks the metric."""
+    settings: str = ""
+    """The variant's settings beyond the experiment's (``curriculum.R_pref=0.5``), or ""."""
 
     def metric(self, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(iterations, env_steps, values) where the metric is defined."""
@@ -97,8 +101,11 @@ def from_api(client: UserClient, experiment_id: int,
              ) -> tuple[str, list[RunSeries]]:
     """The experiment's name and every run with at least one record, from the API."""
     exp = client.experiment(experiment_id)
+    settings = {v["name"]: describe(v.get("overrides"))
+                for v in (exp.get("spec") or {}).get("variants", [])}
+    runs = run_series(client, client.runs(experiment_id), progress)
     return (f"experiment {exp['id']}: {exp['name']}",
-            run_series(client, client.runs(experiment_id), progress))
+            [dataclasses.replace(r, settings=settings.get(r.variant, "")) for r in runs])
 
 
 def run_series(client: UserClient, runs: list[dict],
@@ -137,7 +144,8 @@ def from_logs(directory: Path, progress: Callable[[int, int, str], None] = _prog
         config = run.config.get("config", {})
         variant = config.get("variant", {}).get("name", path.stem)
         out.append(RunSeries(variant, int(run.config.get("seed", 0)), run.iterations,
-                             run.env_steps.astype(np.float64), dict(run.metrics)))
+                             run.env_steps.astype(np.float64), dict(run.metrics),
+                             describe(run.config.get("run", {}).get("overrides"))))
     return f"logs in {directory}", out
 
 
@@ -236,12 +244,13 @@ def summary_markdown(title: str, runs: list[RunSeries], threshold: float) -> str
              f"{100 * FINAL_SHARE:.0f}% of the iterations; *AUC*: mean of the curve over the "
              f"run; *steps to {threshold:g}*: env steps at which the metric first reached "
              f"{threshold:g}, over the seeds that reached it.", "",
-             "| variant | seeds | iterations |", "|---|---|---|"]
+             "| variant | seeds | iterations | settings beyond the experiment's |",
+             "|---|---|---|---|"]
     for v in variants_of(runs):
         rs = [r for r in runs if r.variant == v]
         lines.append(f"| {v} | {', '.join(str(r.seed) for r in rs)} | "
                      f"{min(int(r.iterations[-1]) for r in rs)}-"
-                     f"{max(int(r.iterations[-1]) for r in rs)} |")
+                     f"{max(int(r.iterations[-1]) for r in rs)} | {rs[0].settings or '-'} |")
     for metric in SUMMARY_METRICS:
         stats = seed_stats(runs, metric, threshold)
         if not stats:

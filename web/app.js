@@ -437,6 +437,16 @@ function drawRegion(snap) {
 
 // Runs table ----------------------------------------------------------------------
 
+// "adaptive R_pref 0.5: curriculum.R_pref=0.5": each variant's settings beyond the
+// experiment's (its overrides, core/overrides.py), or "" when no variant has any
+function variantSettings(spec) {
+  const flat = (o) => Object.entries(o ?? {}).flatMap(([section, values]) =>
+    Object.entries(values ?? {}).filter(([, x]) => x !== null)
+      .map(([k, x]) => `${section}.${k}=${Array.isArray(x) ? `[${x.join(",")}]` : x}`)).join(", ");
+  const parts = (spec?.variants ?? []).map((v) => [v.name, flat(v.overrides)]).filter(([, s]) => s);
+  return parts.length ? `Variant settings beyond the experiment's: ${parts.map(([n, s]) => `${n}: ${s}`).join(" · ")}` : "";
+}
+
 function renderRuns(runs) {
   const rows = runs.map((r) => el("tr", { "data-run": r.id },
     el("td", {}, r.variant), el("td", {}, r.seed), el("td", {}, stateBadge(r.state)),
@@ -465,6 +475,7 @@ async function showExperiment(id) {
       el("h1", {}, detail.name),
       detail.spec_error ? el("p", { class: "error" }, detail.spec_error) : "",
       el("p", { class: "muted", id: "summary" }),
+      el("p", { class: "muted", id: "variant-settings" }, variantSettings(detail.spec)),
       chartControls({ seeds: true }),
       el("div", { class: "charts", id: "charts" }),
       el("h2", {}, "Reachability region"),

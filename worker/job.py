@@ -228,7 +228,9 @@ class Job:
                        trainer, run_info={"run_id": self.run_id, "attempt": self.attempt,
                                           "experiment": self.spec.name,
                                           "variant": self.run.variant,
-                                          "seed": self.run.seed})
+                                          "seed": self.run.seed,
+                                          "overrides": self.spec.variant(
+                                              self.run.variant).overrides.stated()})
 
     def _upload_part(self) -> None:
         """Finish the current part, upload it if it holds an iteration, and drop it."""

@@ -426,3 +426,24 @@ def run_compose_services(tmp_path: Path, pg_url: str) -> None:
         workers_used = {r["worker"] for r in runs}
         assert len(runs) == 6 and workers_used
 
+
+
+def test_submit_with_a_sweep_expands_and_submits_and_refuses_a_bad_one(tmp_path):
+    with LiveServer(tmp_path / "s") as server:
+        s = ["--server", server.url]
+        r = run_cli("submit", "demo", "--sweep", "curriculum.R_pref=0.5,0.7,0.9",
+                    "--sweep-variants", "adaptive", *s)
+        assert r.returncode == 0, r.stderr
+        assert "3 variants became 5" in r.stdout and "15 runs" in r.stdout
+        spec = httpx.get(f"{server.url}/api/v1/experiments/1").json()["spec"]
+        assert [v["name"] for v in spec["variants"]][2:] == [
+            "adaptive R_pref=0.5", "adaptive R_pref=0.7", "adaptive R_pref=0.9"]
+        assert spec["variants"][3]["overrides"]["curriculum"]["R_pref"] == 0.7
+        r = run_cli("status", "1", *s)
+        assert "adaptive R_pref=0.9: curriculum.R_pref=0.9" in r.stdout
+        r = run_cli("submit", "demo", "--sweep", "eval.n_pairs=5,6", *s)
+        assert r.returncode == 1 and "eval is shared by every variant" in r.stderr
+        r = run_cli("submit", "demo", "--sweep", "curriculum.R_pref=0.5,2", *s)
+        assert r.returncode == 1 and "variants.2.overrides.curriculum.R_pref" in r.stderr
+        assert "Traceback" not in r.stderr
+        assert httpx.get(f"{server.url}/api/v1/experiments").json()["total"] == 1  # none stored
