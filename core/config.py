@@ -265,6 +265,34 @@ _BEFORE_FVP_ROWS = frozenset({
 """Every field a stored ``TRPOConfig`` had before ``fvp_rows`` and ``implementation``."""
 
 
+LearnerKind = Literal["trpo", "ppo"]
+
+
+@dataclass(frozen=True, config=CONFIG)
+class PPOConfig:
+    """The second learner: PPO's clipped objective (Schulman et al., 2017).
+
+    It runs on the same rollouts, GAE and value fit as TRPO. The networks, the discount,
+    GAE's lambda and the value fit's settings are the ``trpo`` section's (``hidden``,
+    ``init_log_std``, ``gamma``, ``gae_lambda``, ``vf_*``, ``relative_goal``): both
+    learners share them, so that a comparison of the two changes the policy update only.
+    """
+
+    clip_range: Annotated[float, Field(gt=0.0, lt=1.0, allow_inf_nan=False)] = 0.2
+    """epsilon of the clipped ratio, clip(r, 1 - epsilon, 1 + epsilon)."""
+    epochs: Small = 10
+    """Passes over the batch per update."""
+    minibatches: Small = 8
+    """Minibatches per pass (5,000 steps: 625 each)."""
+    lr: Positive = 3e-4
+    """Adam's learning rate for the policy."""
+    max_grad_norm: Positive = 0.5
+    """Gradients clipped to this global norm before each step."""
+    target_kl: Positive | None = None
+    """Stop an update's passes early once the approximate KL(pi_old || pi) of a minibatch
+    passes 1.5 x this (as Stable-Baselines3); None: always run every pass."""
+
+
 @dataclass(frozen=True, config=CONFIG)
 class RolloutConfig:
     """The learner's training rollouts."""
@@ -327,7 +355,10 @@ class TrainConfig:
     """N: iterations of Algorithm 1."""
     variant: Variant = field(default_factory=Variant)
     curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
+    learner: LearnerKind = "trpo"
+    """UpdatePolicy's algorithm: ``trpo`` (the paper's) or ``ppo`` (``core/ppo.py``)."""
     trpo: TRPOConfig = field(default_factory=TRPOConfig)
+    ppo: PPOConfig = field(default_factory=PPOConfig)
     rollout: RolloutConfig = field(default_factory=RolloutConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
 

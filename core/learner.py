@@ -1,4 +1,4 @@
-"""What Algorithm 1 asks of its learner, and what every TRPO shares.
+"""What Algorithm 1 asks of its learner, and what every learner shares.
 
 The paper is agnostic to the RL method: ``UpdatePolicy`` is all it needs (``Learner``). The
 TRPO update (Schulman et al., 2015) comes in two implementations of the same algorithm,
@@ -12,7 +12,8 @@ chosen by ``trpo.implementation``:
 
 Both take the batch (``Batch``), solve F x = g by ``conjugate_gradient`` on the rows that
 ``fisher_rows`` draws, and keep the same state (``state_dict``), so a checkpoint of one
-resumes with the other.
+resumes with the other. PPO (``core/ppo.py``, ``"learner": "ppo"``) is the second learner,
+on the same batch, value fit (``LearnerState.fit_value``) and checkpoint keys.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from typing import Protocol, TypeVar
 import numpy as np
 import torch
 
-from regrow.core.config import TRPOConfig
+from regrow.core.config import PPOConfig, TRPOConfig
 from regrow.core.policy import GaussianPolicy, ValueFunction
 
 Vector = TypeVar("Vector", torch.Tensor, np.ndarray)
@@ -86,6 +87,28 @@ class LearnerState:
         self.generator = generator
         self.rows_rng = (rows_rng if rows_rng is not None
                          else np.random.default_rng(generator.initial_seed()))
+
+    def fit_value(self, batch: Batch) -> float:
+        """The value network fitted to the GAE returns: ``vf_epochs`` passes in a random
+        order, minibatches of ``vf_minibatch``, Adam (``vf_optimizer``) on mean
+        (V(x) - R)^2. Returns the mean squared error of the last pass (before each step)."""
+        cfg = self.config
+        n = len(batch.obs)
+        orders = [torch.randperm(n, generator=self.generator) for _ in range(cfg.vf_epochs)]
+        last = 0.0
+        for epoch, order in enumerate(orders):
+            total = 0.0
+            for start in range(0, n, cfg.vf_minibatch):
+                idx = order[start:start + cfg.vf_minibatch]
+                residual = self.value(batch.obs[idx]) - batch.returns[idx]
+                loss = (residual ** 2).mean()
+                self.vf_optimizer.zero_grad()
+                loss.backward()
+                self.vf_optimizer.step()
+                if epoch == len(orders) - 1:
+                    total += float((residual.detach() ** 2).sum())
+            last = total / n
+        return last
 
     def state_dict(self) -> dict:
         return {
@@ -154,10 +177,15 @@ def fisher_rows(n: int, config: TRPOConfig, rng: np.random.Generator) -> slice |
 
 def make_learner(policy: GaussianPolicy, value: ValueFunction, config: TRPOConfig,
                  generator: torch.Generator, *, threads: int = 1,
-                 rows_rng: np.random.Generator | None = None) -> Learner:
-    """The TRPO that ``config.implementation`` names, on ``policy`` and ``value``.
+                 rows_rng: np.random.Generator | None = None,
+                 ppo: PPOConfig | None = None) -> Learner:
+    """The learner on ``policy`` and ``value``: PPO when ``ppo`` is given (with ``config``'s
+    value-fit settings), else the TRPO that ``config.implementation`` names.
     ``generator`` draws the value fit's minibatches, ``rows_rng`` the Fisher rows;
     ``threads`` > 1 lets the fast path fit the value network in a process of its own."""
+    if ppo is not None:
+        from regrow.core.ppo import PPO
+        return PPO(policy, value, config, ppo, generator, rows_rng=rows_rng)
     if config.implementation == "reference":
         from regrow.core.trpo import TRPO
         return TRPO(policy, value, config, generator, rows_rng=rows_rng)

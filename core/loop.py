@@ -117,7 +117,8 @@ class Trainer:
         self.learner = make_learner(policy, value, config.trpo,
                                     torch.Generator().manual_seed(torch_seeds[1] + 1),
                                     threads=env.threads,
-                                    rows_rng=np.random.default_rng(streams[4]))
+                                    rows_rng=np.random.default_rng(streams[4]),
+                                    ppo=config.ppo if config.learner == "ppo" else None)
         # With thread lanes, rollout groups 1..k-1 play in processes of their own, which
         # build the environment from the config; an ``env`` given here may have been made
         # otherwise, so its groups play on threads (the same results, more slowly).

@@ -4,7 +4,8 @@
      "overrides": {"curriculum": {"R_pref": 0.5}}}
 
 runs the experiment's settings with ``curriculum.R_pref`` = 0.5, for that variant's runs
-only. ``curriculum``, ``trpo`` and ``rollout`` can be overridden. ``eval``, ``env``,
+only. ``curriculum``, ``trpo``, ``ppo``, ``rollout`` and ``learner`` (``{"learner":
+"ppo"}``: the same curriculum under another learner) can be overridden. ``eval``, ``env``,
 ``env_kwargs`` and ``goal_mode`` cannot: every variant is evaluated on the same pairs of
 the same task, or the comparison would not be one.
 
@@ -20,7 +21,7 @@ from typing import Annotated, Any
 
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, create_model
 
-from regrow.core.config import CurriculumConfig, RolloutConfig, TRPOConfig
+from regrow.core.config import CurriculumConfig, LearnerKind, PPOConfig, RolloutConfig, TRPOConfig
 
 SHARED = ("eval", "env", "env_kwargs", "goal_mode")
 """What every variant shares, so that all are evaluated on the same pairs of one task."""
@@ -40,9 +41,10 @@ def _partial(cls: type) -> type[BaseModel]:
 
 
 SECTIONS: dict[str, type] = {"curriculum": CurriculumConfig, "trpo": TRPOConfig,
-                             "rollout": RolloutConfig}
+                             "ppo": PPOConfig, "rollout": RolloutConfig}
 CurriculumOverride = _partial(CurriculumConfig)
 TRPOOverride = _partial(TRPOConfig)
+PPOOverride = _partial(PPOConfig)
 RolloutOverride = _partial(RolloutConfig)
 
 
@@ -51,13 +53,16 @@ class Overrides(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
+    learner: LearnerKind | None = None
     curriculum: CurriculumOverride | None = None  # type: ignore[valid-type]
     trpo: TRPOOverride | None = None  # type: ignore[valid-type]
+    ppo: PPOOverride | None = None  # type: ignore[valid-type]
     rollout: RolloutOverride | None = None  # type: ignore[valid-type]
 
-    def stated(self) -> dict[str, dict[str, Any]]:
-        """The overridden fields only, as JSON data: ``{"curriculum": {"R_pref": 0.5}}``."""
-        out = {}
+    def stated(self) -> dict[str, Any]:
+        """The overridden fields only, as JSON data: ``{"curriculum": {"R_pref": 0.5}}``,
+        ``{"learner": "ppo"}``."""
+        out: dict[str, Any] = {} if self.learner is None else {"learner": self.learner}
         for section in SECTIONS:
             part = getattr(self, section)
             if part is not None:
@@ -68,7 +73,9 @@ class Overrides(BaseModel):
 
     def flat(self) -> dict[str, Any]:
         """``{"curriculum.R_pref": 0.5}``: how the CLI, the page and the report show it."""
-        return {f"{s}.{k}": v for s, values in self.stated().items() for k, v in values.items()}
+        stated = self.stated()
+        out: dict[str, Any] = {"learner": stated.pop("learner")} if "learner" in stated else {}
+        return out | {f"{s}.{k}": v for s, values in stated.items() for k, v in values.items()}
 
     def merged(self, section: str, base: Any) -> Any:
         """``base`` (the experiment's config of ``section``) with this section's fields

@@ -30,14 +30,16 @@ from regrow.core.config import (
     CurriculumConfig,
     EvalConfig,
     Iterations,
+    LearnerKind,
     Positive,
+    PPOConfig,
     RolloutConfig,
     TrainConfig,
     TRPOConfig,
     Variant,
 )
 from regrow.core.envs import ENVIRONMENTS, env_class
-from regrow.core.overrides import SHARED, Overrides
+from regrow.core.overrides import SECTIONS, SHARED, Overrides
 
 __all__ = ["MAX_ITERATIONS", "ExperimentSpec", "VariantSpec"]
 
@@ -122,7 +124,10 @@ class ExperimentSpec(BaseModel):
     # their rules between fields). Declared before ``variants``: the variants' sigmas are
     # checked against the curriculum's limits.
     curriculum: CurriculumConfig = Field(default_factory=CurriculumConfig)
+    learner: LearnerKind = Field(default="trpo", description="UpdatePolicy's algorithm: "
+                                 "'trpo' (the paper's) or 'ppo'")
     trpo: TRPOConfig = Field(default_factory=TRPOConfig)
+    ppo: PPOConfig = Field(default_factory=PPOConfig)
     rollout: RolloutConfig = Field(default_factory=RolloutConfig)
     eval: EvalConfig = Field(default_factory=EvalConfig)
     variants: list[VariantSpec] = Field(min_length=1, max_length=MAX_VARIANTS)
@@ -177,7 +182,7 @@ class ExperimentSpec(BaseModel):
         duplicates = sorted({n for n in names if names.count(n) > 1})
         if duplicates:
             raise ValueError(f"variant names must be unique; repeated: {', '.join(duplicates)}")
-        base = {k: info.data.get(k) for k in ("curriculum", "trpo", "rollout")}
+        base = {k: info.data.get(k) for k in SECTIONS}
         for i, v in enumerate(variants):
             problem = _variant_problem(v, base)
             if problem:
@@ -194,14 +199,14 @@ class ExperimentSpec(BaseModel):
         """The TrainConfig of one variant's runs (the seed is the run's own): the
         experiment's settings with the variant's overrides merged over them."""
         v = self.variant(variant)
-        sections = merged_sections(v, {"curriculum": self.curriculum, "trpo": self.trpo,
-                                       "rollout": self.rollout})
+        sections = merged_sections(v, {k: getattr(self, k) for k in SECTIONS})
         return TrainConfig(
             env=self.env,
             env_kwargs=dict(self.env_kwargs),
             goal_mode=self.goal_mode,
             iterations=self.iterations,
             variant=v.to_variant(sections["curriculum"]),
+            learner=v.overrides.learner or self.learner,
             eval=self.eval,
             **sections,
         )

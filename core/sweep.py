@@ -60,12 +60,15 @@ def parse_sweep(arg: str) -> tuple[str, list[Any]]:
 
 
 def _check_key(key: str) -> tuple[str, str]:
+    """(section, field) of a swept key; ("learner", "") for the learner itself."""
+    if key == "learner":
+        return "learner", ""
     section, _, field = key.partition(".")
     if section in SHARED:
         raise SweepError(f"{key}: {section} is shared by every variant and cannot be swept")
     if section not in SECTIONS or not field:
         raise SweepError(f"{key}: sweep a field of {', '.join(SECTIONS)} "
-                         f"(e.g. curriculum.R_pref)")
+                         f"(e.g. curriculum.R_pref), or the learner (learner=trpo,ppo)")
     fields = SECTIONS[section].__pydantic_fields__  # type: ignore[attr-defined]
     if field not in fields:
         raise SweepError(f"{key}: {section} has no field {field!r}; "
@@ -100,13 +103,17 @@ def _points(v: dict[str, Any], sweeps: dict[str, list[Any]],
             keys: dict[str, tuple[str, str]]) -> list[dict[str, Any]]:
     """Variant ``v`` once per point of the sweeps' product, named by its values."""
     fields = [f for _, f in keys.values()]
-    short = {k: f if fields.count(f) == 1 else k for k, (_, f) in keys.items()}
+    short = {k: f if f and fields.count(f) == 1 else k for k, (_, f) in keys.items()}
     out = []
     for point in itertools.product(*sweeps.values()):
-        overrides = {s: dict(fs) for s, fs in (v.get("overrides") or {}).items() if fs}
+        overrides = {s: dict(fs) if isinstance(fs, dict) else fs
+                     for s, fs in (v.get("overrides") or {}).items() if fs}
         for k, value in zip(sweeps, point, strict=True):
             section, field = keys[k]
-            overrides.setdefault(section, {})[field] = value
+            if section == "learner":
+                overrides["learner"] = value
+            else:
+                overrides.setdefault(section, {})[field] = value
         label = " ".join(f"{short[k]}={_label(x)}" for k, x in zip(sweeps, point, strict=True))
         out.append({**v, "name": f"{v['name']} {label}", "overrides": overrides})
     return out

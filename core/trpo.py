@@ -13,7 +13,8 @@ One update from a batch of (x, a, log pi_old(a|x), A), with autograd throughout:
    step that keeps the mean KL <= delta **and** improves L; if none does, the old
    parameters are restored (the "line search failed" branch);
 5. the separate value network fitted to the GAE returns: ``vf_epochs`` passes in a random
-   order, minibatches of ``vf_minibatch``, ``torch.optim.Adam`` on mean (V(x) - R)^2.
+   order, minibatches of ``vf_minibatch``, ``torch.optim.Adam`` on mean (V(x) - R)^2
+   (``LearnerState.fit_value``, which PPO shares).
 
 The names follow sb3-contrib's ``TRPO`` and Spinning Up's ``trpo``. Any ``nn.Module``
 networks work here; ``core/fast/trpo.py`` is the same update, faster, for the tanh MLPs of
@@ -136,26 +137,6 @@ class TRPO(LearnerState):
             M.LS_BACKTRACKS: float(backtracks),
             M.ENTROPY: gaussian_entropy(self.policy.log_std.detach()).item(),
         }
-
-    def fit_value(self, batch: Batch) -> float:
-        """Step 5; returns the mean squared error of the last pass (before each step)."""
-        cfg = self.config
-        n = len(batch.obs)
-        orders = [torch.randperm(n, generator=self.generator) for _ in range(cfg.vf_epochs)]
-        last = 0.0
-        for epoch, order in enumerate(orders):
-            total = 0.0
-            for start in range(0, n, cfg.vf_minibatch):
-                idx = order[start:start + cfg.vf_minibatch]
-                residual = self.value(batch.obs[idx]) - batch.returns[idx]
-                loss = (residual ** 2).mean()
-                self.vf_optimizer.zero_grad()
-                loss.backward()
-                self.vf_optimizer.step()
-                if epoch == len(orders) - 1:
-                    total += float((residual.detach() ** 2).sum())
-            last = total / n
-        return last
 
     def close(self) -> None:
         """Nothing to free: the reference runs in the caller's process."""

@@ -100,8 +100,9 @@ def cmd_status(args: argparse.Namespace) -> int:
         return 0
     exp = c.experiment(args.experiment)
     runs = c.runs(args.experiment)
+    learner = (exp.get("spec") or {}).get("learner", "trpo").upper()
     print(f"experiment {exp['id']} '{exp['name']}': {exp['env']}, {exp['goal_mode']}-goal, "
-          f"{100 * exp['progress']:.0f}% done")
+          f"{learner}, {100 * exp['progress']:.0f}% done")
     from regrow.core.overrides import describe
     for v in (exp.get("spec") or {}).get("variants", []):
         if settings := describe(v.get("overrides")):

@@ -30,6 +30,7 @@ SLOW_MODULES = {
 }
 SLOW_TESTS = {
     "test_region_growing_beats_uniform_sampling_on_the_demo_puck",
+    "test_region_growing_beats_uniform_sampling_on_the_demo_room_with_ppo_too",
     "test_region_growing_with_adaptive_sigma_learns_the_room",
     "test_baselines_run_and_improve",
     "test_chance_solves_maze_v0_often_and_maze_v1_rarely",

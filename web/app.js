@@ -441,8 +441,9 @@ function drawRegion(snap) {
 // experiment's (its overrides, core/overrides.py), or "" when no variant has any
 function variantSettings(spec) {
   const flat = (o) => Object.entries(o ?? {}).flatMap(([section, values]) =>
-    Object.entries(values ?? {}).filter(([, x]) => x !== null)
-      .map(([k, x]) => `${section}.${k}=${Array.isArray(x) ? `[${x.join(",")}]` : x}`)).join(", ");
+    values === null ? [] : typeof values !== "object" ? [`${section}=${values}`]  // learner
+      : Object.entries(values).filter(([, x]) => x !== null)
+        .map(([k, x]) => `${section}.${k}=${Array.isArray(x) ? `[${x.join(",")}]` : x}`)).join(", ");
   const parts = (spec?.variants ?? []).map((v) => [v.name, flat(v.overrides)]).filter(([, s]) => s);
   return parts.length ? `Variant settings beyond the experiment's: ${parts.map(([n, s]) => `${n}: ${s}`).join(" · ")}` : "";
 }
@@ -506,7 +507,7 @@ async function showExperiment(id) {
   ]);
   view.detail = { ...view.detail, ...detail };
   const c = detail.counts;
-  $("#summary").textContent = `${detail.env} · ${detail.goal_mode}-goal · ${detail.iterations} iterations · ` +
+  $("#summary").textContent = `${detail.env} · ${detail.goal_mode}-goal · ${(view.detail.spec?.learner ?? "trpo").toUpperCase()} · ${detail.iterations} iterations · ` +
     `${detail.runs} runs (${c.succeeded} done, ${c.running} running, ${c.queued} queued` +
     `${c.failed ? `, ${c.failed} failed` : ""}${c.cancelled ? `, ${c.cancelled} cancelled` : ""}) · ${percent(detail.progress)}`;
   if (view.perSeed) await loadSeeds(runs);
