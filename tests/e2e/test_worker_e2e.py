@@ -213,3 +213,37 @@ def test_training_error_fails_the_run_with_the_traceback(server_factory, workers
     assert run["state"] == "failed"
     assert "Traceback" in run["error"] and "TrainingDiverged" in run["error"]
     assert "value network's parameters became non-finite" in run["error"]
+
+
+def test_per_variant_overrides_and_ppo_run_end_to_end(server_factory, workers):
+    """A spec whose experiment learns with PPO, one variant overriding the curriculum and
+    another the learner, over HTTP with `regrow worker --burst`."""
+    from regrow.core.mcap_log import load_run
+    server = server_factory()
+    api = Api(server.url)
+    body = spec(iterations=6, seeds=(0,), learner="ppo", ppo={"epochs": 2, "minibatches": 3},
+                variants=[{"name": "adaptive R_pref 0.5", "sigma": "adaptive",
+                           "overrides": {"curriculum": {"R_pref": 0.5}}},
+                          {"name": "uniform trpo", "sampler": "uniform",
+                           "overrides": {"learner": "trpo"}}])
+    exp = api.submit(body)
+    stored = api.http.get(f"/experiments/{exp['id']}").json()["spec"]
+    assert stored["learner"] == "ppo"
+    assert stored["variants"][0]["overrides"]["curriculum"]["R_pref"] == 0.5
+    assert stored["variants"][1]["overrides"]["learner"] == "trpo"
+    w = workers(server.url)
+    proc = w.start("--burst", name="both")
+    assert proc.wait(timeout=300) == ExitCode.DONE, log_of(proc)
+    runs = {r["variant"]: r for r in api.runs(exp["id"])}
+    assert {r["state"] for r in runs.values()} == {"succeeded"}
+    for variant, learner, r_pref, overrides in (
+            ("adaptive R_pref 0.5", "ppo", 0.5, {"curriculum": {"R_pref": 0.5}}),
+            ("uniform trpo", "trpo", 0.7, {"learner": "trpo"})):
+        rid = runs[variant]["id"]
+        assert_matches(api, rid, uninterrupted(body, variant, 0))
+        log = load_run(io.BytesIO(api.http.get(f"/runs/{rid}/log.mcap").content))
+        assert log.config["config"]["learner"] == learner
+        assert log.config["config"]["curriculum"]["R_pref"] == r_pref
+        assert log.config["run"]["overrides"] == overrides  # the difference, in the log
+        metrics = api.http.get(f"/runs/{rid}/metrics").json()["metrics"]
+        assert ("ppo/kl" in metrics) == (learner == "ppo")
