@@ -319,18 +319,27 @@ def _pyplot():
     return plt
 
 
+PALETTE = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#17becf", "#8c564b",
+           "#e377c2", "#7f7f7f", "#bcbd22", "#aec7e8", "#ff9896", "#98df8a", "#c5b0d5",
+           "#ffbb78", "#9edae5")
+"""One colour per variant (16, an experiment's most), the page's (``web/lib/colors.js``)."""
+LEGEND_INSIDE = 6
+"""More variants than this (a sweep) put the legend beside the axes, not over the curves."""
+
+
 def write_figures(out: Path, runs: list[RunSeries], title: str) -> list[Path]:
     plt = _pyplot()
     written = []
     order = variants_of(runs)
+    many = len(order) > LEGEND_INSIDE
     for fig_spec in FIGURES:
         curves = aggregate(runs, fig_spec.metric)
         if not curves:
             continue
-        fig, ax = plt.subplots(figsize=(6.4, 4.0))
+        fig, ax = plt.subplots(figsize=(9.0 if many else 6.4, 4.0))
         for variant, c in curves.items():
             x = c.iteration if fig_spec.x == "iteration" else c.env_steps
-            color = f"C{order.index(variant) % 10}"
+            color = PALETTE[order.index(variant) % len(PALETTE)]
             ax.plot(x, c.mean, color=color, label=f"{variant} (n={int(c.n.max())})", lw=1.5)
             band = np.nan_to_num(c.std)
             ax.fill_between(x, c.mean - band, c.mean + band, color=color, alpha=0.2, lw=0)
@@ -340,7 +349,10 @@ def write_figures(out: Path, runs: list[RunSeries], title: str) -> list[Path]:
         if fig_spec.metric in UNIT_RANGE:
             ax.set_ylim(-0.02, 1.02)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        if many:
+            ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+        else:
+            ax.legend(fontsize=8)
         fig.tight_layout()
         written += save_figure(plt, fig, out, fig_spec.stem)
     return written

@@ -97,7 +97,7 @@ def test_region_growing_beats_uniform_sampling_on_the_demo_room_with_ppo_too():
     Measured when written: uniform 0.50, 0.54, 0.51; adaptive 0.73, 0.74, 0.61 (mean gap
     0.18). The margin first written here was the TRPO test's 0.2; the runs missed it, and
     it was lowered to the evaluation's noise, which is what "above" needs; the shortfall
-    is reported in docs/algorithm.md ("PPO")."""
+    is reported in docs/sweeps.md ("PPO, the second learner")."""
     from regrow.core.presets import load_spec
     spec = load_spec("demo").model_copy(update={"learner": "ppo"})
     final = {name: [] for name in ("uniform", "adaptive")}

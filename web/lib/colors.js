@@ -1,8 +1,11 @@
 // Colours: a fixed palette for variants, and the region viewer's reward scale
 // (the paper's Fig. 2: red is high reward, blue is low).
 
+// 16 colours, one per variant an experiment may hold (a sweep makes a dozen): the ten of
+// matplotlib's tab10, then six of tab20's lighter ones. regrow/report.py uses the same.
 export const PALETTE = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#17becf",
-                        "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22"];
+                        "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22",
+                        "#aec7e8", "#ff9896", "#98df8a", "#c5b0d5", "#ffbb78", "#9edae5"];
 
 export function variantColor(i) {
   return PALETTE[((i % PALETTE.length) + PALETTE.length) % PALETTE.length];
