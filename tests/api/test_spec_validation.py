@@ -90,3 +90,29 @@ def test_a_non_finite_number_is_a_422_not_a_stored_spec(make_client, db_url, fie
     assert r.status_code == 422, r.text
     assert any(e["loc"][:3] == ["body", group, name] for e in r.json()["detail"]), r.text
     assert client.get("/api/v1/experiments").json()["total"] == 0
+
+
+def test_the_openapi_schema_shows_the_overridable_fields_with_their_bounds(make_client,
+                                                                        sqlite_url):
+    schema = make_client(sqlite_url).get("/openapi.json").json()["components"]["schemas"]
+    variant = schema["VariantSpec"]["properties"]["overrides"]
+    assert variant["$ref"].endswith("/Overrides")
+    sections = schema["Overrides"]["properties"]
+    assert set(sections) == {"learner", "curriculum", "trpo", "ppo", "rollout"}
+    r_pref = next(s for s in schema["CurriculumConfigOverride"]["properties"]["R_pref"]["anyOf"]
+                  if s.get("type") == "number")
+    assert (r_pref["minimum"], r_pref["maximum"]) == (0.0, 1.0)
+    assert "eval" not in sections and "env" not in sections
+
+
+def test_an_override_is_answered_at_its_field_over_http(make_client, sqlite_url):
+    body = {"name": "x", "env": "PointRoom", "iterations": 3, "variants": [
+        {"name": "u", "sampler": "uniform"},
+        {"name": "a", "sigma": "adaptive", "overrides": {"curriculum": {"R_pref": 2}}}]}
+    r = make_client(sqlite_url).post("/api/v1/experiments", json=body)
+    assert r.status_code == 422
+    locs = [e["loc"] for e in r.json()["detail"]]
+    assert ["body", "variants", 1, "overrides", "curriculum", "R_pref"] in locs
+    body["variants"][1]["overrides"] = {"eval": {"n_pairs": 5}}
+    r = make_client(sqlite_url).post("/api/v1/experiments", json=body)
+    assert r.status_code == 422 and "eval is shared by every variant" in r.text and "'a'" in r.text
