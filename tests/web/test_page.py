@@ -355,3 +355,19 @@ def test_the_selected_run_s_evaluation_video_plays_beside_the_region(page, seede
     served = httpx.get(server.url + other["src"])
     assert served.headers["content-type"] == "image/webp"
     page.locator(".region").screenshot(path=str(output_dir / "page-video.png"))
+
+
+def test_each_variants_own_settings_and_the_learner_are_shown(page, seeded):
+    server, _ = seeded
+    body = {"name": "overrides on the page", "env": "PointRoom", "iterations": 5,
+            "learner": "ppo", "variants": [
+                {"name": "uniform", "sampler": "uniform"},
+                {"name": "adaptive R_pref 0.5", "sigma": "adaptive",
+                 "overrides": {"curriculum": {"R_pref": 0.5}, "learner": "trpo"}}]}
+    exp = httpx.post(f"{server.url}/api/v1/experiments", json=body).json()
+    page.goto(f"{server.url}/#/experiments/{exp['id']}")
+    page.wait_for_function("document.querySelector('#summary')?.textContent.includes('runs')")
+    settings = page.inner_text("#variant-settings")
+    assert settings == ("Variant settings beyond the experiment's: adaptive R_pref 0.5: "
+                        "learner=trpo, curriculum.R_pref=0.5")
+    assert " PPO " in page.inner_text("#summary")
