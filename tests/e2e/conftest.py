@@ -43,13 +43,19 @@ class Api:
         return self.http.get(f"/runs/{run_id}").json()
 
     def wait(self, predicate, timeout: float = 120.0, what: str = "condition"):
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            value = predicate()
-            if value:
-                return value
-            time.sleep(0.1)
-        raise AssertionError(f"timed out waiting for {what}")
+        return wait_for(predicate, timeout, what)
+
+
+def wait_for(predicate, timeout: float = 120.0, what: str = "condition", every: float = 0.1):
+    """``predicate()``'s first true value, polled every ``every`` seconds; an
+    AssertionError naming ``what`` after ``timeout``."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(every)
+    raise AssertionError(f"timed out waiting for {what}")
 
 
 class Workers:

@@ -12,10 +12,9 @@ import os
 import signal
 import subprocess
 import sys
-import time
 
 import pytest
-from conftest import spec
+from conftest import spec, wait_for
 from live_server import PG_URL, REPO, pg_schema_url, pg_unreachable
 from netns_hosts import Hosts, ProxiedApi, why_not
 
@@ -44,13 +43,7 @@ def hosts():
 
 
 def wait(predicate, timeout: float, what: str):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.2)
-    raise AssertionError(f"timed out waiting for {what}")
+    return wait_for(predicate, timeout, what, every=0.2)
 
 
 def test_a_cut_link_hands_the_run_over_and_the_cut_off_worker_moves_on(hosts, tmp_path):

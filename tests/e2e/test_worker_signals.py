@@ -32,6 +32,14 @@ def start_procs(url: str, tmp, trial: int) -> tuple[subprocess.Popen, object]:
     return proc, log
 
 
+def stop_group(proc: subprocess.Popen, log) -> None:
+    """Whatever the test left running of the group is killed; its log closed."""
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    log.close()
+
+
 def test_group_signals_stop_every_child_gracefully(server_factory, tmp_path):
     server = server_factory()
     api = Api(server.url)
@@ -49,10 +57,7 @@ def test_group_signals_stop_every_child_gracefully(server_factory, tmp_path):
             os.killpg(proc.pid, sig)
             code = proc.wait(timeout=120)
         finally:
-            if proc.poll() is None:
-                os.killpg(proc.pid, signal.SIGKILL)
-                proc.wait()
-            log.close()
+            stop_group(proc, log)
         text = (tmp_path / f"procs-{trial}.log").read_text()
         assert "exiting now" not in text, text
         assert code == ExitCode.RETRY, (trial, sig, code, text)
@@ -84,10 +89,7 @@ def test_a_second_group_signal_a_moment_later_forces_the_exit(server_factory, tm
         os.killpg(proc.pid, signal.SIGINT)
         code = proc.wait(timeout=30)
     finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
-        log.close()
+        stop_group(proc, log)
     assert code == 128 + signal.SIGINT
     text = (tmp_path / "procs-0.log").read_text()
     assert "finishing the current iteration" in text and "released" not in text, text
