@@ -163,3 +163,20 @@ def test_reference_readings_against_v2s_best_by_hand():
     assert reading((0.59, 0.60, 0.61)) == ("the learner is not the limit", "solves")
     assert reading((0.24, 0.25, 0.26)) == ("level", "does not solve (E_ref < 0.5)")
     assert reading((0.09, 0.10, 0.11))[0] == "the curriculum is ahead"
+
+
+def test_sensitivity_compares_the_two_families_ranges_by_hand():
+    def family(levels):
+        return [run(v, s, flat(x + e)) for v, x in levels.items()
+                for s, e in enumerate((-0.01, 0.0, 0.01))]
+
+    adaptive = dict(zip(judge.ADAPTIVE_FAMILY, (0.60, 0.62, 0.64), strict=True))  # range 0.04
+    constant = dict(zip(judge.CONSTANT_FAMILY, (0.10, 0.50, 0.60), strict=True))  # range 0.50
+    rows = judge.judge_sensitivity(family(adaptive) + family(constant))
+    assert "range 0.040" in rows[0][1] and "range 0.500" in rows[1][1]
+    assert rows[2][2] == "holds"  # 0.46 against 2 x SE_ab of about 0.008
+    level = dict(zip(judge.CONSTANT_FAMILY, (0.60, 0.61, 0.645), strict=True))
+    assert judge.judge_sensitivity(family(adaptive) + family(level))[2][2] == "level"
+    wide = dict(zip(judge.ADAPTIVE_FAMILY, (0.1, 0.5, 0.6), strict=True))      # range 0.50
+    narrow = dict(zip(judge.CONSTANT_FAMILY, (0.60, 0.62, 0.64), strict=True))  # range 0.04
+    assert judge.judge_sensitivity(family(wide) + family(narrow))[2][2] == "does not hold"

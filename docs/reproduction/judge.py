@@ -4,6 +4,7 @@
     python docs/reproduction/judge.py single EXPERIMENT --server URL   # C8
     python docs/reproduction/judge.py maze   EXPERIMENT --server URL   # C4a, C4b, C5, C6, C7
     python docs/reproduction/judge.py reference EXPERIMENT --server URL  # the dense reference
+    python docs/reproduction/judge.py sensitivity EXPERIMENT --server URL  # docs/sweeps.md
     (--logs DIR instead of EXPERIMENT --server: from pulled MCAP logs)
 
 Prints a Markdown table per metric judged: training reward (``train/success_rate``, the
@@ -230,6 +231,33 @@ def judge_reference(runs: list[RunSeries], k: float = 2.0) -> list[tuple[str, st
             ("the learner shown the way", f"E_ref = {e_ref.mean:.3f}", solves)]
 
 
+ADAPTIVE_FAMILY = ("adaptive R_pref=0.5", "adaptive R_pref=0.7", "adaptive R_pref=0.9")
+CONSTANT_FAMILY = ("sigma 0.1", "sigma 0.5", "sigma 1.0")
+
+
+def judge_sensitivity(runs: list[RunSeries], k: float = 2.0) -> list[tuple[str, str, str]]:
+    """docs/sweeps.md's study: the range of F (evaluation success) over each family's three
+    settings; "less sensitive" holds when the constant family's range exceeds adaptive's
+    by more than k x the largest SE_ab of the pairs that make the two ranges."""
+    F = final(runs, M.EVAL_SUCCESS)
+    rows, ranges, noise = [], {}, []
+    for label, family in (("adaptive over R_pref", ADAPTIVE_FAMILY),
+                          ("constant over sigma", CONSTANT_FAMILY)):
+        values = {v: F[v] for v in family}
+        hi = max(values, key=lambda v: values[v].mean)
+        lo = min(values, key=lambda v: values[v].mean)
+        ranges[label] = values[hi].mean - values[lo].mean
+        noise.append(se_ab(values[hi], values[lo]))
+        rows.append((f"S, {label}", ", ".join(f"{v}: {e}" for v, e in values.items())
+                     + f"; range {ranges[label]:.3f} ({hi} - {lo})", "-"))
+    d = ranges["constant over sigma"] - ranges["adaptive over R_pref"]
+    s = max(noise)
+    verdict = "holds" if d > k * s else "does not hold" if d < -k * s else "level"
+    rows.append(("adaptation is less sensitive", f"S_constant - S_adaptive = {d:+.3f} "
+                 f"({k:g} x the largest SE_ab {k * s:.3f})", verdict))
+    return rows
+
+
 def table(rows: list[tuple[str, str, str]], strict: list[tuple[str, str, str]]) -> str:
     return "\n".join(["| claim | numbers | verdict (2 SE) | stricter (2.57 SE) |",
                       "|---|---|---|---|",
@@ -239,7 +267,7 @@ def table(rows: list[tuple[str, str, str]], strict: list[tuple[str, str, str]]) 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("which", choices=["multi", "single", "maze", "reference"])
+    p.add_argument("which", choices=["multi", "single", "maze", "reference", "sensitivity"])
     p.add_argument("experiment", nargs="?", type=int)
     p.add_argument("--server", default="http://127.0.0.1:8000")
     p.add_argument("--logs", type=Path)
@@ -250,9 +278,10 @@ def main(argv: list[str] | None = None) -> int:
         _, runs = from_api(UserClient(args.server), args.experiment)
     else:
         p.error("give EXPERIMENT (with --server) or --logs DIR")
-    if args.which == "reference":
-        rows, strict = judge_reference(runs), judge_reference(runs, STRICT)
-        print(f"\n### The reference\n\n{table(rows, strict)}")
+    if args.which in ("reference", "sensitivity"):
+        judge = judge_reference if args.which == "reference" else judge_sensitivity
+        rows, strict = judge(runs), judge(runs, STRICT)
+        print(f"\n### The {args.which}\n\n{table(rows, strict)}")
         return 0
     if args.which == "maze":  # judged on evaluation success (REPRODUCTION.md says why)
         for metric in (M.EVAL_SUCCESS, M.SUCCESS_RATE):
