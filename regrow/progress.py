@@ -53,6 +53,7 @@ def format_table(headers: Sequence[str], rows: Sequence[Sequence[object]]) -> st
 def variant_lines(runs: list[dict], variants: list[str], width: int = 30) -> list[str]:
     """One line per variant: a bar of stored iterations over all its runs, and states."""
     out = []
+    name_width = max(16, *(len(v) for v in variants))  # a sweep's names differ at the end
     for v in variants:
         mine = [r for r in runs if r["variant"] == v]
         done = sum(r["iteration"] for r in mine)
@@ -61,6 +62,6 @@ def variant_lines(runs: list[dict], variants: list[str], width: int = 30) -> lis
         for r in mine:
             states[r["state"]] = states.get(r["state"], 0) + 1
         summary = ", ".join(f"{n} {s}" for s, n in sorted(states.items()))
-        out.append(f"  {v:16.16s} [{bar(done / total, width)}] {100 * done / total:5.1f}%  "
+        out.append(f"  {v:{name_width}s} [{bar(done / total, width)}] {100 * done / total:5.1f}%  "
                    f"{summary}")
     return out
