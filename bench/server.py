@@ -3,8 +3,9 @@
 A real server process (uvicorn, loopback) is started per database. Measured:
 
 - ingest: N client threads each claim runs of a 48-run experiment (8 variants x 6 seeds,
-  500 iterations) and post their iteration records in batches of 10, every record with
-  a 200-state region snapshot; records per second over the whole phase;
+  500 iterations; more seeds beyond 48 clients) and post their iteration records in
+  batches of 10, every record with a 200-state region snapshot, with a heartbeat every
+  lease/3 as a worker sends; records per second over the whole phase;
 - claim latency: N threads claim the 400 runs of a second experiment; p50 / p99;
 - curves: the experiment's curves endpoint (3 metrics, 48 runs x 500 iterations);
   median of 10 calls;
@@ -100,7 +101,11 @@ def ingest(base: str, clients: int, iterations: int, errors: list[str]) -> tuple
                     return
                 job = r.json()
                 rid, attempt = job["run"]["id"], job["attempt"]
+                beat = time.monotonic()
                 for start in range(0, iterations, 10):
+                    if time.monotonic() - beat > job["lease_seconds"] / 3:  # as a worker does
+                        c.post(f"{base}/runs/{rid}/heartbeat", json={"attempt": attempt})
+                        beat = time.monotonic()
                     r = c.post(f"{base}/runs/{rid}/iterations",
                                json={"attempt": attempt, "records": body[start:start + 10]})
                     if r.status_code != 200:
@@ -181,7 +186,7 @@ def report(name: str, res: dict) -> bool:
           f"{res['ingest_s']:.1f} s = {res['records_per_s']:,.0f} records/s (target >= 1,000)")
     print(f"  claim latency over {res['claims']} claims: p50 {res['claim_p50']:.1f} ms, "
           f"p99 {res['claim_p99']:.1f} ms (target p99 <= 50 ms)")
-    print(f"  curves, 48 runs x 500 iterations, 3 metrics: median {res['curves_ms']:.1f} ms "
+    print(f"  curves, {res['runs']} runs x 500 iterations, 3 metrics: median {res['curves_ms']:.1f} ms "
           f"(target <= 200 ms)")
     print(f"  reference GET /health: median {res['health_ms']:.2f} ms; "
           f"curves / health = {res['curves_ms'] / res['health_ms']:.1f}, "
