@@ -186,8 +186,8 @@ def report(name: str, res: dict) -> bool:
           f"{res['ingest_s']:.1f} s = {res['records_per_s']:,.0f} records/s (target >= 1,000)")
     print(f"  claim latency over {res['claims']} claims: p50 {res['claim_p50']:.1f} ms, "
           f"p99 {res['claim_p99']:.1f} ms (target p99 <= 50 ms)")
-    print(f"  curves, {res['runs']} runs x 500 iterations, 3 metrics: median {res['curves_ms']:.1f} ms "
-          f"(target <= 200 ms)")
+    print(f"  curves, {res['runs']} runs x 500 iterations, 3 metrics: "
+          f"median {res['curves_ms']:.1f} ms (target <= 200 ms)")
     print(f"  reference GET /health: median {res['health_ms']:.2f} ms; "
           f"curves / health = {res['curves_ms'] / res['health_ms']:.1f}, "
           f"claim p50 / health = {res['claim_p50'] / res['health_ms']:.1f}")
