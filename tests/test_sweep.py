@@ -54,7 +54,7 @@ def test_a_field_name_in_two_sections_is_named_in_full():
     ({"eval.n_pairs": [5, 6]}, None, "shared by every variant"),
     ({"env_kwargs.x": [1]}, None, "shared by every variant"),
     ({"curriculum.nope": [1]}, None, "curriculum has no field 'nope'"),
-    ({"sampler.sigma": [1]}, None, "sweep a field of curriculum, trpo, rollout"),
+    ({"sampler.sigma": [1]}, None, "sweep a field of curriculum, trpo, ppo, rollout"),
     ({"curriculum.R_pref": [0.5, 0.5]}, None, "distinct values"),
     ({"curriculum.R_pref": [0.5]}, ["adaptiv"], "no variant 'adaptiv' to sweep"),
     ({"curriculum.R_pref": [0.1 * k for k in range(1, 10)]}, None,

@@ -37,14 +37,19 @@ def db_counts(path: Path) -> tuple[int, int, int]:
         c.close()
 
 
+SMALL_PRESETS = {"demo": "a short demo", "sweep_demo": "3 seeds, as its study asks",
+                 "reference_reacher_dense": "one variant: the learner without a curriculum"}
+"""Presets that are not a paper-sized comparison, and why."""
+
+
 @pytest.mark.parametrize("name", preset_names())
 def test_every_preset_validates(name):
     spec = load_spec(name)
-    assert spec.description and len(spec.variants) >= 3
+    assert spec.description
     for v in spec.variants:
         spec.train_config(v.name)  # each variant builds a valid TrainConfig
-    if name != "demo":
-        assert spec.seeds == [0, 1, 2, 3, 4, 5]
+    if name not in SMALL_PRESETS:  # the paper's comparisons: six seeds, the baselines
+        assert len(spec.variants) >= 3 and spec.seeds == [0, 1, 2, 3, 4, 5]
         assert {v.sigma for v in spec.variants} >= {"adaptive", None}
 
 

@@ -49,8 +49,9 @@ test("reward colours: red high, blue low, grey unknown", () => {
   assert.ok(r1 > b1);
 });
 
-test("variant palette cycles; alpha colours", () => {
-  assert.equal(variantColor(0), variantColor(10));
+test("variant palette: one colour per variant up to 16, then cycles; alpha colours", () => {
+  assert.equal(new Set(Array.from({ length: 16 }, (_, i) => variantColor(i))).size, 16);
+  assert.equal(variantColor(0), variantColor(16));
   assert.equal(withAlpha("#ff0000", 0.5), "rgba(255, 0, 0, 0.5)");
 });
 
