@@ -9,6 +9,7 @@ from __future__ import annotations
 import io
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -84,16 +85,17 @@ def test_a_cut_link_hands_the_run_over_and_the_cut_off_worker_moves_on(hosts, tm
                  "both runs training with a checkpoint")
             cut = next(r for r in runs() if r["worker"] == "host1")
             hosts.link(1, up=False)
-            taken = wait(lambda: (lambda r: r if r["attempt"] == 2 and r["worker"] == "host2"
-                                  and r["state"] == "running" else None)(
+            wait(lambda: (lambda r: r["attempt"] == 2 and r["worker"] == "host2")(
                 api.get(f"/runs/{cut['id']}")), 180, "host2 taking the cut-off run over")
-            resumed_from = taken["checkpoint_iteration"]
             hosts.link(1, up=True)
             wait(lambda: all(r["state"] == "succeeded" for r in runs()), 300, "both runs done")
             wait(lambda: "lease lost; leaving the run to its new holder" in logs[0].read_text(),
                  120, "host1 learning that its lease is gone")
-            text2 = logs[1].read_text()
-            assert resumed_from >= 3 and f"resumes after iteration {resumed_from}" in text2
+            # host2 resumed from a checkpoint of host1's attempt, not from the start (read
+            # from its log: by the time the API is polled it may have stored its own)
+            resumed = re.search(rf"run {cut['id']} .* attempt 2 resumes after iteration (\d+)",
+                                logs[1].read_text())
+            assert resumed and int(resumed.group(1)) >= 3
             for i in ids:
                 stored = api.get(f"/runs/{i}/metrics")
                 assert stored["iteration"] == list(range(1, ITERATIONS + 1))  # once each
