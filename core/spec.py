@@ -79,8 +79,9 @@ class VariantSpec(BaseModel):
         default=None, description="adaptive only: the initial sigma (default sigma_min)")
     overrides: Overrides = Field(
         default_factory=Overrides,
-        description="this variant's own curriculum, trpo and rollout settings, merged over "
-                    "the experiment's; eval, env, env_kwargs and goal_mode stay shared")
+        description="this variant's own learner and curriculum, trpo, ppo and rollout "
+                    "settings, merged over the experiment's; eval, env, env_kwargs and "
+                    "goal_mode stay shared")
 
     @model_validator(mode="before")
     @classmethod
