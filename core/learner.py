@@ -71,9 +71,10 @@ class Learner(Protocol):
 
 
 class LearnerState:
-    """What a TRPO keeps between updates, as a checkpoint stores it: both networks, the
+    """What a learner keeps between updates, as a checkpoint stores it: both networks, the
     value fit's Adam state, the minibatch generator and the Fisher rows' generator (the
-    same keys for both implementations, so either resumes the other's checkpoint)."""
+    same keys for every learner, so either TRPO resumes the other's checkpoint; PPO adds
+    its policy optimizer's state)."""
 
     vf_optimizer: torch.optim.Optimizer
 

@@ -42,6 +42,7 @@ def _partial(cls: type) -> type[BaseModel]:
 
 SECTIONS: dict[str, type] = {"curriculum": CurriculumConfig, "trpo": TRPOConfig,
                              "ppo": PPOConfig, "rollout": RolloutConfig}
+_ADAPTERS: dict[str, TypeAdapter[Any]] = {k: TypeAdapter(cls) for k, cls in SECTIONS.items()}
 CurriculumOverride = _partial(CurriculumConfig)
 TRPOOverride = _partial(TRPOConfig)
 PPOOverride = _partial(PPOConfig)
@@ -80,10 +81,11 @@ class Overrides(BaseModel):
     def merged(self, section: str, base: Any) -> Any:
         """``base`` (the experiment's config of ``section``) with this section's fields
         over it, validated as a whole: raises pydantic's ValidationError."""
-        changes = self.stated().get(section)
+        part = getattr(self, section)
+        changes = part.model_dump(mode="json", exclude_none=True) if part is not None else {}
         if not changes:
             return base
-        adapter: TypeAdapter[Any] = TypeAdapter(SECTIONS[section])
+        adapter = _ADAPTERS[section]
         return adapter.validate_python({**adapter.dump_python(base, mode="json"), **changes})
 
 

@@ -40,6 +40,8 @@ LS_BACKTRACKS = "trpo/ls_backtracks"
 ENTROPY = "trpo/entropy"
 VALUE_LOSS = "trpo/value_loss"
 POLICY_STD = "policy/std"
+"""The Gaussian policy's std after the update, mean over action dimensions: how much
+its exploration noise has shrunk (or grown) from ``trpo.init_log_std``."""
 PPO_KL = "ppo/kl"
 """Mean KL(pi_old || pi_new) over the batch after PPO's update."""
 PPO_CLIP_FRACTION = "ppo/clip_fraction"
@@ -48,8 +50,6 @@ PPO_STEPS = "ppo/steps"
 """Adam steps PPO took (epochs x minibatches unless target_kl stopped it)."""
 PPO_ENTROPY = "ppo/entropy"
 PPO_VALUE_LOSS = "ppo/value_loss"
-"""The Gaussian policy's std after the update, mean over action dimensions: how much
-its exploration noise has shrunk (or grown) from ``trpo.init_log_std``."""
 # The real objective, every E iterations, on the same fixed pairs: the Gaussian policy
 # with sampled actions (the headline), and its mean action.
 EVAL_SUCCESS = "eval/success_rate"

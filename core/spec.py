@@ -238,7 +238,7 @@ def _variant_problem(v: VariantSpec, base: dict[str, Any]) -> str | None:
 
 
 def merged_sections(variant: VariantSpec, base: dict[str, Any]) -> dict[str, Any]:
-    """The experiment's ``curriculum``, ``trpo`` and ``rollout`` with ``variant``'s
-    overrides over them; raises pydantic's ValidationError for a merged config that breaks
-    a rule between fields."""
+    """The experiment's sections (``SECTIONS``: curriculum, trpo, ppo, rollout) with
+    ``variant``'s overrides over them; raises pydantic's ValidationError for a merged
+    config that breaks a rule between fields."""
     return {k: variant.overrides.merged(k, cfg) for k, cfg in base.items()}

@@ -45,10 +45,14 @@ def _load(target: str):
         raise CliError(str(e)) from None
     except ValueError as e:
         if isinstance(e, ValidationError):
-            lines = [f"  {'.'.join(str(p) for p in err['loc'])}: {err['msg']}"
-                     for err in e.errors()]
-            raise CliError(f"{target}: invalid experiment spec:\n" + "\n".join(lines)) from None
+            raise CliError(f"{target}: invalid experiment spec:\n{_field_errors(e)}") from None
         raise CliError(str(e)) from None
+
+
+def _field_errors(e) -> str:
+    """A pydantic ValidationError as one indented line per field: ``  loc.path: message``."""
+    return "\n".join(f"  {'.'.join(str(p) for p in err['loc'])}: {err['msg']}"
+                     for err in e.errors())
 
 
 def cmd_submit(args: argparse.Namespace) -> int:
@@ -78,8 +82,7 @@ def _swept(spec, args: argparse.Namespace):
     except SweepError as e:
         raise CliError(f"--sweep: {e}") from None
     except ValidationError as e:
-        lines = [f"  {'.'.join(str(p) for p in err['loc'])}: {err['msg']}" for err in e.errors()]
-        raise CliError("--sweep: a swept value is not valid:\n" + "\n".join(lines)) from None
+        raise CliError(f"--sweep: a swept value is not valid:\n{_field_errors(e)}") from None
     swept = ExperimentSpec.model_validate(data)
     print(f"--sweep: {len(spec.variants)} variants became {len(swept.variants)}: "
           + ", ".join(v.name for v in swept.variants))
@@ -100,11 +103,11 @@ def cmd_status(args: argparse.Namespace) -> int:
         return 0
     exp = c.experiment(args.experiment)
     runs = c.runs(args.experiment)
-    learner = (exp.get("spec") or {}).get("learner", "trpo").upper()
+    spec = exp.get("spec") or {}  # null for a stored spec the server cannot read
     print(f"experiment {exp['id']} '{exp['name']}': {exp['env']}, {exp['goal_mode']}-goal, "
-          f"{learner}, {100 * exp['progress']:.0f}% done")
+          f"{spec.get('learner', 'trpo').upper()}, {100 * exp['progress']:.0f}% done")
     from regrow.core.overrides import describe
-    for v in (exp.get("spec") or {}).get("variants", []):
+    for v in spec.get("variants", []):
         if settings := describe(v.get("overrides")):
             print(f"  {v['name']}: {settings}")
     rows = [[r["id"], r["variant"], r["seed"], r["state"], r["attempt"],
