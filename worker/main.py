@@ -26,7 +26,13 @@ from regrow.core.fast.threads import use_one_thread
 from regrow.worker import exit_codes
 from regrow.worker.client import GaveUp, ServerClient
 from regrow.worker.job import JobOptions, Outcome, claim_and_run
-from regrow.worker.signals import PASSED_ON, STOP_SIGNALS, blocked_in_child, handling, unblock
+from regrow.worker.signals import (
+    PASSED_ON,
+    blocked_in_child,
+    handling,
+    noted,
+    unblock,
+)
 
 log = logging.getLogger("regrow.worker")
 
@@ -36,26 +42,24 @@ def graceful_signals(stop: threading.Event, name: str = "worker") -> Iterator[No
     """The first SIGTERM/SIGINT sets ``stop``; the second exits the process immediately
     (128 + N). ``PASSED_ON`` from a ``--procs`` parent sets ``stop`` and is not counted.
     The previous handlers are restored on exit. Log lines name the worker: with
-    ``--procs`` several share one log."""
+    ``--procs`` several share one log. The counting, logging and ``stop.set()`` run in
+    ``noted``'s thread, never in a handler (worker/signals.py says why)."""
     told = [0]
 
-    def graceful(why: str) -> None:
+    def act(signum: int) -> None:
+        why = "stop passed on by --procs"
+        if signum != PASSED_ON:
+            told[0] += 1
+            why = signal.Signals(signum).name
+            if told[0] > 1:
+                log.warning("worker %s: second %s: exiting now", name, why)
+                os._exit(128 + signum)
         if not stop.is_set():
             log.warning("worker %s: %s: finishing the current iteration, then giving the run "
                         "back (send SIGINT or SIGTERM again to exit at once)", name, why)
         stop.set()
 
-    def handler(signum, _frame):
-        told[0] += 1
-        if told[0] > 1:
-            log.warning("worker %s: second %s: exiting now", name, signal.Signals(signum).name)
-            os._exit(128 + signum)
-        graceful(signal.Signals(signum).name)
-
-    def passed_on(_signum, _frame):
-        graceful("stop passed on by --procs")
-
-    with handling(handler, STOP_SIGNALS), handling(passed_on, (PASSED_ON,)):
+    with noted(act):  # STOP_SIGNALS and PASSED_ON
         unblock()
         yield
 
@@ -165,6 +169,8 @@ def run_procs(args: argparse.Namespace, argv: list[str]) -> int:
                 c.kill()
 
     def forward(signum, _frame):
+        # takes no lock, so it may run inside itself: Popen.poll tries its lock without
+        # waiting (this process has no thread that could use ``noted``'s: see preexec_fn)
         signalled[0] += 1
         last[0] = signum
         for c in children:
