@@ -246,6 +246,9 @@ class TRPOConfig:
     """Initial state-independent log std of the Gaussian policy."""
     relative_goal: Annotated[bool, Strict()] = False
     """Give the policy and value networks the offset f_g(s) - g besides obs(s) and g."""
+    obs_norm: Annotated[bool, Strict()] = False
+    """Normalise the networks' inputs by their running mean and variance, clipped to +/-5
+    (``core/input_norm.py``, as OpenAI Baselines' TRPO and PPO)."""
 
     @model_validator(mode="before")
     @classmethod
@@ -274,7 +277,7 @@ class PPOConfig:
 
     It runs on the same rollouts, GAE and value fit as TRPO. The networks, the discount,
     GAE's lambda and the value fit's settings are the ``trpo`` section's (``hidden``,
-    ``init_log_std``, ``gamma``, ``gae_lambda``, ``vf_*``, ``relative_goal``): both
+    ``init_log_std``, ``gamma``, ``gae_lambda``, ``vf_*``, ``relative_goal``, ``obs_norm``): both
     learners share them, so that a comparison of the two changes the policy update only.
     """
 

@@ -40,6 +40,7 @@ from regrow.core.envs import BatchedEnv, make_env
 from regrow.core.envs.render import render_fps
 from regrow.core.fast.lanes import LaneProcesses
 from regrow.core.fast.passes import NumpyActor
+from regrow.core.input_norm import InputNorm
 from regrow.core.learner import Batch, make_learner
 from regrow.core.policy import GaussianPolicy, ValueFunction
 from regrow.core.records import IterationRecord, RegionSnapshot
@@ -112,7 +113,8 @@ class Trainer:
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(torch_seeds[1])
             policy = GaussianPolicy(in_dim, env.action_dim, config.trpo.hidden,
-                                    config.trpo.init_log_std)
+                                    config.trpo.init_log_std,
+                                    InputNorm(in_dim) if config.trpo.obs_norm else None)
             value = ValueFunction(in_dim, config.trpo.hidden)
         self.learner = make_learner(policy, value, config.trpo,
                                     torch.Generator().manual_seed(torch_seeds[1] + 1),
@@ -421,6 +423,8 @@ class Trainer:
             "action_generator": self.action_generator.get_state(),
             "learner": self.learner.state_dict(),
         }
+        if self.learner.policy.input_norm is not None:
+            state["input_norm"] = self.learner.policy.input_norm.state_dict()
         buf = io.BytesIO()
         torch.save(state, buf)
         return buf.getvalue()
@@ -451,4 +455,6 @@ class Trainer:
         trainer.rng.bit_generator.state = state["rng"]
         trainer.action_generator.set_state(state["action_generator"])
         trainer.learner.load_state_dict(state["learner"])
+        if "input_norm" in state:
+            trainer.learner.policy.input_norm = InputNorm.from_state(state["input_norm"])
         return trainer

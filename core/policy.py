@@ -13,6 +13,7 @@ import torch
 from torch import nn
 
 from regrow.core.fast.tanh import tanh
+from regrow.core.input_norm import InputNorm
 
 LOG_2PI = math.log(2.0 * math.pi)
 
@@ -69,12 +70,18 @@ def gaussian_entropy(log_std: torch.Tensor) -> torch.Tensor:
 
 
 class GaussianPolicy(nn.Module):
-    """pi(a | s, g) = N(mu_theta([obs(s), g]), diag(exp(log_std))^2), log std state-independent."""
+    """pi(a | s, g) = N(mu_theta([obs(s), g]), diag(exp(log_std))^2), log std state-independent.
 
-    def __init__(self, in_dim: int, action_dim: int, hidden: tuple[int, ...], init_log_std: float):
+    ``input_norm`` (``trpo.obs_norm``; None when off) normalises the raw inputs
+    (``core/input_norm.py``). The modules' ``forward`` takes inputs already normalised, as
+    the batch holds them; acting (``NumpyActor``) takes raw inputs and applies it."""
+
+    def __init__(self, in_dim: int, action_dim: int, hidden: tuple[int, ...], init_log_std: float,
+                 input_norm: InputNorm | None = None):
         super().__init__()
         self.mean_net = mlp([in_dim, *hidden, action_dim], out_scale=0.01)
         self.log_std = nn.Parameter(torch.full((action_dim,), float(init_log_std)))
+        self.input_norm = input_norm
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.mean_net(x)

@@ -275,6 +275,10 @@ def collect_rollouts(
     instead of threads (``core/fast/lanes.py``), with the same results.
 
     ``sample_pairs``: (n, rng) -> pairs, or a ``PairSource`` (drawn on each lane's env).
+
+    With ``policy.input_norm`` the batch's inputs (``Batch.obs``) and those of GAE's values
+    are normalised with the statistics the batch was played with; then the raw inputs
+    join those statistics (``core/input_norm.py``).
     """
     actor = NumpyActor(policy)
     sizes = lane_sizes(env.threads, n_envs)
@@ -307,9 +311,16 @@ def collect_rollouts(
 
             played = run_in_lanes(env, [job(g) for g in groups])
 
-    obs = _tensor([x for p in played for x in p.obs])
-    actions = _tensor([a for p in played for a in p.actions])
+    raw = np.concatenate([x for p in played for x in p.obs])
     final = [x for p in played for x in p.final_obs]
+    norm = actor.input_norm  # the statistics this batch was played with
+    if norm is not None and policy.input_norm is not None:
+        final = [norm.apply(x) for x in final]
+        obs = _tensor([norm.apply(raw)])
+        policy.input_norm.update(raw)  # the next iteration's statistics
+    else:
+        obs = _tensor([raw])
+    actions = _tensor([a for p in played for a in p.actions])
     with torch.no_grad():
         values_flat = value(obs).numpy().astype(np.float64)
         final_values = value(_tensor(final)).numpy() if final else np.zeros(0)

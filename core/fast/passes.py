@@ -98,6 +98,9 @@ class NumpyActor:
     actions taken come afterwards from the torch policy's pass over the whole batch (TRPO's
     pass at theta_old: ``Batch.log_prob``), so TRPO's ratios use one consistent
     computation. Build a new actor after every update.
+
+    It takes raw inputs: with the policy's ``input_norm`` it normalises them with that
+    normalisation as it is at the actor's making (a frozen copy).
     """
 
     def __init__(self, policy: GaussianPolicy):
@@ -105,9 +108,10 @@ class NumpyActor:
         self.layers = [(m.weight.detach().double().numpy().T.copy(),
                         m.bias.detach().double().numpy().copy()) for m in linear]
         self.std = np.exp(policy.log_std.detach().double().numpy())
+        self.input_norm = None if policy.input_norm is None else policy.input_norm.frozen()
 
     def mean(self, x: np.ndarray) -> np.ndarray:
-        h = x
+        h = x if self.input_norm is None else self.input_norm.apply(x)
         for W, b in self.layers[:-1]:
             h = h @ W           # a fresh array: the bias and tanh go in place
             h += b

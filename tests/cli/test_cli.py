@@ -38,7 +38,8 @@ def db_counts(path: Path) -> tuple[int, int, int]:
 
 
 SMALL_PRESETS = {"demo": "a short demo", "sweep_demo": "3 seeds, as its study asks",
-                 "reference_reacher_dense": "one variant: the learner without a curriculum"}
+                 "reference_reacher_dense": "one variant: the learner without a curriculum",
+                 "study_obs_norm": "a paired study of one learner setting, 4 seeds"}
 """Presets that are not a paper-sized comparison, and why."""
 
 

@@ -1,0 +1,118 @@
+"""``trpo.obs_norm``: the running normalisation of the networks' inputs (core/input_norm.py),
+by hand, in acting, in the batch, and through a checkpoint."""
+
+import io
+
+import numpy as np
+import torch
+from test_loop import SMALL
+
+from regrow.core.config import TrainConfig, TRPOConfig, Variant
+from regrow.core.envs import PointRoom
+from regrow.core.fast.passes import NumpyActor
+from regrow.core.input_norm import InputNorm
+from regrow.core.loop import Trainer
+from regrow.core.policy import GaussianPolicy, ValueFunction
+from regrow.core.rollouts import collect_rollouts
+
+
+def test_the_normalisation_by_hand_identity_then_the_first_batch_then_pairwise():
+    norm = InputNorm(2)
+    np.testing.assert_allclose(norm.apply(np.array([[3.0, -7.0]])), [[3.0, -5.0]])  # clip 5
+    norm.update(np.array([[1.0, 10.0], [3.0, 10.0]]))  # mean (2, 10), var (1, 0)
+    assert norm.count == 2
+    np.testing.assert_allclose(norm.mean, [2.0, 10.0])
+    np.testing.assert_allclose(norm.var, [1.0, 0.0])
+    np.testing.assert_allclose(norm.apply(np.array([[4.0, 10.0]])), [[2.0, 0.0]], atol=1e-7)
+    # a second batch {5}: n' = 3, mu' = 2 + 3 * 1/3 = 3, var' = (1*2 + 0 + 9*2/3) / 3 = 8/3
+    norm.update(np.array([[5.0, 10.0]]))
+    np.testing.assert_allclose(norm.mean, [3.0, 10.0])
+    np.testing.assert_allclose(norm.var, [8.0 / 3.0, 0.0])
+    rows = np.array([[1.0, 10.0], [3.0, 10.0], [5.0, 10.0]])
+    np.testing.assert_allclose(norm.var, rows.var(axis=0))  # the same as all rows at once
+
+
+def test_pairwise_updates_equal_the_statistics_of_all_rows(rng):
+    rows = rng.normal(size=(1000, 3)) * [1.0, 0.01, 30.0] + [0.0, 0.1, -5.0]
+    norm = InputNorm(3)
+    for part in np.array_split(rows, 7):
+        norm.update(part)
+    np.testing.assert_allclose(norm.mean, rows.mean(axis=0), rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(norm.var, rows.var(axis=0), rtol=1e-10)
+    back = InputNorm.from_state(norm.state_dict())
+    assert back.count == 1000 and np.array_equal(back.var, norm.var)
+
+
+def test_the_actor_acts_on_normalised_raw_inputs_with_the_statistics_of_its_making(rng):
+    torch.manual_seed(0)
+    norm = InputNorm(6)
+    norm.update(rng.normal(size=(50, 6)) * 0.1 + 2.0)
+    policy = GaussianPolicy(6, 2, (8,), init_log_std=0.0, input_norm=norm)
+    actor = NumpyActor(policy)
+    x = rng.normal(size=(4, 6)) * 0.1 + 2.0
+    want = policy(torch.as_tensor(norm.apply(x), dtype=torch.float32)).detach().numpy()
+    norm.update(x * 100.0)  # later statistics leave the actor as it was made
+    np.testing.assert_allclose(actor.mean(x), want, rtol=1e-5, atol=1e-6)
+
+
+def test_the_batch_holds_inputs_normalised_as_played_and_the_raw_inputs_join_the_statistics():
+    env = PointRoom()
+    starts = np.zeros((4, 4))
+    goals = np.array([[0.8, 0.8], [-0.5, 0.2], [0.1, -0.6], [0.4, 0.4]])
+
+    def pairs(n, rng):
+        return starts[:n].copy(), goals[:n].copy(), np.arange(n)
+
+    def collect(norm):
+        # zero weights and std e^-20: the action is 0 whatever the input, so both
+        # policies play the same steps, and the plain one's batch holds their raw inputs
+        policy = GaussianPolicy(6, 2, (8,), init_log_std=-20.0, input_norm=norm)
+        with torch.no_grad():
+            for param in policy.mean_net.parameters():
+                param.zero_()
+        torch.manual_seed(1)
+        value = ValueFunction(6, (8,))
+        return collect_rollouts(env, policy, value, pairs, batch_size=40, n_envs=4, horizon=10,
+                                step_penalty=0.01, gamma=0.9, lam=0.95,
+                                rng=np.random.default_rng(0),
+                                generator=torch.Generator().manual_seed(0))
+
+    raw_batch, _ = collect(None)
+    raw = raw_batch.obs.numpy().astype(np.float64)
+    norm = InputNorm(6)
+    norm.update(np.array([[0.1, -0.1, 0.0, 0.0, 0.3, 0.3], [0.3, 0.1, 0.2, 0.2, 0.5, 0.1]]))
+    before = norm.frozen()
+    batch, _ = collect(norm)
+    np.testing.assert_allclose(batch.obs.numpy(), before.apply(raw), rtol=1e-5, atol=1e-5)
+    assert not np.allclose(batch.obs.numpy(), raw)
+    want = before.frozen()
+    want.update(raw)  # this batch's raw inputs joined the statistics it was played with
+    assert norm.count == want.count == 2 + len(raw)
+    np.testing.assert_allclose(norm.mean, want.mean, rtol=1e-6, atol=1e-7)
+    np.testing.assert_allclose(norm.var, want.var, rtol=1e-5, atol=1e-7)
+
+
+def test_a_run_with_obs_norm_resumes_from_a_checkpoint_as_the_uninterrupted_run():
+    cfg = TrainConfig(**SMALL, iterations=6, variant=Variant.adaptive_sigma(),
+                      trpo=TRPOConfig(obs_norm=True))
+    full = [r.deterministic_part() for r in Trainer(cfg, seed=5)]
+    plain = [r.deterministic_part()
+             for r in Trainer(TrainConfig(**SMALL, iterations=6,
+                                          variant=Variant.adaptive_sigma()), seed=5)]
+    assert full != plain  # the option changes the run
+    first = Trainer(cfg, seed=5)
+    for _ in range(3):
+        first.step()
+    resumed = Trainer.from_checkpoint(first.checkpoint())
+    assert resumed.learner.policy.input_norm.count == first.learner.policy.input_norm.count
+    assert [r.deterministic_part() for r in resumed] == full[3:]
+
+
+def test_a_stored_config_without_the_field_runs_without_normalisation():
+    """Specs and checkpoints stored before ``obs_norm`` existed ran without it."""
+    stored = {k: v for k, v in TrainConfig().to_dict()["trpo"].items() if k != "obs_norm"}
+    assert TRPOConfig(**stored).obs_norm is False
+    trainer = Trainer(TrainConfig(**SMALL, iterations=1,
+                                  trpo=TRPOConfig(**stored)), seed=0)
+    assert trainer.learner.policy.input_norm is None
+    assert "input_norm" not in torch.load(io.BytesIO(trainer.checkpoint()), weights_only=True)
