@@ -20,6 +20,7 @@ import numpy as np
 import torch
 
 from regrow.client import UserClient
+from regrow.core.fast.passes import NumpyActor
 from regrow.core.loop import Trainer
 from regrow.core.rollouts import policy_input
 
@@ -32,10 +33,10 @@ def profile(trainer: Trainer, horizon: int) -> tuple[float, ...]:
     closest = np.full(len(states), np.inf)
     near = np.zeros(len(states), dtype=bool)
     success = np.zeros(len(states), dtype=bool)
+    actor = NumpyActor(policy)  # the mean action, on inputs normalised as the run acts
     for _ in range(horizon):
-        x = torch.as_tensor(policy_input(env, states, goals, relative), dtype=torch.float32)
-        with torch.no_grad():
-            states = env.step(states, env.clip_actions(policy(x).numpy()))
+        states = env.step(states, env.clip_actions(actor.mean(
+            policy_input(env, states, goals, relative))))
         d = np.linalg.norm(env.goal_of(states) - goals, axis=1)
         closest = np.minimum(closest, d)
         near |= d < eps

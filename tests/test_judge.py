@@ -180,3 +180,28 @@ def test_sensitivity_compares_the_two_families_ranges_by_hand():
     wide = dict(zip(judge.ADAPTIVE_FAMILY, (0.1, 0.5, 0.6), strict=True))      # range 0.50
     narrow = dict(zip(judge.CONSTANT_FAMILY, (0.60, 0.62, 0.64), strict=True))  # range 0.04
     assert judge.judge_sensitivity(family(wide) + family(narrow))[2][2] == "does not hold"
+
+
+def test_obs_norm_pairs_by_hand():
+    def arm(variant, levels, mean_action_shift=0.0):
+        out = []
+        for seed, x in enumerate(levels):
+            m = {M.SUCCESS_RATE: flat(x), M.EVAL_SUCCESS: flat(x),
+                 M.EVAL_SUCCESS_MEAN_ACTION: flat(x + mean_action_shift)}
+            # only the last 10% counts: the early iterations say something else
+            for v in m.values():
+                v[:90] = 0.9
+            out.append(RunSeries(variant, seed, ITS, 1000.0 * ITS, m))
+        return out
+
+    (off_a, on_a), (off_b, on_b) = judge.OBS_NORM_PAIRS
+    runs = (arm(off_a, (0.20, 0.22, 0.24, 0.26)) + arm(on_a, (0.30, 0.33, 0.33, 0.36), 0.02)
+            + arm(off_b, (0.20, 0.22, 0.24, 0.26)) + arm(on_b, (0.19, 0.21, 0.23, 0.24)))
+    rows = judge.judge_obs_norm(runs)
+    # arm a: E_on = level + 0.01 (the mean of sampled and mean action); d = .11, .12, .10, .11
+    assert rows[0][2] == "learns more" and "D = +0.110" in rows[0][1], rows[0]
+    # arm b: d = -.01, -.01, -.01, -.02: D = -0.0125, SE 0.0025: below -2 SE
+    assert rows[1][2] == "learns less" and "D = -0.012" in rows[1][1], rows[1]
+    level = arm(off_b, (0.20, 0.22, 0.24, 0.26)) + arm(on_b, (0.25, 0.20, 0.27, 0.22))
+    assert judge.judge_obs_norm(arm(off_a, (0.2,) * 4) + arm(on_a, (0.2,) * 4) + level
+                                )[1][2] == "level"

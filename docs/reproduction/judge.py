@@ -5,6 +5,7 @@
     python docs/reproduction/judge.py maze   EXPERIMENT --server URL   # C4a, C4b, C5, C6, C7
     python docs/reproduction/judge.py reference EXPERIMENT --server URL  # the dense reference
     python docs/reproduction/judge.py sensitivity EXPERIMENT --server URL  # docs/sweeps.md
+    python docs/reproduction/judge.py obs_norm EXPERIMENT --server URL  # docs/algorithm.md
     (--logs DIR instead of EXPERIMENT --server: from pulled MCAP logs)
 
 Prints a Markdown table per metric judged: training reward (``train/success_rate``, the
@@ -258,6 +259,43 @@ def judge_sensitivity(runs: list[RunSeries], k: float = 2.0) -> list[tuple[str, 
     return rows
 
 
+OBS_NORM_PAIRS = (("sigma 0.1", "sigma 0.1 + obs_norm"), ("adaptive", "adaptive + obs_norm"))
+"""study_obs_norm's arms: each variant without and with ``trpo.obs_norm``."""
+
+
+def figure_e(run: RunSeries) -> float:
+    """bench/paired.py's E: over the evaluations in the last 10% of the run's iterations,
+    the mean of the sampled-action and the mean-action evaluation success."""
+    last = run.iterations[-1]
+    parts = []
+    for metric in (M.EVAL_SUCCESS, M.EVAL_SUCCESS_MEAN_ACTION):
+        its, _, values = run.metric(metric)
+        parts.append(float(values[its > 0.9 * last].mean()))
+    return sum(parts) / 2
+
+
+def judge_obs_norm(runs: list[RunSeries], k: float = 2.0) -> list[tuple[str, str, str]]:
+    """docs/algorithm.md, 'Input normalisation': per arm d_s = E_on(s) - E_off(s) over the
+    seeds both have; *learns more* when D > k SE, *less* when D < -k SE or D < -0.02."""
+    rows = []
+    for off, on in OBS_NORM_PAIRS:
+        e = {v: {r.seed: figure_e(r) for r in runs if r.variant == v} for v in (off, on)}
+        seeds = sorted(set(e[off]) & set(e[on]))
+        d = Estimate.of([e[on][s] - e[off][s] for s in seeds])
+        if d.mean > k * d.se:
+            reading = "learns more"
+        elif d.mean < -k * d.se or d.mean < -0.02:
+            reading = "learns less"
+        else:
+            reading = "level"
+        numbers = (f"E {statistics.fmean(e[off][s] for s in seeds):.3f} without, "
+                   f"{statistics.fmean(e[on][s] for s in seeds):.3f} with; D = {d.mean:+.3f} "
+                   f"({k:g} SE {k * d.se:.3f}); d per seed "
+                   + ", ".join(f"{e[on][s] - e[off][s]:+.3f}" for s in seeds))
+        rows.append((f"obs_norm, {off}", numbers, reading))
+    return rows
+
+
 def table(rows: list[tuple[str, str, str]], strict: list[tuple[str, str, str]]) -> str:
     return "\n".join(["| claim | numbers | verdict (2 SE) | stricter (2.57 SE) |",
                       "|---|---|---|---|",
@@ -267,7 +305,8 @@ def table(rows: list[tuple[str, str, str]], strict: list[tuple[str, str, str]]) 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("which", choices=["multi", "single", "maze", "reference", "sensitivity"])
+    p.add_argument("which", choices=["multi", "single", "maze", "reference", "sensitivity",
+                                     "obs_norm"])
     p.add_argument("experiment", nargs="?", type=int)
     p.add_argument("--server", default="http://127.0.0.1:8000")
     p.add_argument("--logs", type=Path)
@@ -278,8 +317,9 @@ def main(argv: list[str] | None = None) -> int:
         _, runs = from_api(UserClient(args.server), args.experiment)
     else:
         p.error("give EXPERIMENT (with --server) or --logs DIR")
-    if args.which in ("reference", "sensitivity"):
-        judge = judge_reference if args.which == "reference" else judge_sensitivity
+    if args.which in ("reference", "sensitivity", "obs_norm"):
+        judge = {"reference": judge_reference, "sensitivity": judge_sensitivity,
+                 "obs_norm": judge_obs_norm}[args.which]
         rows, strict = judge(runs), judge(runs, STRICT)
         print(f"\n### The {args.which}\n\n{table(rows, strict)}")
         return 0
