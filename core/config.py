@@ -246,18 +246,25 @@ class TRPOConfig:
     """Initial state-independent log std of the Gaussian policy."""
     relative_goal: Annotated[bool, Strict()] = False
     """Give the policy and value networks the offset f_g(s) - g besides obs(s) and g."""
-    obs_norm: Annotated[bool, Strict()] = False
+    obs_norm: Annotated[bool, Strict()] = True
     """Normalise the networks' inputs by their running mean and variance, clipped to +/-5
-    (``core/input_norm.py``, as OpenAI Baselines' TRPO and PPO)."""
+    (``core/input_norm.py``, as OpenAI Baselines' TRPO and PPO). On SparseReacher it
+    raised evaluation success from 0.25 to 0.74 (sigma 0.1) and from 0.21 to 0.93
+    (adaptive sigma) at 4M env steps, on every seed of a paired study
+    (``docs/algorithm.md``, "Input normalisation"). A whole config stored before the field
+    existed ran without it, so it still does (``_retired``)."""
 
     @model_validator(mode="before")
     @classmethod
     def _retired(cls, data: Any) -> Any:
         data = _drop_retired_before(cls, data)
-        if isinstance(data, dict) and "fvp_rows" not in data and set(data) >= _BEFORE_FVP_ROWS:
-            # a whole config written before the rows could be drawn at random (a stored
-            # spec or a checkpoint): it ran with every fvp_stride-th row, so it still does
-            data = {**data, "fvp_rows": "strided"}
+        if isinstance(data, dict) and set(data) >= _BEFORE_FVP_ROWS:
+            # a whole config (a stored spec or a checkpoint) written before a field: it ran
+            # with that field's earlier behaviour, so it still does
+            if "fvp_rows" not in data:  # before the rows could be drawn at random
+                data = {**data, "fvp_rows": "strided"}
+            if "obs_norm" not in data:  # before the inputs could be normalised
+                data = {**data, "obs_norm": False}
         return data
 
 
@@ -265,7 +272,8 @@ _BEFORE_FVP_ROWS = frozenset({
     "max_kl", "cg_iters", "cg_damping", "fvp_stride", "ls_shrink", "ls_tries", "gamma",
     "gae_lambda", "vf_lr", "vf_epochs", "vf_minibatch", "hidden", "init_log_std",
     "relative_goal"})
-"""Every field a stored ``TRPOConfig`` had before ``fvp_rows`` and ``implementation``."""
+"""Every field a stored ``TRPOConfig`` had before ``fvp_rows`` and ``implementation``
+(so also before ``obs_norm``, which came after them)."""
 
 
 LearnerKind = Literal["trpo", "ppo"]

@@ -97,8 +97,8 @@ def test_a_run_with_obs_norm_resumes_from_a_checkpoint_as_the_uninterrupted_run(
                       trpo=TRPOConfig(obs_norm=True))
     full = [r.deterministic_part() for r in Trainer(cfg, seed=5)]
     plain = [r.deterministic_part()
-             for r in Trainer(TrainConfig(**SMALL, iterations=6,
-                                          variant=Variant.adaptive_sigma()), seed=5)]
+             for r in Trainer(TrainConfig(**SMALL, iterations=6, variant=Variant.adaptive_sigma(),
+                                          trpo=TRPOConfig(obs_norm=False)), seed=5)]
     assert full != plain  # the option changes the run
     first = Trainer(cfg, seed=5)
     for _ in range(3):
@@ -108,11 +108,19 @@ def test_a_run_with_obs_norm_resumes_from_a_checkpoint_as_the_uninterrupted_run(
     assert [r.deterministic_part() for r in resumed] == full[3:]
 
 
-def test_a_stored_config_without_the_field_runs_without_normalisation():
-    """Specs and checkpoints stored before ``obs_norm`` existed ran without it."""
-    stored = {k: v for k, v in TrainConfig().to_dict()["trpo"].items() if k != "obs_norm"}
-    assert TRPOConfig(**stored).obs_norm is False
-    trainer = Trainer(TrainConfig(**SMALL, iterations=1,
-                                  trpo=TRPOConfig(**stored)), seed=0)
+def test_new_configs_normalise_and_a_whole_config_stored_without_the_field_does_not():
+    """Specs and checkpoints stored before ``obs_norm`` existed ran without it; a spec that
+    states only some settings gets today's default."""
+    assert TRPOConfig().obs_norm is True
+    assert TrainConfig.from_dict({"trpo": {"max_kl": 0.02}}).trpo.obs_norm is True
+    whole = TrainConfig(**SMALL, iterations=1).to_dict()  # as a checkpoint stores it
+    whole["trpo"].pop("obs_norm")
+    old = TrainConfig.from_dict(whole)
+    assert (old.trpo.obs_norm, old.trpo.fvp_rows) == (False, "random")
+    for key in ("fvp_rows", "implementation"):  # a week older still
+        whole["trpo"].pop(key)
+    assert (TrainConfig.from_dict(whole).trpo.obs_norm,
+            TrainConfig.from_dict(whole).trpo.fvp_rows) == (False, "strided")
+    trainer = Trainer(old, seed=0)
     assert trainer.learner.policy.input_norm is None
     assert "input_norm" not in torch.load(io.BytesIO(trainer.checkpoint()), weights_only=True)
