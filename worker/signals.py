@@ -16,9 +16,11 @@ seconds) waits for the handlers instead of killing them.
 A handler takes no lock. CPython runs handlers in the main thread between two bytecodes,
 even inside another handler or inside ``threading.Event.set``/``wait``, whose lock is not
 reentrant: a handler calling ``stop.set()`` there waits for itself forever. A group stop
-brings a child two signals at once (the group's and ``PASSED_ON``), so this happened (1 of
-the 280 group stops of one CI run left a child hung). ``noted`` therefore installs handlers
-that only write the signal's number to a pipe; a thread of its own reads it and acts."""
+brings a child two signals at once (the group's and ``PASSED_ON``), which makes such nesting
+likely; one CI run had a child hang in 1 of its 280 group stops, the hang this explains
+(``tests/test_signals.py`` shows the deadlock itself, deterministically). ``noted``
+therefore installs handlers that only write the signal's number to a pipe; a thread of its
+own reads it and acts."""
 
 from __future__ import annotations
 
