@@ -246,11 +246,12 @@ class TRPOConfig:
     """Initial state-independent log std of the Gaussian policy."""
     relative_goal: Annotated[bool, Strict()] = False
     """Give the policy and value networks the offset f_g(s) - g besides obs(s) and g."""
-    obs_norm: Annotated[bool, Strict()] = True
+    obs_norm: Annotated[bool, Strict()] | Literal["floored"] = True
     """Normalise the networks' inputs by their running mean and variance, clipped to +/-5
-    (``core/input_norm.py``, as OpenAI Baselines' TRPO and PPO). On SparseReacher it
-    raised evaluation success from 0.25 to 0.74 (sigma 0.1) and from 0.21 to 0.93
-    (adaptive sigma) at 4M env steps, on every seed of a paired study
+    (``core/input_norm.py``, as OpenAI Baselines' TRPO and PPO); ``floored``: the same, each
+    variance floored by that input's variance over uniform start-goal pairs. On
+    SparseReacher ``true`` raised evaluation success from 0.25 to 0.74 (sigma 0.1) and from
+    0.21 to 0.93 (adaptive sigma) at 4M env steps, on every seed of a paired study
     (``docs/algorithm.md``, "Input normalisation"). A whole config stored before the field
     existed ran without it, so it still does (``_retired``)."""
 

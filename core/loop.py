@@ -44,7 +44,13 @@ from regrow.core.input_norm import InputNorm
 from regrow.core.learner import Batch, make_learner
 from regrow.core.policy import GaussianPolicy, ValueFunction
 from regrow.core.records import IterationRecord, RegionSnapshot
-from regrow.core.rollouts import Episodes, collect_rollouts, evaluate_policy, input_dim
+from regrow.core.rollouts import (
+    Episodes,
+    collect_rollouts,
+    evaluate_policy,
+    input_dim,
+    policy_input,
+)
 from regrow.core.sampler import (
     PairSource,
     closest_to_band,
@@ -88,6 +94,20 @@ class Stopwatch:
         return {**self.seconds, M.STEPS_PER_SECOND: env_steps / max(total, 1e-9)}
 
 
+FLOOR_PAIRS = 10_000
+"""Uniform start-goal pairs whose inputs' variance floors ``obs_norm = "floored"``."""
+
+
+def uniform_input_variance(env: BatchedEnv, relative_goal: bool,
+                           single_goal: np.ndarray | None) -> np.ndarray:
+    """v_j of ``core/input_norm.py``: each network input's variance over ``FLOOR_PAIRS``
+    uniform start-goal pairs, drawn from a generator of its own with a fixed seed, so it
+    is a function of the task alone (the same for every seed and variant)."""
+    starts, goals = sample_uniform_pairs(FLOOR_PAIRS, env=env, rng=np.random.default_rng(0),
+                                         single_goal=single_goal)
+    return policy_input(env, starts, goals, relative_goal).var(axis=0)
+
+
 class TrainingDiverged(RuntimeError):
     """The networks' parameters became non-finite: the run cannot go on meaningfully."""
 
@@ -109,12 +129,20 @@ class Trainer:
         torch_seeds = [int(s.generate_state(1, dtype=np.uint64)[0] >> 1) for s in streams[2:4]]
         self.action_generator = torch.Generator().manual_seed(torch_seeds[0])
 
+        seed_state = env.seed_state
+        # a single-goal run's one goal is the seed state's
+        self.single_goal = (env.goal_of(seed_state[None])[0]
+                            if config.goal_mode == "single" else None)
         in_dim = input_dim(env, config.trpo.relative_goal)
+        norm = None
+        if config.trpo.obs_norm:
+            norm = InputNorm(in_dim, uniform_input_variance(env, config.trpo.relative_goal,
+                                                            self.single_goal)
+                             if config.trpo.obs_norm == "floored" else None)
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(torch_seeds[1])
             policy = GaussianPolicy(in_dim, env.action_dim, config.trpo.hidden,
-                                    config.trpo.init_log_std,
-                                    InputNorm(in_dim) if config.trpo.obs_norm else None)
+                                    config.trpo.init_log_std, norm)
             value = ValueFunction(in_dim, config.trpo.hidden)
         self.learner = make_learner(policy, value, config.trpo,
                                     torch.Generator().manual_seed(torch_seeds[1] + 1),
@@ -127,9 +155,6 @@ class Trainer:
         self.lanes = (LaneProcesses(config.env, config.env_kwargs, env.threads)
                       if env.threads > 1 and self._owns_env else None)
 
-        seed_state = env.seed_state
-        single = config.goal_mode == "single"
-        self.single_goal = env.goal_of(seed_state[None])[0] if single else None
         self.eval_starts, self.eval_goals = sample_uniform_pairs(
             config.eval.n_pairs, env=env, rng=eval_rng, single_goal=self.single_goal)
         # Every evaluation draws the same action noise: its changes are the policy's.

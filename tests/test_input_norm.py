@@ -124,3 +124,30 @@ def test_new_configs_normalise_and_a_whole_config_stored_without_the_field_does_
     trainer = Trainer(old, seed=0)
     assert trainer.learner.policy.input_norm is None
     assert "input_norm" not in torch.load(io.BytesIO(trainer.checkpoint()), weights_only=True)
+
+
+def test_floored_normalisation_by_hand_the_larger_of_the_running_and_the_floor_variance():
+    # running var (1, 0.01) after one batch, floor (4, 0): dimension 0 is floored to 4,
+    # dimension 1 keeps its running 0.01
+    norm = InputNorm(2, floor=np.array([4.0, 0.0]))
+    norm.update(np.array([[1.0, 0.9], [3.0, 1.1]]))   # mean (2, 1), var (1, 0.01)
+    np.testing.assert_allclose(norm.apply(np.array([[6.0, 1.2]])),
+                               [[(6 - 2) / 2.0, (1.2 - 1) / 0.1]], rtol=1e-6)
+    back = InputNorm.from_state(norm.state_dict())
+    np.testing.assert_array_equal(back.floor, [4.0, 0.0])
+    frozen = norm.frozen()
+    norm.floor[0] = 100.0  # a frozen copy keeps its own floor
+    np.testing.assert_array_equal(frozen.floor, [4.0, 0.0])
+
+
+def test_a_floored_run_floors_by_the_inputs_variance_over_uniform_pairs_the_same_for_every_seed():
+    cfg = TrainConfig(**SMALL, trpo=TRPOConfig(obs_norm="floored"))
+    a, b = Trainer(cfg, seed=0), Trainer(cfg, seed=1)
+    floor = a.learner.policy.input_norm.floor
+    np.testing.assert_array_equal(floor, b.learner.policy.input_norm.floor)
+    starts = a.env.sample_uniform_states(20_000, np.random.default_rng(5))
+    goals = a.env.goal_of(a.env.sample_uniform_states(20_000, np.random.default_rng(6)))
+    want = np.concatenate([a.env.observe(starts), goals], axis=1).var(axis=0)
+    # PointRoom's positions vary over the room, its velocities (at rest) not at all
+    np.testing.assert_allclose(floor, want, rtol=0.05, atol=1e-12)
+    assert floor.min() == 0.0 and floor.max() > 0.1

@@ -182,18 +182,37 @@ def test_sensitivity_compares_the_two_families_ranges_by_hand():
     assert judge.judge_sensitivity(family(wide) + family(narrow))[2][2] == "does not hold"
 
 
-def test_obs_norm_pairs_by_hand():
-    def arm(variant, levels, mean_action_shift=0.0):
-        out = []
-        for seed, x in enumerate(levels):
-            m = {M.SUCCESS_RATE: flat(x), M.EVAL_SUCCESS: flat(x),
-                 M.EVAL_SUCCESS_MEAN_ACTION: flat(x + mean_action_shift)}
-            # only the last 10% counts: the early iterations say something else
-            for v in m.values():
-                v[:90] = 0.9
-            out.append(RunSeries(variant, seed, ITS, 1000.0 * ITS, m))
-        return out
+def arm(variant, levels, mean_action_shift=0.0):
+    """Runs of ``variant``, seed s ending at levels[s] (the mean action ``shift`` above)."""
+    out = []
+    for seed, x in enumerate(levels):
+        m = {M.SUCCESS_RATE: flat(x), M.EVAL_SUCCESS: flat(x),
+             M.EVAL_SUCCESS_MEAN_ACTION: flat(x + mean_action_shift)}
+        # only the last 10% counts: the early iterations say something else
+        for v in m.values():
+            v[:90] = 0.9
+        out.append(RunSeries(variant, seed, ITS, 1000.0 * ITS, m))
+    return out
 
+
+def test_obs_norm3_reads_every_pair_of_the_three_settings_by_hand():
+    runs = (arm("adaptive", (0.30, 0.32, 0.34, 0.36))
+            + arm("adaptive + obs_norm", (0.10, 0.12, 0.14, 0.16))      # d = -0.2 each
+            + arm("adaptive + floored", (0.31, 0.31, 0.36, 0.34)))      # d = +.01 -.01 +.02 -.02
+    rows = judge.judge_obs_norm3(runs)
+    assert [r[0] for r in rows] == ["adaptive: true against false", "adaptive: floored against "
+                                    "false", "adaptive: floored against true"]
+    assert rows[0][2] == "learns less" and "D = -0.200" in rows[0][1]
+    # D = 0, SE = std(.01, -.01, .02, -.02) / 2 = 0.0079: level
+    assert rows[1][2] == "level" and "D = +0.000" in rows[1][1]
+    assert rows[2][2] == "learns more"
+    # the project's rule: a mean loss past 0.02 is "less" however noisy the seeds
+    noisy = arm("a", (0.5, 0.5, 0.5, 0.5)) + arm("a + obs_norm", (0.9, 0.1, 0.9, 0.0)) + arm(
+        "a + floored", (0.5, 0.5, 0.5, 0.5))
+    assert judge.judge_obs_norm3(noisy)[0][2] == "learns less"
+
+
+def test_obs_norm_pairs_by_hand():
     (off_a, on_a), (off_b, on_b) = judge.OBS_NORM_PAIRS
     runs = (arm(off_a, (0.20, 0.22, 0.24, 0.26)) + arm(on_a, (0.30, 0.33, 0.33, 0.36), 0.02)
             + arm(off_b, (0.20, 0.22, 0.24, 0.26)) + arm(on_b, (0.19, 0.21, 0.23, 0.24)))

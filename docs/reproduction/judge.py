@@ -6,6 +6,7 @@
     python docs/reproduction/judge.py reference EXPERIMENT --server URL  # the dense reference
     python docs/reproduction/judge.py sensitivity EXPERIMENT --server URL  # docs/sweeps.md
     python docs/reproduction/judge.py obs_norm EXPERIMENT --server URL  # docs/algorithm.md
+    python docs/reproduction/judge.py obs_norm3 EXPERIMENT --server URL  # the same, 3 settings
     (--logs DIR instead of EXPERIMENT --server: from pulled MCAP logs)
 
 Prints a Markdown table per metric judged: training reward (``train/success_rate``, the
@@ -296,6 +297,47 @@ def judge_obs_norm(runs: list[RunSeries], k: float = 2.0) -> list[tuple[str, str
     return rows
 
 
+NORM_SETTINGS = ("", " + obs_norm", " + floored")
+"""study_obs_norm_maze's and _reacher's settings per arm, as suffixes of the arm's name:
+``obs_norm`` false, true (running) and ``floored``."""
+
+
+def paired_reading(e_a: dict[int, float], e_b: dict[int, float], k: float) -> tuple[str, str]:
+    """B against A over the seeds both ran: (numbers, reading), by the rule of
+    docs/algorithm.md: *less* when D < -k SE or D < -0.02, *more* when D > k SE, else level."""
+    seeds = sorted(set(e_a) & set(e_b))
+    d = Estimate.of([e_b[s] - e_a[s] for s in seeds])
+    if d.mean < -k * d.se or d.mean < -0.02:
+        reading = "learns less"
+    elif d.mean > k * d.se:
+        reading = "learns more"
+    else:
+        reading = "level"
+    numbers = (f"E {statistics.fmean(e_a[s] for s in seeds):.3f} against "
+               f"{statistics.fmean(e_b[s] for s in seeds):.3f}; D = {d.mean:+.3f} "
+               f"({k:g} SE {k * d.se:.3f}); d per seed "
+               + ", ".join(f"{e_b[s] - e_a[s]:+.3f}" for s in seeds))
+    return numbers, reading
+
+
+def judge_obs_norm3(runs: list[RunSeries], k: float = 2.0) -> list[tuple[str, str, str]]:
+    """docs/algorithm.md, 'Input normalisation on the Maze': in each arm, every pair of the
+    three settings, the later against the earlier (true vs false, floored vs false,
+    floored vs true)."""
+    names = {r.variant for r in runs}
+    arms = sorted(n for n in names if all(n + x in names for x in NORM_SETTINGS[1:]))
+    label = {"": "false", " + obs_norm": "true", " + floored": "floored"}
+    rows = []
+    for arm in arms:
+        e = {x: {r.seed: figure_e(r) for r in runs if r.variant == arm + x}
+             for x in NORM_SETTINGS}
+        for i, a in enumerate(NORM_SETTINGS):
+            for b in NORM_SETTINGS[i + 1:]:
+                numbers, reading = paired_reading(e[a], e[b], k)
+                rows.append((f"{arm}: {label[b]} against {label[a]}", numbers, reading))
+    return rows
+
+
 def table(rows: list[tuple[str, str, str]], strict: list[tuple[str, str, str]]) -> str:
     return "\n".join(["| claim | numbers | verdict (2 SE) | stricter (2.57 SE) |",
                       "|---|---|---|---|",
@@ -306,7 +348,7 @@ def table(rows: list[tuple[str, str, str]], strict: list[tuple[str, str, str]]) 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("which", choices=["multi", "single", "maze", "reference", "sensitivity",
-                                     "obs_norm"])
+                                     "obs_norm", "obs_norm3"])
     p.add_argument("experiment", nargs="?", type=int)
     p.add_argument("--server", default="http://127.0.0.1:8000")
     p.add_argument("--logs", type=Path)
@@ -317,9 +359,9 @@ def main(argv: list[str] | None = None) -> int:
         _, runs = from_api(UserClient(args.server), args.experiment)
     else:
         p.error("give EXPERIMENT (with --server) or --logs DIR")
-    if args.which in ("reference", "sensitivity", "obs_norm"):
+    if args.which in ("reference", "sensitivity", "obs_norm", "obs_norm3"):
         judge = {"reference": judge_reference, "sensitivity": judge_sensitivity,
-                 "obs_norm": judge_obs_norm}[args.which]
+                 "obs_norm": judge_obs_norm, "obs_norm3": judge_obs_norm3}[args.which]
         rows, strict = judge(runs), judge(runs, STRICT)
         print(f"\n### The {args.which}\n\n{table(rows, strict)}")
         return 0
