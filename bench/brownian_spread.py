@@ -29,7 +29,7 @@ import numpy as np
 from compare import arm_config
 
 from regrow.core.config import TrainConfig
-from regrow.core.envs import ENVIRONMENTS, make_env
+from regrow.core.envs import make_env, names
 from regrow.core.sampler import brownian_rollouts, resample_states
 
 SIGMAS = (0.1, 0.25, 0.5, 1.0)
@@ -84,7 +84,7 @@ def spread(cfg: TrainConfig, sigma: float, repeats: int, resamples: int = 4) -> 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("env", choices=sorted(ENVIRONMENTS))
+    parser.add_argument("env", choices=names())
     parser.add_argument("--set", action="append", default=[], metavar="KEY=JSON")
     parser.add_argument("--grid", action="store_true",
                         help="every candidate (horizon, rollouts per round, set size)")

@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from regrow.core.envs import ENVIRONMENTS, make_env
+from regrow.core.envs import make_env, names
 
 
 def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -50,7 +50,7 @@ def random_success(env, starts: np.ndarray, goals: np.ndarray, std: float, horiz
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("env", choices=sorted(ENVIRONMENTS))
+    parser.add_argument("env", choices=names())
     parser.add_argument("--env-kwargs", default="{}", help="JSON keyword arguments")
     parser.add_argument("--std", type=float, nargs="+", default=[0.6, 1.0])
     parser.add_argument("--pairs", type=int, default=400)

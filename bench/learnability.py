@@ -19,21 +19,21 @@ from compare import arm_config
 
 from regrow.core import records as M
 from regrow.core.config import EvalConfig, RolloutConfig, TrainConfig, Variant
-from regrow.core.envs import ENVIRONMENTS
+from regrow.core.envs import names
 from regrow.core.fast.threads import use_one_thread
 from regrow.core.loop import Trainer
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("env", choices=sorted(ENVIRONMENTS))
+    parser.add_argument("env", choices=names())
     parser.add_argument("--minutes", type=float, default=25.0)
     parser.add_argument("--env-steps", type=float, default=None,
                         help="stop after this many learner env steps instead of --minutes")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--goal-mode", choices=["multi", "single"], default="multi")
-    parser.add_argument("--horizon", type=int, default=RolloutConfig.horizon,
-                        help="episode time limit T")
+    parser.add_argument("--horizon", type=int, default=None,
+                        help="episode time limit T (default: the environment's own)")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=JSON",
                         help="override a config field, e.g. curriculum.P_rest=0.0")
     args = parser.parse_args()

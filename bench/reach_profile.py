@@ -60,7 +60,7 @@ def main() -> None:
         if blob.status_code != 200:
             continue
         trainer = Trainer.from_checkpoint(blob.content)
-        row = profile(trainer, trainer.config.rollout.horizon)
+        row = profile(trainer, trainer.horizon)
         trainer.close()
         rows.append(row)
         print(f"{run['id']:<4} {run['variant'][:14]:<14} {run['seed']:<5} {row[0]:.3f}  "

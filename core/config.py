@@ -313,8 +313,10 @@ class RolloutConfig:
     """Env steps collected per iteration (episodes in progress are run to their end)."""
     n_envs: Count = 100
     """Environment instances stepped together; the policy runs once per step on all."""
-    horizon: Count = 50
-    """Episode time limit T; reaching it bootstraps from the value (it is not terminal)."""
+    horizon: Count | None = None
+    """Episode time limit T; reaching it bootstraps from the value (it is not terminal).
+    None: the environment's own (``BatchedEnv.horizon``, shown by ``regrow envs``: 50 for
+    regrow's own tasks)."""
     step_penalty: NonNegative = 1e-3
     """The paper's 'very small negative reward for every time step'."""
     dense_reward: NonNegative = 0.0
@@ -358,7 +360,7 @@ class TrainConfig:
     """Everything one run of Algorithm 1 depends on, apart from its seed."""
 
     env: str = "PointRoom"
-    """Registered batched environment (see ``regrow.core.envs.ENVIRONMENTS``)."""
+    """Registered batched environment (``regrow envs`` lists them; ``core/envs/registry.py``)."""
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     """Keyword arguments of the environment's constructor."""
     goal_mode: GoalMode = "multi"

@@ -160,6 +160,8 @@ class Trainer:
         # Every evaluation draws the same action noise: its changes are the policy's.
         self.eval_action_seed = int(eval_rng.integers(2**62))
 
+        self.horizon = config.rollout.horizon or env.horizon
+        """T: the spec's ``rollout.horizon``, or the environment's own."""
         self.iteration = 0
         self.on_empty_used = False  # whether this iteration's region came from on_empty
         self.env_steps = 0
@@ -288,7 +290,7 @@ class Trainer:
         cfg, r = self.config, self.config.rollout
         return collect_rollouts(
             self.env, self.learner.policy, self.learner.value, self.pair_source(),
-            batch_size=r.batch_size, n_envs=r.n_envs, horizon=r.horizon,
+            batch_size=r.batch_size, n_envs=r.n_envs, horizon=self.horizon,
             step_penalty=r.step_penalty, gamma=cfg.trpo.gamma, lam=cfg.trpo.gae_lambda,
             rng=self.rng, generator=self.action_generator, relative_goal=cfg.trpo.relative_goal,
             dense_reward=r.dense_reward, lanes=self.lanes)
@@ -353,7 +355,7 @@ class Trainer:
         starts, goals = (np.concatenate([self.eval_starts] * 2),
                          np.concatenate([self.eval_goals] * 2))
         mean_action = np.repeat([False, True], n)
-        horizon, relative = self.config.rollout.horizon, self.config.trpo.relative_goal
+        horizon, relative = self.horizon, self.config.trpo.relative_goal
         if self.lanes is not None:
             reached = self.lanes.evaluate(self.env, NumpyActor(self.learner.policy), starts,
                                           goals, mean_action, horizon=horizon,
@@ -392,7 +394,7 @@ class Trainer:
         k = min(e.video_episodes, len(self.eval_starts))
         return record_video(self.env, self.learner.policy, self.eval_starts[:k],
                             self.eval_goals[:k], iteration=i,
-                            horizon=self.config.rollout.horizon, seed=self.eval_action_seed,
+                            horizon=self.horizon, seed=self.eval_action_seed,
                             size=e.video_size, fps=render_fps(self.env),
                             relative_goal=self.config.trpo.relative_goal)
 

@@ -11,7 +11,6 @@ Validation is field-level: every error names the field it is about (its
 
 from __future__ import annotations
 
-import inspect
 from typing import Annotated, Any, Literal
 
 from pydantic import (
@@ -38,7 +37,13 @@ from regrow.core.config import (
     TRPOConfig,
     Variant,
 )
-from regrow.core.envs import ENVIRONMENTS, env_class
+from regrow.core.envs.registry import (
+    NAME,
+    EnvironmentUnavailable,
+    UnknownEnvironment,
+    lookup,
+    names,
+)
 from regrow.core.overrides import SECTIONS, SHARED, Overrides
 
 __all__ = ["MAX_ITERATIONS", "ExperimentSpec", "VariantSpec"]
@@ -50,6 +55,20 @@ DEFAULT_SEEDS = [0, 1, 2, 3, 4, 5]
 
 VariantName = Annotated[str, Field(min_length=1, max_length=64,
                                    pattern=r"^[A-Za-z0-9][A-Za-z0-9 ._+=()\-]*$")]
+
+
+class EnvProblem(ValueError):
+    """What ``ExperimentSpec.check_env`` found wrong, and the field it is about (``env`` or
+    ``env_kwargs``), for the server's 422."""
+
+    def __init__(self, field: str, message: str):
+        self.field = field
+        super().__init__(message)
+
+
+def _registered_names(schema: dict[str, Any]) -> None:
+    """The names registered where the schema is made (the server's: the only ones it takes)."""
+    schema["enum"] = list[JsonValue](names())
 
 
 class VariantSpec(BaseModel):
@@ -113,8 +132,11 @@ class ExperimentSpec(BaseModel):
     name: str = Field(min_length=1, max_length=200)
     description: str = Field(default="", max_length=2000,
                              description="free text: purpose, compute budget, ...")
-    env: str = Field(description="a registered environment, e.g. 'PointRoom'",
-                     json_schema_extra={"enum": list[JsonValue](sorted(ENVIRONMENTS))})
+    env: str = Field(
+        max_length=64, pattern=NAME.pattern,
+        description="a registered environment's name (`regrow envs` lists them), e.g. "
+                    "'PointRoom'; never an import path",
+        json_schema_extra=_registered_names)
     env_kwargs: dict[str, Any] = Field(default_factory=dict)
     goal_mode: Literal["multi", "single"] = "multi"
     iterations: Iterations
@@ -133,40 +155,21 @@ class ExperimentSpec(BaseModel):
     eval: EvalConfig = Field(default_factory=EvalConfig)
     variants: list[VariantSpec] = Field(min_length=1, max_length=MAX_VARIANTS)
 
-    @field_validator("env")
-    @classmethod
-    def _known_env(cls, env: str) -> str:
-        if env not in ENVIRONMENTS:
-            known = ", ".join(sorted(ENVIRONMENTS))
-            raise ValueError(f"unknown environment {env!r}; known: {known}")
-        return env
-
-    @field_validator("env_kwargs")
-    @classmethod
-    def _env_kwargs_fit(cls, kwargs: dict[str, Any], info: ValidationInfo) -> dict[str, Any]:
-        """The names must fit the environment's constructor. The values are checked by
-        ``check_env``, which builds it: parsing a stored spec (the server's cache, a claim)
-        builds no environment."""
-        name = info.data.get("env", "")
-        if name in ENVIRONMENTS and kwargs:
-            try:
-                inspect.signature(env_class(name)).bind(**kwargs)
-            except TypeError as e:
-                raise ValueError(f"does not fit {name}: {e}") from None
-        return kwargs
-
     def check_env(self) -> None:
-        """Build the environment once with ``env_kwargs`` (milliseconds), as a worker will:
-        values that fit the signature but not the environment (a seed inside a wall, a
-        thread count of 0) fail here, before the experiment is stored. Raises ValueError
-        whose message starts ``does not fit ENV``; the server answers it with a 422 at
-        ``env_kwargs``."""
-        if not self.env_kwargs:
-            return
+        """Look the environment up and build it once with ``env_kwargs`` (milliseconds to a
+        second), as a worker will: an unknown name, a broken plugin and values that do not
+        fit the environment (a seed inside a wall, a thread count of 0) fail here, before
+        the experiment is stored. Raises ``EnvProblem`` naming the field to blame."""
         try:
-            env = env_class(self.env)(**self.env_kwargs)
+            reg = lookup(self.env)
+        except (UnknownEnvironment, EnvironmentUnavailable) as e:
+            raise EnvProblem("env", str(e)) from None
+        try:
+            env = reg.make(**self.env_kwargs)
         except (TypeError, ValueError) as e:
-            raise ValueError(f"does not fit {self.env}: {e}") from None
+            raise EnvProblem("env_kwargs", f"does not fit {self.env}: {e}") from None
+        except EnvironmentUnavailable as e:
+            raise EnvProblem("env", str(e)) from None
         env.close()
 
     @field_validator("seeds")

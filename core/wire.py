@@ -97,6 +97,10 @@ class RunOut(BaseModel):
 
 class ClaimIn(Strict):
     worker: str = Field(default="worker", min_length=1, max_length=200)
+    skip_experiments: list[Annotated[int, Field(ge=1)]] = Field(
+        default_factory=list, max_length=10_000,
+        description="experiments this worker cannot train (it lacks their environment): "
+                    "their runs are left to other workers")
 
 
 class CheckpointInfo(BaseModel):

@@ -11,6 +11,7 @@
                                              from pulled MCAP logs instead of the server;
                                              --regions [VARIANT:SEED]: the paper's Fig. 2)
     regrow presets                    the bundled experiment presets
+    regrow envs                       the environments registered here (and broken plugins)
 
 Server URL and token come from --server / --token or REGROW_SERVER / REGROW_TOKEN.
 Subcommands import their component lazily: a worker machine needs only the worker's
@@ -117,6 +118,12 @@ def cmd_status(args: argparse.Namespace) -> int:
             for r in runs]
     print(format_table(["run", "variant", "seed", "state", "attempt", "iteration", "worker",
                         "error"], rows))
+    errors: dict[str, list[str]] = {}  # each failure's last line in full, once
+    for r in runs:
+        if r["state"] == "failed" and r["error"]:
+            errors.setdefault(r["error"].strip().split("\n")[-1], []).append(str(r["id"]))
+    for message, ids in errors.items():
+        print(f"\nrun{'s' * (len(ids) > 1)} {', '.join(ids)} failed: {message}")
     from regrow import report
     text = report.outcome(c, runs)
     if text is not None:
@@ -204,6 +211,24 @@ def cmd_presets(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_envs(args: argparse.Namespace) -> int:
+    """Every environment registered on this machine, built once to read its dimensions."""
+    from regrow.core.envs import registry
+    regs = list(registry.discover().values()) + registry.broken()
+    rows, failed = [], []
+    for d in map(registry.describe, sorted(regs, key=lambda r: (r.name, r.package))):
+        if d["error"]:
+            failed.append(d)
+            continue
+        rows.append([d["name"], d["package"], d["state_dim"], d["obs_dim"], d["goal_dim"],
+                     d["action_dim"], f"{d['epsilon']:g}", d["horizon"]])
+    print(format_table(["name", "from", "state", "obs", "goal", "action", "epsilon",
+                        "horizon"], rows))
+    for d in failed:
+        print(f"\n{d['name']} ({d['package']}) cannot be used here: {d['error']}")
+    return 0
+
+
 def cmd_up(args: argparse.Namespace) -> int:
     require_extra("up", "server,worker", "fastapi", "sqlalchemy", "uvicorn", "torch",
                   "threadpoolctl", "PIL")
@@ -273,6 +298,8 @@ def parser() -> argparse.ArgumentParser:
                          "snapshots and two between)")
     remote(sp)
     sp.set_defaults(func=cmd_report)
+    sp = sub.add_parser("envs", help="the environments registered on this machine")
+    sp.set_defaults(func=cmd_envs)
     sp = sub.add_parser("presets", help="list the bundled experiment presets")
     sp.set_defaults(func=cmd_presets)
     sp = sub.add_parser("up", help="server + local workers + an experiment, with progress")

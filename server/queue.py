@@ -18,6 +18,8 @@ attempt still holds the run.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 from sqlalchemy import CursorResult, and_, delete, func, or_, select, update
 from sqlalchemy.orm import Session
 
@@ -41,19 +43,19 @@ def fail_exhausted(session: Session, *, now: float, max_attempts: int) -> int:
 
 
 def claim(session: Session, *, worker: str, now: float, lease_seconds: float,
-          max_attempts: int) -> Run | None:
-    """Take the oldest queued run, or one whose lease expired; None if there is none.
+          max_attempts: int, skip_experiments: Sequence[int] = ()) -> Run | None:
+    """Take the oldest queued run, or one whose lease expired, of an experiment not in
+    ``skip_experiments``; None if there is none.
 
     Runs past the attempt limit are never taken (the WHERE clause); marking them failed
     is ``fail_exhausted``'s job, which the caller runs first.
     """
-    candidate = (
-        select(Run.id)
-        .where(or_(Run.state == RunState.QUEUED,
-                   and_(Run.state == RunState.RUNNING, Run.lease_until < now)),
-               Run.attempt - Run.released < max_attempts)
-        .order_by(Run.id)
-        .limit(1))
+    available = [or_(Run.state == RunState.QUEUED,
+                     and_(Run.state == RunState.RUNNING, Run.lease_until < now)),
+                 Run.attempt - Run.released < max_attempts]
+    if skip_experiments:
+        available.append(Run.experiment_id.not_in(list(skip_experiments)))
+    candidate = select(Run.id).where(*available).order_by(Run.id).limit(1)
     if session.get_bind().dialect.name == "postgresql":
         candidate = candidate.with_for_update(skip_locked=True)
     row = session.execute(

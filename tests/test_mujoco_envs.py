@@ -398,9 +398,9 @@ def test_importing_the_package_registers_every_gymnasium_id():
     import subprocess
     import sys
 
-    from regrow.core.config import RolloutConfig
+    from regrow.core.envs.base import BatchedEnv
     from regrow.core.envs.gym_ids import ENV_IDS, MAX_EPISODE_STEPS
-    assert RolloutConfig().horizon == MAX_EPISODE_STEPS
+    assert BatchedEnv.horizon == MAX_EPISODE_STEPS
     code = ("import gymnasium as gym, regrow; gym.register_envs(regrow); "
             f"ids = {sorted(ENV_IDS)!r}; "
             "missing = [i for i in ids if i not in gym.registry]; assert not missing, missing; "

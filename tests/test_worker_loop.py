@@ -10,7 +10,7 @@ class EmptyQueue:
     def __init__(self):
         self.claims = 0
 
-    def claim(self, worker):
+    def claim(self, worker, skip_experiments=()):
         self.claims += 1
         return None
 

@@ -9,7 +9,7 @@ import logging
 import random
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from typing import Any
 
 import httpx
@@ -103,8 +103,10 @@ class ServerClient(ApiClient):
             raise ServerError(r.status_code, error_detail(r))
         return r
 
-    def claim(self, worker: str) -> ClaimOut | None:
-        r = self._request("POST", "/worker/claim", json=ClaimIn(worker=worker).model_dump())
+    def claim(self, worker: str, skip_experiments: Collection[int] = ()) -> ClaimOut | None:
+        """The next run, or None when the queue holds none but those of ``skip_experiments``."""
+        body = ClaimIn(worker=worker, skip_experiments=sorted(skip_experiments))
+        r = self._request("POST", "/worker/claim", json=body.model_dump())
         return None if r.status_code == 204 else ClaimOut.model_validate(r.json())
 
     def heartbeat(self, run_id: int, attempt: int) -> bool:

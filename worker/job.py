@@ -26,6 +26,7 @@ from __future__ import annotations
 import contextlib
 import enum
 import logging
+import socket
 import threading
 import time
 import traceback
@@ -34,6 +35,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from regrow.core import records as M
+from regrow.core.envs import EnvironmentUnavailable, UnknownEnvironment
 from regrow.core.loop import Trainer
 from regrow.core.records import IterationRecord
 from regrow.core.wire import ClaimOut
@@ -53,6 +55,14 @@ class Outcome(enum.StrEnum):
     """The lease went to another attempt (or the server was gone too long): stop writing."""
     BROKEN = "broken"
     """This worker cannot write its local files: the run was given back; stop claiming."""
+    UNAVAILABLE = "unavailable"
+    """This worker cannot build the run's environment (not installed here, or its plugin
+    broken): the run failed with the reason, and the worker leaves the experiment's other
+    runs to workers that have it."""
+
+
+class EnvironmentMissing(Exception):
+    """The run's environment cannot be built on this worker (``core/envs/registry.py``)."""
 
 
 @dataclass(frozen=True)
@@ -69,8 +79,9 @@ class JobOptions:
 
 class Job:
     def __init__(self, client: ServerClient, claim: ClaimOut, options: JobOptions,
-                 stop: threading.Event):
+                 stop: threading.Event, worker_name: str = "worker"):
         self.client = client
+        self.worker_name = worker_name
         self.claim = claim
         self.options = options
         self.stop = stop
@@ -85,6 +96,16 @@ class Job:
         """The iteration of the last checkpoint this attempt stored."""
 
     def _trainer(self) -> Trainer:
+        try:
+            return self._new_trainer()
+        except (UnknownEnvironment, EnvironmentUnavailable) as e:
+            raise EnvironmentMissing(
+                f"worker {self.worker_name} on {socket.gethostname()} cannot build "
+                f"environment {self.spec.env!r}: {e}. Install the package that registers it "
+                f"on the workers (`regrow envs` lists what a machine has), then retry the "
+                f"run.") from None
+
+    def _new_trainer(self) -> Trainer:
         ckpt = self.claim.checkpoint
         if ckpt is not None:
             blob = self.client.get_checkpoint(self.run_id, ckpt.sha256)
@@ -168,6 +189,16 @@ class Job:
             self.client.release(self.run_id, self.attempt)
         return Outcome.BROKEN
 
+    def _on_missing(self, e: Exception, _: Sender) -> Outcome:
+        """No environment to train on: fail the run with the reason, no traceback (it is
+        not retried: every attempt here would fail the same way)."""
+        log.error("%s failed: %s", self.name, e)
+        try:
+            self.client.fail(self.run_id, self.attempt, str(e))
+        except (LeaseLost, GaveUp):
+            return Outcome.LOST
+        return Outcome.UNAVAILABLE
+
     def _on_failed(self, _: Exception, sender: Sender) -> Outcome:
         """Training raised: store what was done, then fail the run with the traceback."""
         error = traceback.format_exc()
@@ -185,6 +216,7 @@ class Job:
         (PostsLost, _on_refused),     # the sender's posts were refused or never landed
         (LeaseLost, _on_refused),     # a write of this job was refused (409)
         (GaveUp, _on_unreachable),    # the server stayed unreachable past the retry budget
+        (EnvironmentMissing, _on_missing),  # this worker lacks the run's environment
         (OSError, _on_broken),        # the worker's disk or installation
         (Exception, _on_failed),      # anything else: a bug, a diverged run
     )
@@ -278,13 +310,20 @@ class Job:
 
 
 def claim_and_run(client: ServerClient, worker_name: str, options: JobOptions,
-                  stop: threading.Event) -> Outcome | None:
-    """run_once: claim one run and execute it; None when the queue is empty."""
-    claim = client.claim(worker_name)
+                  stop: threading.Event, skip: set[int] | None = None) -> Outcome | None:
+    """run_once: claim one run and execute it; None when the queue is empty. ``skip``: the
+    experiments this worker cannot train, which it grows when a run's environment turns out
+    to be missing here (``Outcome.UNAVAILABLE``)."""
+    skip = set() if skip is None else skip
+    claim = client.claim(worker_name, skip)
     if claim is None:
         return None
     log.info("claimed run %s (attempt %s)", claim.run.id, claim.attempt)
     started = time.monotonic()
-    outcome = Job(client, claim, options, stop).execute()
+    outcome = Job(client, claim, options, stop, worker_name).execute()
+    if outcome == Outcome.UNAVAILABLE:
+        skip.add(claim.run.experiment_id)
+        log.warning("experiment %d needs environment %r, which this worker lacks: leaving its "
+                    "other runs to other workers", claim.run.experiment_id, claim.spec.env)
     log.info("run %s %s in %.1f s", claim.run.id, outcome, time.monotonic() - started)
     return outcome

@@ -86,11 +86,13 @@ class Worker:
         self.wait = wait or self.stop.wait
         self.rng = rng or random.Random()
         self.outcomes: list[Outcome] = []
+        self.skip: set[int] = set()
+        """Experiments whose environment this worker lacks: it claims none of their runs."""
         self.unreachable = False
         """The loop stopped because the server stayed unreachable (``--burst``)."""
 
     def run_once(self) -> Outcome | None:
-        return claim_and_run(self.client, self.name, self.options, self.stop)
+        return claim_and_run(self.client, self.name, self.options, self.stop, self.skip)
 
     def loop(self) -> list[Outcome]:
         idle = 0.5

@@ -51,6 +51,8 @@ class BatchedEnv(ABC):
     """Success radius in goal space: a goal is reached within this distance of it."""
     velocity_dims: slice = slice(0, 0)
     """The state's velocity components, which ``at_rest`` zeroes (none by default)."""
+    horizon: int = 50
+    """The episode time limit T of a run whose spec does not state ``rollout.horizon``."""
 
     @property
     def threads(self) -> int:

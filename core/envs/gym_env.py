@@ -40,12 +40,12 @@ import numpy as np
 from gymnasium import spaces
 
 from regrow.core.config import RolloutConfig
-from regrow.core.envs import make_env
+from regrow.core.envs import BatchedEnv, make_env
 from regrow.core.envs.gym_ids import ENV_IDS, register_envs
 from regrow.core.envs.render import render_fps
 
 DEFAULT_PENALTY = RolloutConfig().step_penalty
-DEFAULT_HORIZON = RolloutConfig().horizon
+DEFAULT_HORIZON = BatchedEnv.horizon
 
 
 RENDER_SIZE = (96, 96)

@@ -41,6 +41,10 @@ from regrow.core.fast.mj_clock import use_cheap_clock
 
 FULL = mujoco.mjtState.mjSTATE_FULLPHYSICS
 CTRL = int(mujoco.mjtState.mjSTATE_CTRL)
+WARM = int(mujoco.mjtState.mjSTATE_QPOS | mujoco.mjtState.mjSTATE_QVEL
+           | mujoco.mjtState.mjSTATE_WARMSTART)
+"""A state with its solver's warm start: qpos, qvel, qacc_warmstart, in that order."""
+WARM_IN = WARM | CTRL
 MAX_THREADS = 64
 MIN_LANE_STEPS = 64
 """Fewest MuJoCo steps (instances x steps per call) worth handing a lane of ``run``'s cut:
@@ -171,6 +175,26 @@ class MjBatch:
             for f in futures:
                 f.result()
         return out[:, -1, :].copy()
+
+    def run_warm(self, states: np.ndarray, ctrl: np.ndarray, nstep: int) -> np.ndarray:
+        """States (qpos, qvel, qacc_warmstart) after ``nstep`` steps of ``ctrl`` (n, nu), each
+        instance with its solver warm-started as a single ``MjData`` would be after its
+        previous step: ``mj_setState``, ``mj_step``, ``mj_getState`` on lane 0's data, one
+        instance at a time. The very computation of Gymnasium's ``MujocoEnv.step``; a
+        ``rollout`` call starts each instance's solver cold, which in contact moves the
+        result by up to the solver's tolerance (6e-6 m within 100 steps of PointMaze)."""
+        lane = self._lanes[0]
+        m, d = self.model, lane.data[0]
+        rows = np.concatenate([states, ctrl], axis=1)
+        out = np.empty_like(states)
+        t0 = time.perf_counter()
+        for i in range(len(rows)):
+            mujoco.mj_setState(m, d, rows[i], WARM_IN)
+            mujoco.mj_step(m, d, nstep)
+            mujoco.mj_getState(m, d, out[i], WARM)
+        lane.seconds += time.perf_counter() - t0
+        lane.steps += len(rows) * nstep
+        return out
 
     def close(self) -> None:
         """Stop the helper threads and free the lanes (a ``lane(k)`` view frees nothing)."""

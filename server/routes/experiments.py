@@ -10,7 +10,7 @@ from fastapi import APIRouter, Query, status
 from fastapi.exceptions import RequestValidationError
 
 from regrow.core import records as M
-from regrow.core.spec import ExperimentSpec
+from regrow.core.spec import EnvProblem, ExperimentSpec
 from regrow.core.wire import (
     CurvesOut,
     ExperimentDetail,
@@ -35,9 +35,10 @@ DEFAULT_CURVES = [M.SUCCESS_RATE, M.EVAL_SUCCESS, M.EVAL_SUCCESS_MEAN_ACTION, M.
 def create_experiment(spec: ExperimentSpec, state: State) -> ExperimentDetail:
     try:  # the one environment build of an experiment's life on the server
         spec.check_env()
-    except ValueError as e:
-        raise RequestValidationError([{"loc": ("body", "env_kwargs"), "msg": f"Value error, {e}",
-                                       "type": "value_error", "input": spec.env_kwargs}]) from None
+    except EnvProblem as e:
+        raise RequestValidationError([{"loc": ("body", e.field), "msg": f"Value error, {e}",
+                                       "type": "value_error",
+                                       "input": getattr(spec, e.field)}]) from None
     with state.db.write() as s:
         exp = store.create_experiment(s, spec=spec, now=time.time())
         return store.experiment_detail(s, exp, spec)

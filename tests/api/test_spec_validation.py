@@ -116,3 +116,51 @@ def test_an_override_is_answered_at_its_field_over_http(make_client, sqlite_url)
     body["variants"][1]["overrides"] = {"eval": {"n_pairs": 5}}
     r = make_client(sqlite_url).post("/api/v1/experiments", json=body)
     assert r.status_code == 422 and "eval is shared by every variant" in r.text and "'a'" in r.text
+
+
+@pytest.fixture
+def plugin(tmp_path):
+    from plugins import installed
+    with installed(tmp_path / "site") as root:
+        yield root
+
+
+def test_the_server_takes_a_task_a_package_registered(client, plugin):
+    r = client.post("/api/v1/experiments", json=spec(env="fake-room"))
+    assert r.status_code == 201, r.text
+    assert r.json()["env"] == "fake-room"
+    schema = client.get("/openapi.json").json()["components"]["schemas"]["ExperimentSpec"]
+    assert "fake-room" in schema["properties"]["env"]["enum"]
+
+
+def test_an_unknown_name_is_a_422_listing_the_names_registered_on_the_server(client, plugin):
+    r = client.post("/api/v1/experiments", json=spec(env="my-task"))
+    assert r.status_code == 422, r.text
+    (error,) = r.json()["detail"]
+    assert error["loc"] == ["body", "env"]
+    assert "unknown environment 'my-task'" in error["msg"]
+    assert "fake-room" in error["msg"] and "PointMaze_Medium" in error["msg"]
+
+
+def test_a_broken_plugin_is_a_422_with_its_name_and_error(client, plugin):
+    r = client.post("/api/v1/experiments", json=spec(env="broken-task"))
+    assert r.status_code == 422, r.text
+    (error,) = r.json()["detail"]
+    assert error["loc"] == ["body", "env"]
+    assert "broken-task" in error["msg"] and "regrow-fake-plugin 1.2" in error["msg"]
+    assert "the plugin's own error" in error["msg"]
+    assert client.get("/api/v1/experiments").json()["total"] == 0
+
+
+@pytest.mark.parametrize("env", ["regrow_side_effect:make", "regrow_side_effect",
+                                 "regrow_side_effect.make", "os:system", "../regrow_side_effect",
+                                 "regrow.core.envs.point_room:PointRoom"])
+def test_a_spec_cannot_make_the_server_import_a_module(client, plugin, env):
+    """The side-effect module lies on the server's path; a spec naming it (as a module, an
+    import path, a file) is refused, and the module is never imported."""
+    import sys
+    r = client.post("/api/v1/experiments", json=spec(env=env))
+    assert r.status_code == 422, r.text
+    assert r.json()["detail"][0]["loc"] == ["body", "env"]
+    assert "regrow_side_effect" not in sys.modules
+    assert not (plugin / "IMPORTED").exists()

@@ -65,14 +65,14 @@ class Workers:
         self.url, self.tmp = url, tmp
         self.procs: list[subprocess.Popen] = []
 
-    def start(self, *args: str, name: str = "w") -> subprocess.Popen:
+    def start(self, *args: str, name: str = "w", env: dict | None = None) -> subprocess.Popen:
         log = open(self.tmp / f"worker-{name}-{len(self.procs)}.log", "wb")  # noqa: SIM115
         proc = subprocess.Popen(
             [sys.executable, "-m", "regrow.worker", "--server", self.url, "--name", name,
              "--log-dir", str(self.tmp / f"parts-{name}"), "--retry-for", "60",
              "--post-interval", "0.1", *args],
             cwd=REPO, stdout=log, stderr=subprocess.STDOUT,
-            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+            env={**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})})
         proc.log_path = log.name  # type: ignore[attr-defined]
         self.procs.append(proc)
         return proc
