@@ -28,9 +28,12 @@ batch 64 with the policy >= 3,000 env steps/s per core and >= 0.8x raw, raw bein
 ``reference_step`` (plain ``mj_step``, one instance at a time) over the same states
 and actions, so the same pushes and settle steps; ``gym.make_vec`` of SparseReacher with
 64 environments (regrow's native VectorEnv, autoreset included) >= 0.8x raw, printed
-beside Gymnasium's ``sync`` vectorisation.
+beside Gymnasium's ``sync`` vectorisation; the generic ``MujocoTask`` (issue 39) on
+Gymnasium-Robotics' PointMaze_Medium model at batch 64 with the policy >= 0.8x raw
+``mj_step`` of that model, and AntMaze_UMaze's rate beside it.
 
     python bench/envs.py [--seconds 1.0] [--repeats 3] [--block 0.25] [--pairs 15]
+    python bench/envs.py --only robotics
 """
 
 from __future__ import annotations
@@ -256,6 +259,39 @@ def maze_targets(S: float, repeats: int, B: float, P: int, verdicts: list) -> No
     verdicts.append(("Maze b64 + policy >= 0.8x raw", ratio >= 0.8, ratio))
 
 
+def robotics_targets(S: float, repeats: int, B: float, P: int, verdicts: list) -> None:
+    """MujocoTask on models regrow did not write: Gymnasium-Robotics' PointMaze_Medium (the
+    target) and AntMaze_UMaze (its rate, for sizing runs), against raw ``mj_step`` of the
+    same model in a Python loop (frame skip steps of a random control per env step)."""
+    for name in ("PointMaze_Medium", "AntMaze_UMaze"):
+        env = make_env(name)
+        torch.manual_seed(0)
+        policy = GaussianPolicy(env.obs_dim + env.goal_dim, env.action_dim, (64, 64), -0.5)
+        rows: dict[str, list[float]] = {}
+        refs = []
+        batches = (1, 16, 64, 256) if name.startswith("Point") else (16, 64)
+        for _ in range(repeats):
+            refs.append(raw_mj_step(env.model, env.frame_skip, S))
+            for b in batches:
+                rows.setdefault(f"random b{b}", []).append(batched(env, b, S, None))
+                rows.setdefault(f"policy b{b}", []).append(batched(env, b, S, policy))
+        raw = statistics.median(refs)
+        print(f"{name} through MujocoTask (env steps/s; frame skip {env.frame_skip}, the "
+              f"warm start carried: Gymnasium-Robotics' stepping to the bit)")
+        print(f"  raw mj_step x{env.frame_skip}, 1 thread: {raw:10,.0f}")
+        for row, values in rows.items():
+            v = statistics.median(values)
+            print(f"  MujocoTask, {row:19s} {v:10,.0f}  ({v / raw:.2f}x raw)")
+        if name.startswith("Point"):
+            ratio, r, c = paired(lambda t, e=env: raw_mj_step(e.model, e.frame_skip, t),
+                                 lambda t, e=env, p=policy: batched(e, 64, t, p), B, P)
+            print(f"  paired: {name} b64 + policy: {c:,.0f} vs {r:,.0f} env steps/s, "
+                  f"ratio {ratio:.2f}")
+            verdicts.append((f"{name} (MujocoTask) b64 + policy >= 0.8x raw", ratio >= 0.8,
+                             ratio))
+        env.close()
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=1.0)
@@ -264,10 +300,18 @@ def main() -> None:
                         help="seconds per block of a paired measurement")
     parser.add_argument("--pairs", type=int, default=15,
                         help="block pairs per target ratio")
+    parser.add_argument("--only", choices=["robotics"], default=None,
+                        help="measure only Gymnasium-Robotics' models through MujocoTask")
     args = parser.parse_args()
     use_one_thread()
     S = args.seconds
     verdicts = []
+    if args.only == "robotics":
+        robotics_targets(S, args.repeats, args.block, args.pairs, verdicts)
+        print("Targets:")
+        for name, ok, value in verdicts:
+            print(f"  {'meets' if ok else 'MISSES'}: {name} (measured {value:,.2f})")
+        return
 
     reacher = make_env("SparseReacher")
     reacher2 = make_env("SparseReacher", nthread=2)
@@ -316,6 +360,7 @@ def main() -> None:
     no_cliff(reacher, policy, B, P, verdicts)
 
     maze_targets(S, args.repeats, B, P, verdicts)
+    robotics_targets(S, args.repeats, B, P, verdicts)
     print("Targets:")
     for name, ok, value in verdicts:
         print(f"  {'meets' if ok else 'MISSES'}: {name} (measured {value:,.2f})")

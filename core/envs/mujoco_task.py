@@ -48,6 +48,8 @@ from regrow.core.envs.mj_batch import MjBatch, MjLanes
 from regrow.core.envs.render import TopDown
 
 AXES = {"x": 0, "y": 1, "z": 2}
+FREE, BALL = int(mujoco.mjtJoint.mjJNT_FREE), int(mujoco.mjtJoint.mjJNT_BALL)
+SLIDE, HINGE = int(mujoco.mjtJoint.mjJNT_SLIDE), int(mujoco.mjtJoint.mjJNT_HINGE)
 MAX_ROUNDS = 100
 """Rounds of rejection sampling before ``sample_uniform_states`` gives up."""
 
@@ -160,9 +162,8 @@ class MujocoTask(MjLanes, BatchedEnv):
         for i in idx:
             j = int(np.searchsorted(m.jnt_qposadr, i, side="right") - 1)
             k = i - m.jnt_qposadr[j]
-            kind = m.jnt_type[j]
-            linear = kind in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE) or (
-                kind == mujoco.mjtJoint.mjJNT_FREE and k < 3)
+            kind = int(m.jnt_type[j])
+            linear = kind in (HINGE, SLIDE) or (kind == FREE and k < 3)
             speed.append(m.jnt_dofadr[j] + k if linear else -1)
         return idx, None if min(speed) < 0 else np.array(speed)
 
@@ -186,15 +187,15 @@ class MujocoTask(MjLanes, BatchedEnv):
         bounds = []
         for j in range(m.njnt):
             joint = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or f"joint {j}"
-            kind = m.jnt_type[j]
-            if kind in (mujoco.mjtJoint.mjJNT_FREE, mujoco.mjtJoint.mjJNT_BALL):
+            kind = int(m.jnt_type[j])
+            if kind in (FREE, BALL):
                 raise ValueError(f"{self.name}: joint {joint!r} is a free or ball joint; "
                                  "declare uniform_qpos(n, rng) for the uniform states")
             if joint in ranges:
                 lo, hi = ranges[joint]
             elif m.jnt_limited[j]:
                 lo, hi = m.jnt_range[j]
-            elif kind == mujoco.mjtJoint.mjJNT_HINGE:
+            elif kind == HINGE:
                 lo, hi = -np.pi, np.pi
             else:
                 raise ValueError(f"{self.name}: slide joint {joint!r} has no range; give it "

@@ -3,16 +3,13 @@ through the real API with fabricated runs."""
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import pytest
+from browser import CHROMIUM, FLAGS
 from fabricated import fabricate
 from live_server import REPO, LiveServer
 
-CHROMIUM = os.environ.get("REGROW_CHROMIUM", "/usr/bin/chromium")
-FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-         "--disable-component-update", "--no-first-run"]
 OUTPUT = REPO / "test-output"
 
 
