@@ -56,8 +56,8 @@ from regrow.core.envs.maze import reference_step
 from regrow.core.envs.sparse_reacher import REACHER_XML
 from regrow.core.fast.passes import NumpyActor
 from regrow.core.fast.threads import use_one_thread
+from regrow.core.play import policy_input, run_in_lanes
 from regrow.core.policy import GaussianPolicy
-from regrow.core.rollouts import policy_input, run_in_lanes
 
 BATCHES = (1, 16, 64, 256)
 

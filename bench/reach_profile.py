@@ -22,12 +22,12 @@ import torch
 from regrow.client import UserClient
 from regrow.core.fast.passes import NumpyActor
 from regrow.core.loop import Trainer
-from regrow.core.rollouts import policy_input
+from regrow.core.play import policy_input
 
 
 def profile(trainer: Trainer, horizon: int) -> tuple[float, ...]:
     env, policy = trainer.env, trainer.learner.policy
-    goals, relative = trainer.eval_goals, trainer.config.trpo.relative_goal
+    goals, relative = trainer.eval_goals, trainer.config.policy.relative_goal
     states = trainer.eval_starts.copy()
     eps = getattr(env, "epsilon", 0.02)
     closest = np.full(len(states), np.inf)

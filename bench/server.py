@@ -50,7 +50,7 @@ def snapshot(rng: np.random.Generator, n: int = 200) -> dict:
 def records(rng: np.random.Generator, iterations: int) -> list[dict]:
     snap = snapshot(rng)
     names = ["train/success_rate", "train/episode_return", "train/episode_length",
-             "sampler/sigma", "sampler/r_avg", "trpo/kl", "trpo/entropy", "trpo/value_loss",
+             "sampler/sigma", "sampler/r_avg", "trpo/kl", "trpo/entropy", "value/loss",
              "time/rollouts", "time/update", "perf/env_steps_per_s", "sampler/n_s"]
     return [{"iteration": i, "env_steps": 5000 * i, "snapshot": snap,
              "metrics": {n: float(v) for n, v in zip(names, rng.uniform(size=len(names)),

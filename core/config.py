@@ -193,18 +193,60 @@ class Variant:
         return None
 
 
+Activation = Literal["tanh", "relu"]
+ObsNorm = Annotated[bool, Strict()] | Literal["floored"]
+
+
+@dataclass(frozen=True, config=CONFIG)
+class PolicyConfig:
+    """The networks every learner trains: the Gaussian policy pi(a | s, g) and the value
+    network V(s, g), both MLPs on the same inputs (``core/policy.py``)."""
+
+    hidden: Annotated[tuple[Width, ...],
+                      Field(min_length=1, max_length=MAX_LAYERS)] = (64, 64)
+    """Hidden layer widths of the policy's and the value network's MLPs."""
+    activation: Activation = "tanh"
+    """The hidden layers' nonlinearity, in both networks."""
+    init_log_std: Annotated[float, Field(ge=-20.0, le=5.0, allow_inf_nan=False)] = -0.5
+    """Initial state-independent log std of the Gaussian policy."""
+    relative_goal: Annotated[bool, Strict()] = False
+    """Give both networks the offset f_g(s) - g besides obs(s) and g."""
+    obs_norm: ObsNorm = True
+    """Normalise the networks' inputs by their running mean and variance, clipped to +/-5
+    (``core/input_norm.py``, as OpenAI Baselines); ``floored``: the same, each variance
+    floored by that input's variance over uniform start-goal pairs; false: raw inputs."""
+
+
+@dataclass(frozen=True, config=CONFIG)
+class ValueConfig:
+    """The value network's fit, shared by every learner, and the advantages it gives."""
+
+    lr: Positive = 1e-3
+    """Adam's learning rate."""
+    epochs: Small = 3
+    """Passes over the batch per fit (3, as OpenAI Baselines' TRPO: it learnt as well as 5
+    in paired runs, in 40% less of the fit's time)."""
+    minibatch: Steps = 512
+    """Rows per Adam step."""
+    gamma: Annotated[float, Field(gt=0.0, le=1.0, allow_inf_nan=False)] = 0.99
+    """Discount factor."""
+    gae_lambda: Unit = 0.97
+    """GAE's lambda."""
+
+
 @dataclass(frozen=True, config=CONFIG)
 class TRPOConfig:
-    """The learner: TRPO (Schulman et al., 2015) with GAE (Schulman et al., 2016)."""
+    """TRPO's update (Schulman et al., 2015): its trust region, conjugate gradient and
+    line search."""
 
     retired = frozenset({"vf_optimizer"})
     """Keys of earlier versions, accepted and dropped so old specs and checkpoints load:
     ``vf_optimizer`` had the one choice ``adam``, which the value network always uses."""
 
     implementation: Literal["fast", "reference"] = "fast"
-    """Which TRPO runs the update (``core/learner.py``): ``reference``, autograd and
-    ``torch.optim`` (``core/trpo.py``, any network), or ``fast``, the same update to
-    float32 rounding with closed-form products in NumPy (``core/fast/trpo.py``)."""
+    """Which TRPO runs the update (``core/trpo.py``): ``fast``, the products J v and J^T u
+    in closed form for the MLPs of ``core/policy.py``, or ``reference``, autograd's;
+    the same update to float32 rounding (tested)."""
     max_kl: Positive = 0.01
     """Trust-region bound delta on the mean KL(pi_old || pi_new)."""
     cg_iters: Small = 10
@@ -213,68 +255,67 @@ class TRPOConfig:
     """Damping added to the Fisher-vector product: (F + damping I) v."""
     fvp_stride: Small = 10
     """Conjugate gradient's Fisher-vector products use n / fvp_stride of the batch's n
-    rows (1: the whole batch). F is an average over states, so an unbiased subsample
-    estimates it at a fraction of the cost; which rows is ``fvp_rows``. 10 learnt as well
-    as the whole batch in paired runs at a quarter less of an iteration's time, and 20
-    learnt measurably less (``docs/algorithm.md``, "The Fisher subsample")."""
+    rows (1: the whole batch): F is an average over states, so an unbiased subsample
+    estimates it. 10 learnt as well as the whole batch in paired runs, 20 measurably
+    less (``docs/bench-log/2026-12-17-learner-fidelity.md``)."""
     fvp_rows: Literal["random", "strided"] = "random"
     """How the Fisher subsample is drawn: ``random``, n / fvp_stride rows without
-    replacement from the run's own generator at every update (unbiased: every state of
-    the batch is equally likely); ``strided``, every fvp_stride-th row. A batch's rows
-    are ordered step by step over the environment slots, so a stride that shares a
-    factor with the number of slots sees only a few slots (aliased); it is kept for the
-    experiments that ran with it."""
+    replacement at every update (unbiased); ``strided``, every fvp_stride-th row, which
+    aliases with the batch's layout (rows step by step over the environment slots); kept
+    for the experiments that ran with it."""
     ls_shrink: Annotated[float, Field(gt=0.0, lt=1.0, allow_inf_nan=False)] = 0.8
     """Backtracking line search: step fraction multiplied by this after each rejection."""
     ls_tries: Small = 10
     """Backtracking line search: number of step sizes tried before giving up."""
-    gamma: Annotated[float, Field(gt=0.0, le=1.0, allow_inf_nan=False)] = 0.99
-    """Discount factor."""
-    gae_lambda: Unit = 0.97
-    """GAE lambda."""
-    vf_lr: Positive = 1e-3
-    """Value-network learning rate (Adam)."""
-    vf_epochs: Small = 3
-    """Passes over the batch when fitting the value network (3, as OpenAI Baselines' TRPO:
-    it learnt as well as 5 in paired runs, in 40% less of the value fit's time)."""
-    vf_minibatch: Steps = 512
-    """Minibatch size when fitting the value network."""
-    hidden: Annotated[tuple[Width, ...],
-                      Field(min_length=1, max_length=MAX_LAYERS)] = (64, 64)
-    """Hidden layer widths of the policy and value MLPs (tanh)."""
-    init_log_std: Annotated[float, Field(ge=-20.0, le=5.0, allow_inf_nan=False)] = -0.5
-    """Initial state-independent log std of the Gaussian policy."""
-    relative_goal: Annotated[bool, Strict()] = False
-    """Give the policy and value networks the offset f_g(s) - g besides obs(s) and g."""
-    obs_norm: Annotated[bool, Strict()] | Literal["floored"] = True
-    """Normalise the networks' inputs by their running mean and variance, clipped to +/-5
-    (``core/input_norm.py``, as OpenAI Baselines' TRPO and PPO); ``floored``: the same, each
-    variance floored by that input's variance over uniform start-goal pairs. On
-    SparseReacher ``true`` raised evaluation success from 0.25 to 0.74 (sigma 0.1) and from
-    0.21 to 0.93 (adaptive sigma) at 4M env steps, on every seed of a paired study
-    (``docs/algorithm.md``, "Input normalisation"). A whole config stored before the field
-    existed ran without it, so it still does (``_retired``)."""
 
     @model_validator(mode="before")
     @classmethod
     def _retired(cls, data: Any) -> Any:
-        data = _drop_retired_before(cls, data)
-        if isinstance(data, dict) and set(data) >= _BEFORE_FVP_ROWS:
-            # a whole config (a stored spec or a checkpoint) written before a field: it ran
-            # with that field's earlier behaviour, so it still does
-            if "fvp_rows" not in data:  # before the rows could be drawn at random
-                data = {**data, "fvp_rows": "strided"}
-            if "obs_norm" not in data:  # before the inputs could be normalised
-                data = {**data, "obs_norm": False}
-        return data
+        return _drop_retired_before(cls, data)
 
 
+MOVED: dict[str, tuple[str, str]] = {
+    "hidden": ("policy", "hidden"), "init_log_std": ("policy", "init_log_std"),
+    "relative_goal": ("policy", "relative_goal"), "obs_norm": ("policy", "obs_norm"),
+    "vf_lr": ("value", "lr"), "vf_epochs": ("value", "epochs"),
+    "vf_minibatch": ("value", "minibatch"), "gamma": ("value", "gamma"),
+    "gae_lambda": ("value", "gae_lambda")}
+"""Fields of the ``trpo`` section of earlier versions, which PPO shared, and where they
+live now: the networks in ``policy``, the value fit and the advantages in ``value``."""
 _BEFORE_FVP_ROWS = frozenset({
     "max_kl", "cg_iters", "cg_damping", "fvp_stride", "ls_shrink", "ls_tries", "gamma",
     "gae_lambda", "vf_lr", "vf_epochs", "vf_minibatch", "hidden", "init_log_std",
     "relative_goal"})
-"""Every field a stored ``TRPOConfig`` had before ``fvp_rows`` and ``implementation``
+"""Every field a stored ``trpo`` section had before ``fvp_rows`` and ``implementation``
 (so also before ``obs_norm``, which came after them)."""
+
+
+def moved_sections(data: Any) -> Any:
+    """``data`` (a spec, a config, a variant's overrides) with an earlier version's ``trpo``
+    fields moved to ``policy`` and ``value`` (``MOVED``), so specs, checkpoints and logs of
+    every version load and run as they ran. A whole ``trpo`` section written before a
+    field existed ran with that field's earlier behaviour, so it still does: the Fisher
+    rows ``strided``, the inputs unnormalised. A field given in both places is an error."""
+    if not isinstance(data, dict) or not isinstance(data.get("trpo"), dict):
+        return data
+    trpo = dict(data["trpo"])
+    if not set(trpo) & set(MOVED):
+        return data
+    out = {**data, "trpo": trpo}
+    whole = set(trpo) >= _BEFORE_FVP_ROWS
+    if whole:
+        trpo.setdefault("fvp_rows", "strided")   # before the rows could be drawn at random
+        trpo.setdefault("obs_norm", False)       # before the inputs could be normalised
+    for old, (section, name) in MOVED.items():
+        if old not in trpo:
+            continue
+        part = out.get(section)
+        part = dict(part) if isinstance(part, dict) else {}
+        if name in part:
+            raise ValueError(f"trpo.{old} is now {section}.{name}: give it once")
+        part[name] = trpo.pop(old)
+        out[section] = part
+    return out
 
 
 LearnerKind = Literal["trpo", "ppo"]
@@ -284,10 +325,8 @@ LearnerKind = Literal["trpo", "ppo"]
 class PPOConfig:
     """The second learner: PPO's clipped objective (Schulman et al., 2017).
 
-    It runs on the same rollouts, GAE and value fit as TRPO. The networks, the discount,
-    GAE's lambda and the value fit's settings are the ``trpo`` section's (``hidden``,
-    ``init_log_std``, ``gamma``, ``gae_lambda``, ``vf_*``, ``relative_goal``, ``obs_norm``): both
-    learners share them, so that a comparison of the two changes the policy update only.
+    It runs on the same rollouts, networks (``policy``), GAE and value fit (``value``) as
+    TRPO, so that a comparison of the two changes the policy update only.
     """
 
     clip_range: Annotated[float, Field(gt=0.0, lt=1.0, allow_inf_nan=False)] = 0.2
@@ -371,10 +410,17 @@ class TrainConfig:
     curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
     learner: LearnerKind = "trpo"
     """UpdatePolicy's algorithm: ``trpo`` (the paper's) or ``ppo`` (``core/ppo.py``)."""
+    policy: PolicyConfig = field(default_factory=PolicyConfig)
+    value: ValueConfig = field(default_factory=ValueConfig)
     trpo: TRPOConfig = field(default_factory=TRPOConfig)
     ppo: PPOConfig = field(default_factory=PPOConfig)
     rollout: RolloutConfig = field(default_factory=RolloutConfig)
     eval: EvalConfig = field(default_factory=EvalConfig)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _moved(cls, data: Any) -> Any:
+        return moved_sections(data)
 
     @model_validator(mode="after")
     def _variant_fits_curriculum(self) -> TrainConfig:

@@ -1,19 +1,9 @@
 """What Algorithm 1 asks of its learner, and what every learner shares.
 
-The paper is agnostic to the RL method: ``UpdatePolicy`` is all it needs (``Learner``). The
-TRPO update (Schulman et al., 2015) comes in two implementations of the same algorithm,
-chosen by ``trpo.implementation``:
-
-- ``reference`` (``core/trpo.py``): autograd's Fisher-vector product, ``torch.optim`` for
-  the value fit, any ``nn.Module`` network; the one to read next to the paper and to change;
-- ``fast`` (``core/fast/trpo.py``, the default): the same update with the products in
-  closed form and the value fit in NumPy, for the tanh MLPs of ``core/policy.py``; the same
-  numbers to float32 rounding (tested), about twice as fast an update.
-
-Both take the batch (``Batch``), solve F x = g by ``conjugate_gradient`` on the rows that
-``fisher_rows`` draws, and keep the same state (``state_dict``), so a checkpoint of one
-resumes with the other. PPO (``core/ppo.py``, ``"learner": "ppo"``) is the second learner,
-on the same batch, value fit (``LearnerState.fit_value``) and checkpoint keys.
+The paper is agnostic to the RL method: ``UpdatePolicy`` is all it needs (``Learner``).
+Every learner takes the same ``Batch``, fits the value network the same way
+(``LearnerState.fit_value``, the ``value`` section) and keeps the same checkpoint keys, so
+a checkpoint of one TRPO resumes with the other. ``core/learners.py`` makes them by name.
 """
 
 from __future__ import annotations
@@ -25,7 +15,7 @@ from typing import Protocol, TypeVar
 import numpy as np
 import torch
 
-from regrow.core.config import PPOConfig, TRPOConfig
+from regrow.core.config import TRPOConfig, ValueConfig
 from regrow.core.policy import GaussianPolicy, ValueFunction
 
 Vector = TypeVar("Vector", torch.Tensor, np.ndarray)
@@ -78,29 +68,29 @@ class LearnerState:
 
     vf_optimizer: torch.optim.Optimizer
 
-    def __init__(self, policy: GaussianPolicy, value: ValueFunction, config: TRPOConfig,
+    def __init__(self, policy: GaussianPolicy, value: ValueFunction, value_config: ValueConfig,
                  generator: torch.Generator, rows_rng: np.random.Generator | None = None):
         """``generator`` draws the value fit's minibatch order; ``rows_rng`` the Fisher
         rows (default: seeded from ``generator``'s seed)."""
         self.policy = policy
         self.value = value
-        self.config = config
+        self.value_config = value_config
         self.generator = generator
         self.rows_rng = (rows_rng if rows_rng is not None
                          else np.random.default_rng(generator.initial_seed()))
 
     def fit_value(self, batch: Batch) -> float:
-        """The value network fitted to the GAE returns: ``vf_epochs`` passes in a random
-        order, minibatches of ``vf_minibatch``, Adam (``vf_optimizer``) on mean
+        """The value network fitted to the GAE returns: ``value.epochs`` passes in a random
+        order, minibatches of ``value.minibatch``, Adam (``vf_optimizer``) on mean
         (V(x) - R)^2. Returns the mean squared error of the last pass (before each step)."""
-        cfg = self.config
+        cfg = self.value_config
         n = len(batch.obs)
-        orders = [torch.randperm(n, generator=self.generator) for _ in range(cfg.vf_epochs)]
+        orders = [torch.randperm(n, generator=self.generator) for _ in range(cfg.epochs)]
         last = 0.0
         for epoch, order in enumerate(orders):
             total = 0.0
-            for start in range(0, n, cfg.vf_minibatch):
-                idx = order[start:start + cfg.vf_minibatch]
+            for start in range(0, n, cfg.minibatch):
+                idx = order[start:start + cfg.minibatch]
                 residual = self.value(batch.obs[idx]) - batch.returns[idx]
                 loss = (residual ** 2).mean()
                 self.vf_optimizer.zero_grad()
@@ -174,21 +164,3 @@ def fisher_rows(n: int, config: TRPOConfig, rng: np.random.Generator) -> slice |
     if config.fvp_rows == "strided":
         return slice(None, None, stride)
     return np.sort(rng.choice(n, size=-(-n // stride), replace=False))
-
-
-def make_learner(policy: GaussianPolicy, value: ValueFunction, config: TRPOConfig,
-                 generator: torch.Generator, *, threads: int = 1,
-                 rows_rng: np.random.Generator | None = None,
-                 ppo: PPOConfig | None = None) -> Learner:
-    """The learner on ``policy`` and ``value``: PPO when ``ppo`` is given (with ``config``'s
-    value-fit settings), else the TRPO that ``config.implementation`` names.
-    ``generator`` draws the value fit's minibatches, ``rows_rng`` the Fisher rows;
-    ``threads`` > 1 lets the fast path fit the value network in a process of its own."""
-    if ppo is not None:
-        from regrow.core.ppo import PPO
-        return PPO(policy, value, config, ppo, generator, rows_rng=rows_rng)
-    if config.implementation == "reference":
-        from regrow.core.trpo import TRPO
-        return TRPO(policy, value, config, generator, rows_rng=rows_rng)
-    from regrow.core.fast.trpo import FastTRPO
-    return FastTRPO(policy, value, config, generator, threads=threads, rows_rng=rows_rng)

@@ -41,16 +41,12 @@ from regrow.core.envs.render import render_fps
 from regrow.core.fast.lanes import LaneProcesses
 from regrow.core.fast.passes import NumpyActor
 from regrow.core.input_norm import InputNorm
-from regrow.core.learner import Batch, make_learner
+from regrow.core.learner import Batch
+from regrow.core.learners import make_learner
+from regrow.core.play import Episodes, input_dim, policy_input
 from regrow.core.policy import GaussianPolicy, ValueFunction
-from regrow.core.records import IterationRecord, RegionSnapshot
-from regrow.core.rollouts import (
-    Episodes,
-    collect_rollouts,
-    evaluate_policy,
-    input_dim,
-    policy_input,
-)
+from regrow.core.records import EvalVideo, IterationRecord, RegionSnapshot
+from regrow.core.rollouts import collect_rollouts, evaluate_policy
 from regrow.core.sampler import (
     PairSource,
     closest_to_band,
@@ -61,7 +57,6 @@ from regrow.core.sampler import (
     sample_uniform_pairs,
     update_variance,
 )
-from regrow.core.video import EvalVideo
 from regrow.core.video import record as record_video
 
 CHECKPOINT_FORMAT = 2
@@ -133,22 +128,23 @@ class Trainer:
         # a single-goal run's one goal is the seed state's
         self.single_goal = (env.goal_of(seed_state[None])[0]
                             if config.goal_mode == "single" else None)
-        in_dim = input_dim(env, config.trpo.relative_goal)
+        pc = config.policy
+        in_dim = input_dim(env, pc.relative_goal)
         norm = None
-        if config.trpo.obs_norm:
-            norm = InputNorm(in_dim, uniform_input_variance(env, config.trpo.relative_goal,
+        if pc.obs_norm:
+            norm = InputNorm(in_dim, uniform_input_variance(env, pc.relative_goal,
                                                             self.single_goal)
-                             if config.trpo.obs_norm == "floored" else None)
+                             if pc.obs_norm == "floored" else None)
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(torch_seeds[1])
-            policy = GaussianPolicy(in_dim, env.action_dim, config.trpo.hidden,
-                                    config.trpo.init_log_std, norm)
-            value = ValueFunction(in_dim, config.trpo.hidden)
-        self.learner = make_learner(policy, value, config.trpo,
-                                    torch.Generator().manual_seed(torch_seeds[1] + 1),
+            policy = GaussianPolicy(in_dim, env.action_dim, pc.hidden, pc.init_log_std, norm,
+                                    activation=pc.activation)
+            value = ValueFunction(in_dim, pc.hidden, activation=pc.activation)
+        self.learner = make_learner(policy, value, learner=config.learner, trpo=config.trpo,
+                                    ppo=config.ppo, value_config=config.value,
+                                    generator=torch.Generator().manual_seed(torch_seeds[1] + 1),
                                     threads=env.threads,
-                                    rows_rng=np.random.default_rng(streams[4]),
-                                    ppo=config.ppo if config.learner == "ppo" else None)
+                                    rows_rng=np.random.default_rng(streams[4]))
         # With thread lanes, rollout groups 1..k-1 play in processes of their own, which
         # build the environment from the config; an ``env`` given here may have been made
         # otherwise, so its groups play on threads (the same results, more slowly).
@@ -291,8 +287,9 @@ class Trainer:
         return collect_rollouts(
             self.env, self.learner.policy, self.learner.value, self.pair_source(),
             batch_size=r.batch_size, n_envs=r.n_envs, horizon=self.horizon,
-            step_penalty=r.step_penalty, gamma=cfg.trpo.gamma, lam=cfg.trpo.gae_lambda,
-            rng=self.rng, generator=self.action_generator, relative_goal=cfg.trpo.relative_goal,
+            step_penalty=r.step_penalty, gamma=cfg.value.gamma, lam=cfg.value.gae_lambda,
+            rng=self.rng, generator=self.action_generator,
+            relative_goal=cfg.policy.relative_goal,
             dense_reward=r.dense_reward, lanes=self.lanes)
 
     def _record_rewards(self, episodes: Episodes) -> None:
@@ -355,7 +352,7 @@ class Trainer:
         starts, goals = (np.concatenate([self.eval_starts] * 2),
                          np.concatenate([self.eval_goals] * 2))
         mean_action = np.repeat([False, True], n)
-        horizon, relative = self.horizon, self.config.trpo.relative_goal
+        horizon, relative = self.horizon, self.config.policy.relative_goal
         if self.lanes is not None:
             reached = self.lanes.evaluate(self.env, NumpyActor(self.learner.policy), starts,
                                           goals, mean_action, horizon=horizon,
@@ -396,18 +393,22 @@ class Trainer:
                             self.eval_goals[:k], iteration=i,
                             horizon=self.horizon, seed=self.eval_action_seed,
                             size=e.video_size, fps=render_fps(self.env),
-                            relative_goal=self.config.trpo.relative_goal)
+                            relative_goal=self.config.policy.relative_goal)
 
     def _check_finite(self, i: int, stats: dict[str, float]) -> None:
-        """Stop a diverged run loudly: with a NaN value net TRPO would refuse every step
-        (its surrogate is NaN) and the run would go on with a frozen policy."""
+        """Stop a diverged run loudly, whichever the learner: with a NaN value net TRPO
+        would refuse every step (its surrogate is NaN) and the run would go on with a frozen
+        policy. Every statistic the update returned is shown."""
+        shown = ", ".join(f"{k} = {v:.4g}" for k, v in stats.items())
         for name, net in (("policy", self.learner.policy), ("value network", self.learner.value)):
             if not all(bool(torch.isfinite(p).all()) for p in net.parameters()):
-                shown = ", ".join(f"{k} = {v:.4g}" for k, v in stats.items()
-                                  if k.startswith("trpo/"))
-                hint = " (try a smaller trpo.vf_lr)" if net is self.learner.value else ""
+                hint = " (try a smaller value.lr)" if net is self.learner.value else ""
                 raise TrainingDiverged(f"iteration {i}: the {name}'s parameters became "
                                        f"non-finite{hint}; {shown}")
+        bad = [k for k, v in stats.items() if not np.isfinite(v)]
+        if bad:
+            raise TrainingDiverged(f"iteration {i}: the update's {', '.join(bad)} became "
+                                   f"non-finite; {shown}")
 
     def __iter__(self) -> Iterator[IterationRecord]:
         while self.iteration < self.config.iterations:

@@ -36,7 +36,7 @@ from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, TYPE_CHECKING, Any
+from typing import IO, Any
 
 import numpy as np
 from mcap.records import Channel, Footer, Message, Schema
@@ -44,10 +44,7 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from regrow.core import records as M
-from regrow.core.records import IterationRecord, RegionSnapshot
-
-if TYPE_CHECKING:
-    from regrow.core.video import EvalVideo
+from regrow.core.records import EvalVideo, IterationRecord, RegionSnapshot
 
 ITERATION_NS = 1_000_000_000
 """Log time of iteration i is i * ITERATION_NS nanoseconds."""

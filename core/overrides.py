@@ -4,10 +4,10 @@
      "overrides": {"curriculum": {"R_pref": 0.5}}}
 
 runs the experiment's settings with ``curriculum.R_pref`` = 0.5, for that variant's runs
-only. ``curriculum``, ``trpo``, ``ppo``, ``rollout`` and ``learner`` (``{"learner":
-"ppo"}``: the same curriculum under another learner) can be overridden. ``eval``, ``env``,
-``env_kwargs`` and ``goal_mode`` cannot: every variant is evaluated on the same pairs of
-the same task, or the comparison would not be one.
+only. ``curriculum``, ``policy``, ``value``, ``trpo``, ``ppo``, ``rollout`` and ``learner``
+(``{"learner": "ppo"}``: the same curriculum under another learner) can be overridden.
+``eval``, ``env``, ``env_kwargs`` and ``goal_mode`` cannot: every variant is evaluated on
+the same pairs of the same task, or the comparison would not be one.
 
 Each section is a model of its config's fields, each optional, with the same constraints,
 so an override is validated field by field where it is written (``loc``
@@ -19,9 +19,18 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, create_model
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, create_model, model_validator
 
-from regrow.core.config import CurriculumConfig, LearnerKind, PPOConfig, RolloutConfig, TRPOConfig
+from regrow.core.config import (
+    CurriculumConfig,
+    LearnerKind,
+    PolicyConfig,
+    PPOConfig,
+    RolloutConfig,
+    TRPOConfig,
+    ValueConfig,
+    moved_sections,
+)
 
 SHARED = ("eval", "env", "env_kwargs", "goal_mode")
 """What every variant shares, so that all are evaluated on the same pairs of one task."""
@@ -40,10 +49,13 @@ def _partial(cls: type) -> type[BaseModel]:
                         **fields)
 
 
-SECTIONS: dict[str, type] = {"curriculum": CurriculumConfig, "trpo": TRPOConfig,
-                             "ppo": PPOConfig, "rollout": RolloutConfig}
+SECTIONS: dict[str, type] = {"curriculum": CurriculumConfig, "policy": PolicyConfig,
+                             "value": ValueConfig, "trpo": TRPOConfig, "ppo": PPOConfig,
+                             "rollout": RolloutConfig}
 _ADAPTERS: dict[str, TypeAdapter[Any]] = {k: TypeAdapter(cls) for k, cls in SECTIONS.items()}
 CurriculumOverride = _partial(CurriculumConfig)
+PolicyOverride = _partial(PolicyConfig)
+ValueOverride = _partial(ValueConfig)
 TRPOOverride = _partial(TRPOConfig)
 PPOOverride = _partial(PPOConfig)
 RolloutOverride = _partial(RolloutConfig)
@@ -56,9 +68,17 @@ class Overrides(BaseModel):
 
     learner: LearnerKind | None = None
     curriculum: CurriculumOverride | None = None  # type: ignore[valid-type]
+    policy: PolicyOverride | None = None  # type: ignore[valid-type]
+    value: ValueOverride | None = None  # type: ignore[valid-type]
     trpo: TRPOOverride | None = None  # type: ignore[valid-type]
     ppo: PPOOverride | None = None  # type: ignore[valid-type]
     rollout: RolloutOverride | None = None  # type: ignore[valid-type]
+
+    @model_validator(mode="before")
+    @classmethod
+    def _moved(cls, data: Any) -> Any:
+        """Overrides of an earlier version (``trpo.obs_norm``) in today's sections."""
+        return moved_sections(data)
 
     def stated(self) -> dict[str, Any]:
         """The overridden fields only, as JSON data: ``{"curriculum": {"R_pref": 0.5}}``,

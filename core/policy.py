@@ -28,13 +28,18 @@ class Tanh(nn.Module):
         return tanh(x)
 
 
-def mlp(sizes: list[int], out_scale: float = 1.0) -> nn.Sequential:
-    """tanh MLP; the last layer's weights scaled by ``out_scale`` (small outputs at start)."""
+ACTIVATIONS: dict[str, type[nn.Module]] = {"tanh": Tanh, "relu": nn.ReLU}
+"""``policy.activation``'s choices, as the module each puts between the Linear layers."""
+
+
+def mlp(sizes: list[int], out_scale: float = 1.0, activation: str = "tanh") -> nn.Sequential:
+    """An MLP of Linear layers with ``activation`` between them; the last layer's weights
+    scaled by ``out_scale`` (small outputs at start)."""
     layers: list[nn.Module] = []
     for i in range(len(sizes) - 1):
         layers.append(nn.Linear(sizes[i], sizes[i + 1]))
         if i < len(sizes) - 2:
-            layers.append(Tanh())
+            layers.append(ACTIVATIONS[activation]())
     last = layers[-1]
     assert isinstance(last, nn.Linear)
     with torch.no_grad():
@@ -72,14 +77,14 @@ def gaussian_entropy(log_std: torch.Tensor) -> torch.Tensor:
 class GaussianPolicy(nn.Module):
     """pi(a | s, g) = N(mu_theta([obs(s), g]), diag(exp(log_std))^2), log std state-independent.
 
-    ``input_norm`` (``trpo.obs_norm``; None when off) normalises the raw inputs
+    ``input_norm`` (``policy.obs_norm``; None when off) normalises the raw inputs
     (``core/input_norm.py``). The modules' ``forward`` takes inputs already normalised, as
     the batch holds them; acting (``NumpyActor``) takes raw inputs and applies it."""
 
     def __init__(self, in_dim: int, action_dim: int, hidden: tuple[int, ...], init_log_std: float,
-                 input_norm: InputNorm | None = None):
+                 input_norm: InputNorm | None = None, activation: str = "tanh"):
         super().__init__()
-        self.mean_net = mlp([in_dim, *hidden, action_dim], out_scale=0.01)
+        self.mean_net = mlp([in_dim, *hidden, action_dim], out_scale=0.01, activation=activation)
         self.log_std = nn.Parameter(torch.full((action_dim,), float(init_log_std)))
         self.input_norm = input_norm
 
@@ -105,9 +110,9 @@ class GaussianPolicy(nn.Module):
 class ValueFunction(nn.Module):
     """V_phi([obs(s), g]): the critic, fitted by regression on GAE returns."""
 
-    def __init__(self, in_dim: int, hidden: tuple[int, ...]):
+    def __init__(self, in_dim: int, hidden: tuple[int, ...], activation: str = "tanh"):
         super().__init__()
-        self.net = mlp([in_dim, *hidden, 1], out_scale=1.0)
+        self.net = mlp([in_dim, *hidden, 1], out_scale=1.0, activation=activation)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.net(x).squeeze(-1)

@@ -28,7 +28,8 @@ import numpy as np
 import torch
 
 from regrow.core import records as M
-from regrow.core.config import PPOConfig, TRPOConfig
+from regrow.core.config import PPOConfig, ValueConfig
+from regrow.core.fast.threads import one_thread
 from regrow.core.learner import Batch, LearnerState
 from regrow.core.policy import GaussianPolicy, ValueFunction, gaussian_entropy, gaussian_kl
 
@@ -51,19 +52,19 @@ def approx_kl(log_prob: torch.Tensor, log_prob_old: torch.Tensor) -> float:
 class PPO(LearnerState):
     """PPO's clipped update of the policy, plus TRPO's separately fitted value network."""
 
-    def __init__(self, policy: GaussianPolicy, value: ValueFunction, config: TRPOConfig,
-                 ppo: PPOConfig, generator: torch.Generator,
+    def __init__(self, policy: GaussianPolicy, value: ValueFunction, ppo: PPOConfig,
+                 value_config: ValueConfig, generator: torch.Generator,
                  rows_rng: np.random.Generator | None = None):
-        """``config``: the networks' and the value fit's settings (the ``trpo`` section);
-        ``generator`` draws both the minibatch orders of the policy and the value fit."""
-        super().__init__(policy, value, config, generator, rows_rng)
+        """``generator`` draws both the minibatch orders of the policy and the value fit."""
+        super().__init__(policy, value, value_config, generator, rows_rng)
         self.ppo = ppo
-        self.vf_optimizer = torch.optim.Adam(value.parameters(), lr=config.vf_lr)
+        self.vf_optimizer = torch.optim.Adam(value.parameters(), lr=value_config.lr)
         self.pi_optimizer = torch.optim.Adam(policy.parameters(), lr=ppo.lr)
 
     def update_policy(self, batch: Batch) -> dict[str, float]:
-        stats = self.policy_step(batch)
-        stats[M.PPO_VALUE_LOSS] = self.fit_value(batch)
+        with one_thread():      # the same numbers whatever the caller's thread pools
+            stats = self.policy_step(batch)
+            stats[M.VALUE_LOSS] = self.fit_value(batch)
         return stats
 
     def policy_step(self, batch: Batch) -> dict[str, float]:

@@ -7,15 +7,12 @@ all others are a function of (config, seed).
 
 from __future__ import annotations
 
+import io
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import numpy as np
-
-if TYPE_CHECKING:  # the server reads records without torch, which the video module needs
-    from regrow.core.video import EvalVideo
 
 # Sampler (Algorithm 1, lines 4-8, numbered as in core/loop.py).
 SIGMA = "sampler/sigma"
@@ -38,10 +35,12 @@ SURROGATE_GAIN = "trpo/surrogate_gain"
 LS_ACCEPTED = "trpo/ls_accepted"
 LS_BACKTRACKS = "trpo/ls_backtracks"
 ENTROPY = "trpo/entropy"
-VALUE_LOSS = "trpo/value_loss"
+VALUE_LOSS = "value/loss"
+"""The value fit's mean squared error over its last pass, whichever the learner (runs of
+before 2026-12-19 logged it as ``trpo/value_loss`` or ``ppo/value_loss``)."""
 POLICY_STD = "policy/std"
 """The Gaussian policy's std after the update, mean over action dimensions: how much
-its exploration noise has shrunk (or grown) from ``trpo.init_log_std``."""
+its exploration noise has shrunk (or grown) from ``policy.init_log_std``."""
 PPO_KL = "ppo/kl"
 """Mean KL(pi_old || pi_new) over the batch after PPO's update."""
 PPO_CLIP_FRACTION = "ppo/clip_fraction"
@@ -49,7 +48,6 @@ PPO_CLIP_FRACTION = "ppo/clip_fraction"
 PPO_STEPS = "ppo/steps"
 """Adam steps PPO took (epochs x minibatches unless target_kl stopped it)."""
 PPO_ENTROPY = "ppo/entropy"
-PPO_VALUE_LOSS = "ppo/value_loss"
 # The real objective, every E iterations, on the same fixed pairs: the Gaussian policy
 # with sampled actions (the headline), and its mean action.
 EVAL_SUCCESS = "eval/success_rate"
@@ -125,6 +123,38 @@ class RegionSnapshot:
 
 
 @dataclass(frozen=True)
+class EvalVideo:
+    iteration: int
+    frames: np.ndarray
+    """uint8 (T, height, episodes * width, 3): step t of every episode, side by side."""
+    fps: float
+    """Playback rate: the environment's own pace (``render.render_fps``)."""
+    episodes: int
+    reached: np.ndarray
+    """bool (episodes,): which episodes reached their goal."""
+
+    def webp(self) -> bytes:
+        """The animated WebP: lossless, looping, each frame 1/fps seconds."""
+        from PIL import Image
+        images = [Image.fromarray(f) for f in self.frames]
+        out = io.BytesIO()
+        images[0].save(out, format="WEBP", save_all=True, append_images=images[1:],
+                       duration=max(1, round(1000 / self.fps)), loop=0, lossless=True,
+                       method=2)  # as small as the default method 4, and faster
+        return out.getvalue()
+
+    def jpegs(self, quality: int = 85) -> list[bytes]:
+        """Each frame as a JPEG."""
+        from PIL import Image
+        out = []
+        for f in self.frames:
+            buf = io.BytesIO()
+            Image.fromarray(f).save(buf, format="JPEG", quality=quality)
+            out.append(buf.getvalue())
+        return out
+
+
+@dataclass(frozen=True)
 class IterationRecord:
     """Iteration ``iteration`` (1-based, as in Algorithm 1) of one run."""
 
@@ -136,7 +166,7 @@ class IterationRecord:
     snapshot: RegionSnapshot | None = None
     """The region s; None for the uniform variant, which has none."""
     video: EvalVideo | None = None
-    """The evaluation video (``regrow.core.video.EvalVideo``) on the iterations that
+    """The evaluation video (``EvalVideo``) on the iterations that
     render one, else None. Rendered pixels depend on the machine's OpenGL: not part of
     ``deterministic_part``."""
 

@@ -30,12 +30,15 @@ from regrow.core.config import (
     EvalConfig,
     Iterations,
     LearnerKind,
+    PolicyConfig,
     Positive,
     PPOConfig,
     RolloutConfig,
     TrainConfig,
     TRPOConfig,
+    ValueConfig,
     Variant,
+    moved_sections,
 )
 from regrow.core.envs.registry import (
     NAME,
@@ -149,11 +152,20 @@ class ExperimentSpec(BaseModel):
     curriculum: CurriculumConfig = Field(default_factory=CurriculumConfig)
     learner: LearnerKind = Field(default="trpo", description="UpdatePolicy's algorithm: "
                                  "'trpo' (the paper's) or 'ppo'")
+    policy: PolicyConfig = Field(default_factory=PolicyConfig)
+    value: ValueConfig = Field(default_factory=ValueConfig)
     trpo: TRPOConfig = Field(default_factory=TRPOConfig)
     ppo: PPOConfig = Field(default_factory=PPOConfig)
     rollout: RolloutConfig = Field(default_factory=RolloutConfig)
     eval: EvalConfig = Field(default_factory=EvalConfig)
     variants: list[VariantSpec] = Field(min_length=1, max_length=MAX_VARIANTS)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _moved(cls, data: Any) -> Any:
+        """A spec of an earlier version: its ``trpo`` fields that are now ``policy``'s and
+        ``value``'s move there (``core/config.py``, ``MOVED``)."""
+        return moved_sections(data)
 
     def check_env(self) -> None:
         """Look the environment up and build it once with ``env_kwargs`` (milliseconds to a

@@ -19,6 +19,7 @@ import itertools
 import json
 from typing import Any
 
+from regrow.core.config import MOVED
 from regrow.core.overrides import SECTIONS, SHARED
 from regrow.core.spec import DEFAULT_SEEDS, MAX_SEEDS, MAX_VARIANTS, ExperimentSpec
 
@@ -71,7 +72,9 @@ def _check_key(key: str) -> tuple[str, str]:
                          f"(e.g. curriculum.R_pref), or the learner (learner=trpo,ppo)")
     fields = SECTIONS[section].__pydantic_fields__  # type: ignore[attr-defined]
     if field not in fields:
-        raise SweepError(f"{key}: {section} has no field {field!r}; "
+        moved = MOVED.get(field) if section == "trpo" else None
+        now = f" (it is now {moved[0]}.{moved[1]})" if moved else ""
+        raise SweepError(f"{key}: {section} has no field {field!r}{now}; "
                          f"its fields: {', '.join(fields)}")
     return section, field
 

@@ -16,51 +16,17 @@ Two encodings, both with Pillow (the ``worker`` extra):
 
 from __future__ import annotations
 
-import io
-from dataclasses import dataclass
-
 import numpy as np
 import torch
 
 from regrow.core.envs.base import BatchedEnv
 from regrow.core.fast.passes import NumpyActor
+from regrow.core.play import policy_input
 from regrow.core.policy import GaussianPolicy
-from regrow.core.rollouts import policy_input
+from regrow.core.records import EvalVideo
 
 BORDER = 3
 """Pixels of the green frame around an episode that reached its goal."""
-
-
-@dataclass(frozen=True)
-class EvalVideo:
-    iteration: int
-    frames: np.ndarray
-    """uint8 (T, height, episodes * width, 3): step t of every episode, side by side."""
-    fps: float
-    """Playback rate: the environment's own pace (``gym_env.render_fps``)."""
-    episodes: int
-    reached: np.ndarray
-    """bool (episodes,): which episodes reached their goal."""
-
-    def webp(self) -> bytes:
-        """The animated WebP: lossless, looping, each frame 1/fps seconds."""
-        from PIL import Image
-        images = [Image.fromarray(f) for f in self.frames]
-        out = io.BytesIO()
-        images[0].save(out, format="WEBP", save_all=True, append_images=images[1:],
-                       duration=max(1, round(1000 / self.fps)), loop=0, lossless=True,
-                       method=2)  # as small as the default method 4, and faster
-        return out.getvalue()
-
-    def jpegs(self, quality: int = 85) -> list[bytes]:
-        """Each frame as a JPEG."""
-        from PIL import Image
-        out = []
-        for f in self.frames:
-            buf = io.BytesIO()
-            Image.fromarray(f).save(buf, format="JPEG", quality=quality)
-            out.append(buf.getvalue())
-        return out
 
 
 def play(env: BatchedEnv, policy: GaussianPolicy, starts: np.ndarray, goals: np.ndarray, *,

@@ -15,9 +15,9 @@ from regrow.core.envs import make_env
 from regrow.core.envs.render import render_fps
 from regrow.core.mcap_log import RunLogWriter
 from regrow.core.policy import GaussianPolicy
-from regrow.core.records import IterationRecord, RegionSnapshot
+from regrow.core.records import EvalVideo, IterationRecord, RegionSnapshot
 from regrow.core.spec import ExperimentSpec
-from regrow.core.video import EvalVideo, record
+from regrow.core.video import record
 from regrow.worker.client import iteration_in
 
 ITERATIONS = 30

@@ -8,6 +8,7 @@ import pytest
 from regrow.core.fast.child import Child, ChildEnded
 
 
+@pytest.mark.slow
 def test_a_child_replies_raises_what_failed_in_it_and_ends_with_close():
     c = Child("from regrow.core.fast.child import serve; serve({fd}, int)", "parser")
     c.send("42")
@@ -35,6 +36,7 @@ def test_a_child_that_was_killed_is_a_clear_error():
     c.close()
 
 
+@pytest.mark.slow
 def test_a_child_is_not_stopped_by_ctrl_c_meant_for_its_caller():
     """In a session of its own, ignoring SIGINT: the caller decides when it ends."""
     c = Child("from regrow.core.fast.child import serve; serve({fd}, int)", "parser")

@@ -3,9 +3,11 @@ from pydantic import ValidationError
 
 from regrow.core.config import (
     CurriculumConfig,
+    PolicyConfig,
     RolloutConfig,
     TrainConfig,
     TRPOConfig,
+    ValueConfig,
     Variant,
 )
 
@@ -41,7 +43,8 @@ def where(err: pytest.ExceptionInfo) -> list[str]:
         (lambda: TrainConfig(goal_mode="both"), "goal_mode: Input should be 'multi' or"),
         (lambda: TRPOConfig(ls_shrink=1.0), "ls_shrink: Input should be less than 1"),
         (lambda: TRPOConfig(max_kl=0.0), "max_kl: Input should be greater than 0"),
-        (lambda: TRPOConfig(hidden=(10**9,)), "hidden.0: Input should be less than or equal"),
+        (lambda: PolicyConfig(hidden=(10**9,)), "hidden.0: Input should be less than or equal"),
+        (lambda: PolicyConfig(activation="elu"), "activation: Input should be 'tanh' or 'relu'"),
         (lambda: RolloutConfig(horizon=0), "horizon: Input should be greater than or equal"),
         (lambda: RolloutConfig(batch_size=10**30), "batch_size: Input should be less than"),
     ],
@@ -57,11 +60,11 @@ def test_round_trip_through_plain_dicts():
         goal_mode="single",
         iterations=7,
         variant=Variant.constant(0.5),
-        trpo=TRPOConfig(hidden=(32, 16)),
+        policy=PolicyConfig(hidden=(32, 16), activation="relu"),
         env_kwargs={"epsilon": 0.05},
     )
     data = cfg.to_dict()
-    assert data["trpo"]["hidden"] == [32, 16]
+    assert data["policy"]["hidden"] == [32, 16] and data["policy"]["activation"] == "relu"
     assert TrainConfig.from_dict(data) == cfg
 
 
@@ -74,7 +77,8 @@ def test_round_trip_through_plain_dicts():
         ({"iterations": True}, "iterations"),
         ({"trpo": {"max_kl": "small"}}, "trpo.max_kl"),
         ({"curriculum": {"on_empty": "panic"}}, "curriculum.on_empty"),
-        ({"trpo": {"hidden": 64}}, "trpo.hidden"),
+        ({"policy": {"hidden": 64}}, "policy.hidden"),
+        ({"trpo": {"hidden": [64], "max_kl": 0.02}, "policy": {"hidden": [32]}}, ""),
     ],
 )
 def test_from_dict_rejects_unknown_fields_and_wrong_types(data, field):
@@ -102,13 +106,34 @@ def test_the_retired_keys_still_load_and_nothing_else_does():
         ExperimentSpec.model_validate(stored)
 
 
-def test_a_whole_trpo_section_stored_before_random_fisher_rows_keeps_its_strided_rows():
+OLD_TRPO = {"max_kl": 0.01, "cg_iters": 10, "cg_damping": 0.1, "fvp_stride": 5, "ls_shrink": 0.8,
+            "ls_tries": 10, "gamma": 0.98, "gae_lambda": 0.95, "vf_lr": 2e-3, "vf_epochs": 5,
+            "vf_minibatch": 256, "hidden": [32, 32], "init_log_std": -1.0,
+            "relative_goal": True, "vf_optimizer": "adam"}
+"""A whole ``trpo`` section as checkpoints of 2026-12-12 stored it: the networks and the
+value fit in it, no Fisher rows' rule, no input normalisation, a retired key."""
 
-    stored = TRPOConfig(fvp_stride=5).__dict__.copy()
-    stored = {k: v for k, v in stored.items() if k not in ("fvp_rows", "implementation")}
-    stored["vf_optimizer"] = "adam"              # and a key of that week, retired since
-    old = TrainConfig.from_dict({"trpo": stored}).trpo
-    assert (old.fvp_stride, old.fvp_rows, old.implementation) == (5, "strided", "fast")
+
+def test_a_whole_trpo_section_stored_before_random_fisher_rows_keeps_its_strided_rows():
+    cfg = TrainConfig.from_dict({"trpo": OLD_TRPO})
+    assert (cfg.trpo.fvp_stride, cfg.trpo.fvp_rows, cfg.trpo.implementation) == (
+        5, "strided", "fast")
     # a spec that states a few fields gets today's rows
     assert TrainConfig.from_dict({"trpo": {"fvp_stride": 5}}).trpo.fvp_rows == "random"
     assert TrainConfig.from_dict({}).trpo.fvp_rows == "random"
+
+
+def test_an_earlier_trpo_section_moves_to_policy_and_value_as_it_ran():
+    """The fields PPO shared lived in ``trpo``: they load into ``policy`` and ``value`` with
+    their values, a whole old section without ``obs_norm`` runs unnormalised, and a field
+    given both ways is refused."""
+    cfg = TrainConfig.from_dict({"trpo": OLD_TRPO})
+    assert cfg.policy == PolicyConfig(hidden=(32, 32), init_log_std=-1.0, relative_goal=True,
+                                      obs_norm=False, activation="tanh")
+    assert cfg.value == ValueConfig(lr=2e-3, epochs=5, minibatch=256, gamma=0.98,
+                                    gae_lambda=0.95)
+    partial = TrainConfig.from_dict({"trpo": {"obs_norm": "floored", "max_kl": 0.02}})
+    assert partial.policy.obs_norm == "floored" and partial.trpo.max_kl == 0.02
+    assert partial.policy.hidden == PolicyConfig().hidden
+    with pytest.raises(ValidationError, match="trpo.hidden is now policy.hidden: give it once"):
+        TrainConfig.from_dict({"trpo": {"hidden": [8]}, "policy": {"hidden": [8]}})

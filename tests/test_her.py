@@ -8,6 +8,8 @@ import pytest
 import regrow  # noqa: F401 - registers the ids
 from regrow.core.envs.gym_ids import ENV_IDS
 
+pytestmark = pytest.mark.slow  # the whole module: servers, browsers, fleets or builds
+
 sb3 = pytest.importorskip("stable_baselines3")
 
 

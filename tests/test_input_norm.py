@@ -1,4 +1,4 @@
-"""``trpo.obs_norm``: the running normalisation of the networks' inputs (core/input_norm.py),
+"""``policy.obs_norm``: the running normalisation of the networks' inputs (core/input_norm.py),
 by hand, in acting, in the batch, and through a checkpoint."""
 
 import io
@@ -7,7 +7,7 @@ import numpy as np
 import torch
 from test_loop import SMALL
 
-from regrow.core.config import TrainConfig, TRPOConfig, Variant
+from regrow.core.config import MOVED, PolicyConfig, TrainConfig, Variant
 from regrow.core.envs import PointRoom
 from regrow.core.fast.passes import NumpyActor
 from regrow.core.input_norm import InputNorm
@@ -94,11 +94,11 @@ def test_the_batch_holds_inputs_normalised_as_played_and_the_raw_inputs_join_the
 
 def test_a_run_with_obs_norm_resumes_from_a_checkpoint_as_the_uninterrupted_run():
     cfg = TrainConfig(**SMALL, iterations=6, variant=Variant.adaptive_sigma(),
-                      trpo=TRPOConfig(obs_norm=True))
+                      policy=PolicyConfig(obs_norm=True))
     full = [r.deterministic_part() for r in Trainer(cfg, seed=5)]
     plain = [r.deterministic_part()
              for r in Trainer(TrainConfig(**SMALL, iterations=6, variant=Variant.adaptive_sigma(),
-                                          trpo=TRPOConfig(obs_norm=False)), seed=5)]
+                                          policy=PolicyConfig(obs_norm=False)), seed=5)]
     assert full != plain  # the option changes the run
     first = Trainer(cfg, seed=5)
     for _ in range(3):
@@ -111,15 +111,21 @@ def test_a_run_with_obs_norm_resumes_from_a_checkpoint_as_the_uninterrupted_run(
 def test_new_configs_normalise_and_a_whole_config_stored_without_the_field_does_not():
     """Specs and checkpoints stored before ``obs_norm`` existed ran without it; a spec that
     states only some settings gets today's default."""
-    assert TRPOConfig().obs_norm is True
-    assert TrainConfig.from_dict({"trpo": {"max_kl": 0.02}}).trpo.obs_norm is True
+    assert PolicyConfig().obs_norm is True
+    assert TrainConfig.from_dict({"trpo": {"max_kl": 0.02}}).policy.obs_norm is True
     whole = TrainConfig(**SMALL, iterations=1).to_dict()  # as a checkpoint stores it
+    # as checkpoints of 2026-12-18 stored it: the networks and the value fit in ``trpo``
+    whole["trpo"].update({old: whole[section].pop(name) for old, (section, name) in
+                          MOVED.items() if name in whole[section]})
+    del whole["policy"], whole["value"]
+    with_norm = TrainConfig.from_dict(whole)
+    assert with_norm.policy.obs_norm is True    # it was stated
     whole["trpo"].pop("obs_norm")
     old = TrainConfig.from_dict(whole)
-    assert (old.trpo.obs_norm, old.trpo.fvp_rows) == (False, "random")
+    assert (old.policy.obs_norm, old.trpo.fvp_rows) == (False, "random")
     for key in ("fvp_rows", "implementation"):  # a week older still
         whole["trpo"].pop(key)
-    assert (TrainConfig.from_dict(whole).trpo.obs_norm,
+    assert (TrainConfig.from_dict(whole).policy.obs_norm,
             TrainConfig.from_dict(whole).trpo.fvp_rows) == (False, "strided")
     trainer = Trainer(old, seed=0)
     assert trainer.learner.policy.input_norm is None
@@ -141,7 +147,7 @@ def test_floored_normalisation_by_hand_the_larger_of_the_running_and_the_floor_v
 
 
 def test_a_floored_run_floors_by_the_inputs_variance_over_uniform_pairs_the_same_for_every_seed():
-    cfg = TrainConfig(**SMALL, trpo=TRPOConfig(obs_norm="floored"))
+    cfg = TrainConfig(**SMALL, policy=PolicyConfig(obs_norm="floored"))
     a, b = Trainer(cfg, seed=0), Trainer(cfg, seed=1)
     floor = a.learner.policy.input_norm.floor
     np.testing.assert_array_equal(floor, b.learner.policy.input_norm.floor)

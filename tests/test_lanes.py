@@ -11,9 +11,12 @@ from regrow.core.envs import PointRoom, make_env
 from regrow.core.envs.base import lane_sizes
 from regrow.core.envs.mj_batch import MIN_LANE_STEPS
 from regrow.core.fast.passes import NumpyActor
+from regrow.core.play import run_in_lanes
 from regrow.core.policy import GaussianPolicy, ValueFunction
-from regrow.core.rollouts import collect_rollouts, run_in_lanes
+from regrow.core.rollouts import collect_rollouts
 from regrow.core.sampler import sample_uniform_pairs
+
+pytestmark = pytest.mark.slow  # the whole module: servers, browsers, fleets or builds
 
 
 @pytest.fixture(scope="module")
@@ -286,7 +289,7 @@ def test_a_trainer_on_two_lanes_plays_in_a_process_and_closes_it():
 
 
 def test_a_packed_group_unpacks_array_for_array(one):
-    from regrow.core.rollouts import Played, play
+    from regrow.core.play import Played, play
     torch.manual_seed(0)
     actor = NumpyActor(GaussianPolicy(one.obs_dim + one.goal_dim, 2, (16,), init_log_std=0.0))
 

@@ -67,8 +67,8 @@ def test_the_policy_std_after_each_update_is_logged():
         assert rec.metrics[M.POLICY_STD] == pytest.approx(now, rel=1e-6)
         stds.append(now)
     # It starts from exp(init_log_std) and moves with the updates.
-    assert stds[0] != pytest.approx(float(np.exp(cfg.trpo.init_log_std)), abs=1e-9)
-    assert abs(stds[0] - np.exp(cfg.trpo.init_log_std)) < 0.05
+    assert stds[0] != pytest.approx(float(np.exp(cfg.policy.init_log_std)), abs=1e-9)
+    assert abs(stds[0] - np.exp(cfg.policy.init_log_std)) < 0.05
 
 
 def test_constant_sigma_stays_constant_and_uniform_has_no_region():
@@ -122,6 +122,7 @@ def test_single_goal_mode_trains_toward_the_seed_goal():
     list(t)
 
 
+@pytest.mark.slow
 def test_region_growing_with_adaptive_sigma_learns_the_room():
     """The learning criterion: >= 0.8 success on uniform start-goal pairs.
 
@@ -140,6 +141,7 @@ def test_region_growing_with_adaptive_sigma_learns_the_room():
 
 
 @pytest.mark.parametrize("variant", [Variant.uniform(), Variant.constant(0.5)])
+@pytest.mark.slow
 def test_baselines_run_and_improve(variant):
     cfg = TrainConfig(iterations=30, variant=variant, eval=EvalConfig(period=5, n_pairs=100))
     evals = [r.metrics[M.EVAL_SUCCESS] for r in Trainer(cfg, seed=0)
@@ -148,11 +150,11 @@ def test_baselines_run_and_improve(variant):
 
 
 def test_a_diverging_value_network_stops_the_run_loudly():
-    from regrow.core.config import TRPOConfig
+    from regrow.core.config import ValueConfig
     from regrow.core.loop import TrainingDiverged
-    trainer = Trainer(small(iterations=5, trpo=TRPOConfig(vf_lr=1e30)), seed=0)
+    trainer = Trainer(small(iterations=5, value=ValueConfig(lr=1e30)), seed=0)
     with pytest.raises(TrainingDiverged, match="iteration 1: the value network's parameters "
-                                               "became non-finite .*vf_lr.*trpo/value_loss"):
+                                               "became non-finite .*value.lr.*value/loss"):
         trainer.step()
 
 
@@ -171,8 +173,9 @@ def test_evaluation_measures_sampled_and_mean_actions_on_the_same_pairs():
 def test_sampled_and_mean_action_evaluations_differ_for_a_noisy_policy():
     """With a wide Gaussian the sampled actions are not the mean: the two metrics are two
     measurements, not one copied twice."""
-    from regrow.core.config import TRPOConfig
-    cfg = small(iterations=1, trpo=TRPOConfig(init_log_std=0.5), eval=EvalConfig(n_pairs=200))
+    from regrow.core.config import PolicyConfig
+    cfg = small(iterations=1, policy=PolicyConfig(init_log_std=0.5),
+                eval=EvalConfig(n_pairs=200))
     t = Trainer(cfg, seed=0)
     t.learner.policy.log_std.data[:] = 0.5
     scores = t.evaluate()
@@ -231,18 +234,23 @@ def test_a_format_1_checkpoint_with_the_retired_eval_key_still_resumes():
     list(resumed)
 
 
-def test_region_growing_beats_uniform_sampling_on_the_demo_puck():
-    """The demo's claim, for seed 0: on the puck in two rooms (momentum makes stopping at
-    the goal a skill random exploration rarely shows), adaptive region growing ends well
-    above uniform sampling on the headline evaluation. ``bench/demo.py`` measures all
-    seeds; about 15 s here.
+@pytest.mark.slow
+@pytest.mark.parametrize("implementation", ["fast", "reference"])
+def test_region_growing_beats_uniform_sampling_on_the_demo_puck(implementation):
+    """The demo's claim, for seed 0, with either TRPO: on the puck in two rooms (momentum
+    makes stopping at the goal a skill random exploration rarely shows), adaptive region
+    growing ends well above uniform sampling on the headline evaluation. ``bench/demo.py``
+    measures all seeds; about 15 s here with the fast TRPO, 25 s with the reference.
 
     How far seed 0's region reaches is not asserted: it depends on the machine's floating
     point (the same code and seed put 20+ states past the door on the machine where
     ``bench/demo.py`` was measured, and 2, the farthest at x = 0.13, on the AMD EPYC of a
     later session, both on 2026-12-12), while the learning criterion holds on both."""
+    from dataclasses import replace
+
     from regrow.core.presets import load_spec
     spec = load_spec("demo")
+    spec = spec.model_copy(update={"trpo": replace(spec.trpo, implementation=implementation)})
     final = {}
     for name in ("uniform", "adaptive"):
         *_, last = Trainer(spec.train_config(name), seed=0)

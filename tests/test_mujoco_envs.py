@@ -337,6 +337,7 @@ def test_maze_in_corridor_is_the_corridor_s_inside(maze):
     np.testing.assert_array_equal(maze.in_corridor(goals), [True, True, False, False, False])
 
 
+@pytest.mark.slow
 def test_chance_solves_maze_v0_often_and_maze_v1_rarely():
     """``bench/chance.py``'s measure, on fewer pairs: a random policy (std 0.6, 50 steps) on
     uniform start-goal pairs. v0's success is several percent; v1's under 2% here (0.25-0.6%
@@ -358,6 +359,7 @@ def test_chance_solves_maze_v0_often_and_maze_v1_rarely():
     assert rates["Maze"] > 0.04 and rates["Maze-v1"] < 0.02, rates
 
 
+@pytest.mark.slow
 def test_training_loop_runs_on_both(rng):
     from regrow.core.config import CurriculumConfig, EvalConfig, RolloutConfig, TrainConfig
     from regrow.core.loop import Trainer

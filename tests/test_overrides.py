@@ -29,16 +29,28 @@ def test_a_variant_runs_its_overrides_over_the_experiments_settings_and_no_other
 
 def test_learner_and_rollout_sections_merge_too():
     s = spec({"name": "big", "sigma": 0.5, "overrides": {
-        "trpo": {"max_kl": 0.02, "hidden": [32]}, "rollout": {"batch_size": 9000}}})
+        "trpo": {"max_kl": 0.02}, "policy": {"hidden": [32], "activation": "relu"},
+        "value": {"epochs": 5}, "rollout": {"batch_size": 9000}}})
     c = s.train_config("big")
-    assert (c.trpo.max_kl, c.trpo.hidden, c.rollout.batch_size) == (0.02, (32,), 9000)
+    assert (c.trpo.max_kl, c.policy.hidden, c.rollout.batch_size) == (0.02, (32,), 9000)
+    assert (c.policy.activation, c.value.epochs) == ("relu", 5)
     assert c.trpo.fvp_rows == "random"  # the experiment's, not the compat reading
 
 
+def test_an_override_of_an_earlier_version_moves_to_its_section():
+    """Presets and stored specs said ``trpo.obs_norm`` (study_obs_norm's variants)."""
+    s = spec({"name": "n", "sigma": 0.5, "overrides": {"trpo": {"obs_norm": False,
+                                                                "max_kl": 0.02}}})
+    c = s.train_config("n")
+    assert (c.policy.obs_norm, c.trpo.max_kl) == (False, 0.02)
+    assert s.variant("n").overrides.stated() == {"policy": {"obs_norm": False},
+                                                 "trpo": {"max_kl": 0.02}}
+
+
 def test_what_is_shown_is_the_difference():
-    o = Overrides.model_validate({"curriculum": {"R_pref": 0.5}, "trpo": {"hidden": [32, 32]}})
-    assert o.stated() == {"curriculum": {"R_pref": 0.5}, "trpo": {"hidden": [32, 32]}}
-    assert describe(o.model_dump()) == "curriculum.R_pref=0.5, trpo.hidden=[32,32]"
+    o = Overrides.model_validate({"curriculum": {"R_pref": 0.5}, "policy": {"hidden": [32, 32]}})
+    assert o.stated() == {"curriculum": {"R_pref": 0.5}, "policy": {"hidden": [32, 32]}}
+    assert describe(o.model_dump()) == "curriculum.R_pref=0.5, policy.hidden=[32,32]"
     assert describe(None) == describe({}) == ""
 
 

@@ -14,6 +14,7 @@ import httpx
 import pytest
 from live_server import REPO, free_port
 
+pytestmark = pytest.mark.slow  # the whole module: servers, browsers, fleets or builds
 FOLDER_NAMES = ("core", "server", "worker")
 
 
@@ -43,6 +44,7 @@ import sys
 from fastapi.testclient import TestClient
 from regrow.server.app import create_app
 from regrow.server.settings import Settings
+
 settings = Settings(database_url="sqlite:///{tmp_path}/t.db", data_dir="{tmp_path}/data")
 spec = {{"name": "x", "env": "SparseReacher", "env_kwargs": {{"nthread": 1}},
          "iterations": 2, "variants": [{{"name": "u", "sampler": "uniform"}}]}}

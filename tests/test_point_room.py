@@ -70,6 +70,6 @@ def test_goal_of_is_the_position():
 
 def test_registry_names_unknown_environments():
     assert isinstance(make_env("PointRoom"), PointRoom)
-    with pytest.raises(ValueError,
-                       match="unknown environment 'Nope'; known: Maze, Maze-v1, PointRoom, Sparse"):
+    with pytest.raises(ValueError, match="unknown environment 'Nope'; registered here: "
+                                         "AntMaze_UMaze, Maze, Maze-v1, PointMaze_Large, .*"):
         make_env("Nope")

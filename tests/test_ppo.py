@@ -14,7 +14,7 @@ from regrow.core.config import (
     PPOConfig,
     RolloutConfig,
     TrainConfig,
-    TRPOConfig,
+    ValueConfig,
     Variant,
 )
 from regrow.core.learner import Batch
@@ -51,7 +51,7 @@ def test_approx_kl_is_k3_by_hand():
 def one_update(ppo: PPOConfig) -> dict[str, float]:
     torch.manual_seed(0)
     policy, value = GaussianPolicy(3, 2, (8,), -0.5), ValueFunction(3, (8,))
-    learner = PPO(policy, value, TRPOConfig(), ppo, torch.Generator().manual_seed(1))
+    learner = PPO(policy, value, ppo, ValueConfig(), torch.Generator().manual_seed(1))
     g = torch.Generator().manual_seed(2)
     obs = torch.randn(400, 3, generator=g)
     batch = Batch(obs, torch.randn(400, 2, generator=g), None, torch.randn(400, generator=g),
@@ -62,7 +62,7 @@ def one_update(ppo: PPOConfig) -> dict[str, float]:
 def test_an_update_takes_epochs_x_minibatches_steps_and_target_kl_stops_it():
     stats = one_update(PPOConfig(epochs=3, minibatches=4))
     assert stats[M.PPO_STEPS] == 12 and stats[M.PPO_KL] > 0
-    assert 0.0 <= stats[M.PPO_CLIP_FRACTION] <= 1.0 and stats[M.PPO_VALUE_LOSS] > 0
+    assert 0.0 <= stats[M.PPO_CLIP_FRACTION] <= 1.0 and stats[M.VALUE_LOSS] > 0
     stopped = one_update(PPOConfig(epochs=50, minibatches=4, lr=0.05, target_kl=0.001))
     assert 1 <= stopped[M.PPO_STEPS] < 200
 
@@ -88,6 +88,7 @@ def test_a_checkpoint_resume_equals_the_uninterrupted_run():
 SEEDS = (0, 1, 2)
 
 
+@pytest.mark.slow
 def test_region_growing_beats_uniform_sampling_on_the_demo_room_with_ppo_too():
     """The demo's claim under the second learner, seeds 0..2, the demo's 40 iterations:
     adaptive region growing ends above uniform sampling on the headline evaluation in

@@ -35,8 +35,8 @@ def test_pinned_writes_defaults_out_and_keeps_what_a_spec_states():
 def test_the_v1_reproduction_presets_hold_the_learner_they_ran_with(name):
     """docs/REPRODUCTION.md's v1 runs: 5 value epochs, every 5th row for the Fisher
     products, at 0f6a40d and 1f9e2ab."""
-    trpo = load_spec(name).trpo
-    assert (trpo.vf_epochs, trpo.fvp_stride, trpo.fvp_rows) == (5, 5, "strided")
+    spec = load_spec(name)
+    assert (spec.value.epochs, spec.trpo.fvp_stride, spec.trpo.fvp_rows) == (5, 5, "strided")
 
 
 @pytest.mark.parametrize("name", preset_names())

@@ -12,7 +12,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from live_server import REPO, free_port
+
+pytestmark = pytest.mark.slow  # the whole module: servers, browsers, fleets or builds
 
 
 def block(after_heading: str, language: str) -> str:

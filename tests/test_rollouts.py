@@ -5,8 +5,9 @@ import pytest
 import torch
 
 from regrow.core.envs import PointRoom
+from regrow.core.play import input_dim, policy_input
 from regrow.core.policy import GaussianPolicy
-from regrow.core.rollouts import collect_rollouts, evaluate_policy, input_dim, policy_input
+from regrow.core.rollouts import collect_rollouts, evaluate_policy
 
 
 class ConstantValue(torch.nn.Module):

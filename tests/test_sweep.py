@@ -39,7 +39,7 @@ def test_one_key_over_one_named_variant():
 
 
 def test_the_product_of_two_keys_over_every_region_variant_by_default():
-    out = sweep(BASE, {"curriculum.k_sigma": [1.0, 2.0], "trpo.hidden": [[32], [64, 64]]})
+    out = sweep(BASE, {"curriculum.k_sigma": [1.0, 2.0], "policy.hidden": [[32], [64, 64]]})
     assert names(out) == ["uniform"] + [f"{v} k_sigma={k:g} hidden={h}" for v in
                                         ("sigma 0.5", "adaptive") for k in (1.0, 2.0)
                                         for h in ("32", "64x64")]
@@ -54,7 +54,9 @@ def test_a_field_name_in_two_sections_is_named_in_full():
     ({"eval.n_pairs": [5, 6]}, None, "shared by every variant"),
     ({"env_kwargs.x": [1]}, None, "shared by every variant"),
     ({"curriculum.nope": [1]}, None, "curriculum has no field 'nope'"),
-    ({"sampler.sigma": [1]}, None, "sweep a field of curriculum, trpo, ppo, rollout"),
+    ({"sampler.sigma": [1]}, None, "sweep a field of curriculum, policy, value, trpo, ppo, "
+                                   "rollout"),
+    ({"trpo.hidden": [[32]]}, None, r"trpo has no field 'hidden' \(it is now policy.hidden\)"),
     ({"curriculum.R_pref": [0.5, 0.5]}, None, "distinct values"),
     ({"curriculum.R_pref": [0.5]}, ["adaptiv"], "no variant 'adaptiv' to sweep"),
     ({"curriculum.R_pref": [0.1 * k for k in range(1, 10)]}, None,

@@ -6,7 +6,7 @@ import torch
 from torch.nn.utils import parameters_to_vector
 
 from regrow.core import trpo as reference
-from regrow.core.config import TRPOConfig
+from regrow.core.config import TRPOConfig, ValueConfig
 from regrow.core.fast import tanh as tanh_module
 from regrow.core.fast.passes import MlpPasses
 from regrow.core.fast.tanh import tanh_
@@ -15,7 +15,8 @@ from regrow.core.fast.trpo import (
     fisher_vector_product,
     surrogate_gradient,
 )
-from regrow.core.learner import Batch, conjugate_gradient, fisher_rows, make_learner
+from regrow.core.learner import Batch, conjugate_gradient, fisher_rows
+from regrow.core.learners import make_learner
 from regrow.core.policy import (
     GaussianPolicy,
     Tanh,
@@ -23,9 +24,14 @@ from regrow.core.policy import (
     gaussian_kl,
 )
 
-TRPO = FastTRPO
 BOTH = pytest.mark.parametrize("learner_class", [FastTRPO, reference.TRPO],
                                ids=["fast", "reference"])
+VALUE = ValueConfig()
+
+
+def TRPO(policy, value, cfg, generator, **kw):
+    """The default learner (the fast TRPO) with the default value fit."""
+    return FastTRPO(policy, value, cfg, VALUE, generator, **kw)
 
 
 def test_conjugate_gradient_matches_a_direct_solve():
@@ -47,9 +53,9 @@ def test_conjugate_gradient_with_few_iterations_still_reduces_the_residual():
     assert torch.linalg.norm(A @ x - b) < torch.linalg.norm(b)
 
 
-def tiny_policy(seed=0):
+def tiny_policy(seed=0, activation="tanh"):
     torch.manual_seed(seed)
-    policy = GaussianPolicy(3, 2, (4,), init_log_std=-0.3).double()
+    policy = GaussianPolicy(3, 2, (4,), init_log_std=-0.3, activation=activation).double()
     with torch.no_grad():
         policy.mean_net[-1].weight.normal_()  # not the small init: a non-trivial Jacobian
         policy.log_std.copy_(torch.tensor([-0.3, 0.2], dtype=torch.float64))
@@ -89,10 +95,11 @@ def explicit_fisher(policy, obs):
     return F
 
 
+@pytest.mark.parametrize("activation", ["tanh", "relu"])
 @pytest.mark.parametrize("product", [fisher_vector_product, reference.fisher_vector_product],
                          ids=["closed form", "autograd"])
-def test_fisher_vector_product_equals_the_explicit_fisher_matrix(product):
-    policy = tiny_policy()
+def test_fisher_vector_product_equals_the_explicit_fisher_matrix(product, activation):
+    policy = tiny_policy(activation=activation)
     obs = torch.randn(6, 3, dtype=torch.float64)
     with torch.no_grad():
         mean_old = policy(obs)
@@ -105,10 +112,10 @@ def test_fisher_vector_product_equals_the_explicit_fisher_matrix(product):
     np.testing.assert_allclose(damped(v).numpy(), (F @ v + 0.1 * v).numpy(), rtol=1e-8)
 
 
-def fixed_batch(seed=0, n=512):
+def fixed_batch(seed=0, n=512, activation="tanh"):
     torch.manual_seed(seed)
-    policy = GaussianPolicy(4, 2, (16, 16), init_log_std=-0.5)
-    value = ValueFunction(4, (16, 16))
+    policy = GaussianPolicy(4, 2, (16, 16), init_log_std=-0.5, activation=activation)
+    value = ValueFunction(4, (16, 16), activation=activation)
     obs = torch.randn(n, 4)
     gen = torch.Generator().manual_seed(seed)
     with torch.no_grad():
@@ -129,15 +136,15 @@ def normalised(adv):
 def test_trpo_step_respects_the_kl_bound_and_improves_the_surrogate(learner_class):
     policy, value, batch = fixed_batch()
     cfg = TRPOConfig(max_kl=0.01)
-    learner = learner_class(policy, value, cfg, torch.Generator().manual_seed(0))
+    learner = learner_class(policy, value, cfg, VALUE, torch.Generator().manual_seed(0))
     with torch.no_grad():
         mean_old = policy(batch.obs)
         log_std_old = policy.log_std.clone()
-        before = learner.surrogate(batch, normalised(batch.advantages)).item()
+        before = reference.surrogate(policy, batch, normalised(batch.advantages)).item()
     stats = learner.update_policy(batch)
     with torch.no_grad():
         kl = gaussian_kl(mean_old, log_std_old, policy(batch.obs), policy.log_std).mean().item()
-        after = learner.surrogate(batch, normalised(batch.advantages)).item()
+        after = reference.surrogate(policy, batch, normalised(batch.advantages)).item()
     assert stats["trpo/ls_accepted"] == 1.0
     assert kl <= cfg.max_kl
     assert kl == pytest.approx(stats["trpo/kl"], rel=1e-4)
@@ -146,7 +153,7 @@ def test_trpo_step_respects_the_kl_bound_and_improves_the_surrogate(learner_clas
         assert kl > 0.5 * cfg.max_kl
     assert after > before
     assert after - before == pytest.approx(stats["trpo/surrogate_gain"], rel=1e-4)
-    assert stats["trpo/value_loss"] > 0.0
+    assert stats["value/loss"] > 0.0
 
 
 def test_a_batch_without_log_prob_takes_it_from_the_current_policy_exactly():
@@ -165,22 +172,26 @@ def test_a_batch_without_log_prob_takes_it_from_the_current_policy_exactly():
     assert s1 == s2 and s1["trpo/ls_accepted"] == 1.0
     assert torch.equal(p1, p2)
     with pytest.raises(ValueError, match="log pi_old"):
-        learner.surrogate(batch, batch.advantages)
+        reference.surrogate(policy, batch, batch.advantages)
 
 
 @BOTH
-def test_failed_line_search_restores_the_parameters(learner_class):
+def test_failed_line_search_restores_the_parameters(learner_class, monkeypatch):
     policy, value, batch = fixed_batch(seed=1)
     cfg = TRPOConfig(ls_tries=4)
-    learner = learner_class(policy, value, cfg, torch.Generator().manual_seed(0))
+    learner = learner_class(policy, value, cfg, VALUE, torch.Generator().manual_seed(0))
     before = parameters_to_vector(policy.parameters()).detach().clone()
     tried = []
+    kl = reference.mean_kl
 
-    def kl_always_too_large(batch, mean_old, log_std_old):
+    def kl_always_too_large(policy_, mean_old, log_std_old, mean):
+        if torch.is_grad_enabled():     # the Fisher product's KL, not the line search's
+            return kl(policy_, mean_old, log_std_old, mean)
         tried.append(parameters_to_vector(policy.parameters()).detach().clone())
         return torch.tensor(float("inf"))
 
-    learner.mean_kl = kl_always_too_large  # every candidate step now violates the bound
+    # every candidate step now violates the bound, in both learners' one line search
+    monkeypatch.setattr(reference, "mean_kl", kl_always_too_large)
     stats = learner.update_policy(batch)
     assert stats["trpo/ls_accepted"] == 0.0
     assert stats["trpo/ls_backtracks"] == 4.0
@@ -195,44 +206,46 @@ def test_failed_line_search_restores_the_parameters(learner_class):
 def test_value_fit_reduces_the_loss(learner_class):
     policy, value, batch = fixed_batch(seed=2)
     batch.returns = batch.obs[:, 0] * 2.0 + 1.0
-    learner = learner_class(policy, value, TRPOConfig(vf_epochs=30, vf_minibatch=64),
+    learner = learner_class(policy, value, TRPOConfig(), ValueConfig(epochs=30, minibatch=64),
                             torch.Generator().manual_seed(0))
     with torch.no_grad():
         loss_before = (value(batch.obs) - batch.returns).pow(2).mean().item()
-    loss_after = learner.update_policy(batch)["trpo/value_loss"]
+    loss_after = learner.update_policy(batch)["value/loss"]
     assert loss_after < 0.2 * loss_before
 
 
-def double_mlp(seed=0):
+def double_mlp(seed=0, activation="tanh"):
     torch.manual_seed(seed)
-    policy = GaussianPolicy(5, 3, (7, 6), init_log_std=-0.4).double()
+    policy = GaussianPolicy(5, 3, (7, 6), init_log_std=-0.4, activation=activation).double()
     with torch.no_grad():
         policy.mean_net[-1].weight.normal_()
     return policy
 
 
-def test_mlp_passes_give_autograd_s_output_jvp_and_vjp():
-    policy = double_mlp()
+@pytest.mark.parametrize("activation", ["tanh", "relu"])
+def test_mlp_passes_give_autograd_s_output_and_vjp(activation):
+    """(J v is checked through the Fisher product against the explicit matrix.)"""
+    policy = double_mlp(activation=activation)
     net = policy.mean_net
     x = torch.randn(9, 5, dtype=torch.float64)
     passes = MlpPasses(net, x)
     params = list(net.parameters())
-    tangents = [torch.randn_like(p) for p in params]
     u = torch.randn(9, 3, dtype=torch.float64)
-    # J v by the double-backward trick: J v = d/dw [(J^T w) . v], J^T w linear in w
-    w = torch.zeros(9, 3, dtype=torch.float64, requires_grad=True)
-    jtw = torch.autograd.grad((net(x) * w).sum(), params, create_graph=True)
-    jv = torch.autograd.grad(sum((g * t).sum() for g, t in zip(jtw, tangents, strict=True)), w)[0]
     jtu = torch.autograd.grad((net(x) * u).sum(), params)
     np.testing.assert_allclose(passes.out.numpy(), net(x).detach().numpy(), rtol=1e-12)
-    np.testing.assert_allclose(passes.jvp(tangents).numpy(), jv.numpy(), rtol=1e-10, atol=1e-12)
     for mine, ref in zip(passes.vjp(u), jtu, strict=True):
         np.testing.assert_allclose(mine.numpy(), ref.numpy(), rtol=1e-10, atol=1e-12)
 
 
-def test_mlp_passes_refuse_a_layer_they_do_not_know():
-    with pytest.raises(TypeError, match="ReLU"):
-        MlpPasses(torch.nn.Sequential(torch.nn.Linear(2, 2), torch.nn.ReLU()), torch.zeros(1, 2))
+@pytest.mark.parametrize("net", [
+    torch.nn.Sequential(torch.nn.Linear(2, 2), torch.nn.ELU(), torch.nn.Linear(2, 2)),
+    torch.nn.Sequential(torch.nn.Linear(2, 2), torch.nn.ReLU()),              # one after last
+    torch.nn.Sequential(torch.nn.Linear(2, 2), torch.nn.Linear(2, 2)),        # none between
+    torch.nn.Sequential(torch.nn.Linear(2, 2), torch.nn.Tanh(), torch.nn.Linear(2, 2)),
+], ids=["ELU", "trailing ReLU", "no nonlinearity", "torch's own Tanh"])
+def test_mlp_passes_refuse_a_network_they_do_not_mirror(net):
+    with pytest.raises(TypeError, match="mirror"):
+        MlpPasses(net, torch.zeros(1, 2))
 
 
 def test_surrogate_gradient_equals_autograd_s():
@@ -244,16 +257,16 @@ def test_surrogate_gradient_equals_autograd_s():
         logp = policy.log_prob(obs, actions) + 0.1 * torch.randn(40, dtype=torch.float64)
     adv = torch.randn(40, dtype=torch.float64)
     batch = Batch(obs=obs, actions=actions, log_prob=logp, advantages=adv, returns=adv)
-    learner = TRPO(policy, ValueFunction(5, (4,)).double(), TRPOConfig(), gen)
     value, grad = surrogate_gradient(MlpPasses(policy.mean_net, obs), policy.log_std.detach(),
                                      batch, adv)
-    ref = learner.surrogate(batch, adv)
+    ref = reference.surrogate(policy, batch, adv)
     ref_grad = torch.autograd.grad(ref, list(policy.parameters()))
     assert value.item() == pytest.approx(ref.item(), rel=1e-12)
     np.testing.assert_allclose(grad.numpy(), torch.cat([g.reshape(-1) for g in ref_grad]).numpy(),
                                rtol=1e-10, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_the_value_fit_in_a_process_of_its_own_changes_nothing():
     results = []
     for threads in (1, 2):
@@ -269,6 +282,7 @@ def test_the_value_fit_in_a_process_of_its_own_changes_nothing():
     assert torch.equal(p1, p2) and torch.equal(v1, v2)
 
 
+@pytest.mark.slow
 def test_a_failed_policy_step_still_collects_its_value_fit():
     """If the policy step fails while the value fit runs in its process, the fit's reply
     is still read: the next update gets its own, as in one thread."""
@@ -304,6 +318,7 @@ def fit_and_process(seed=0):
     return value, optimizer, fit, FitProcess(fit)
 
 
+@pytest.mark.slow
 def test_the_fit_process_gives_the_fit_bit_for_bit_and_ends_with_close():
     x, r = torch.randn(700, 6), torch.randn(700)
     runs = []
@@ -331,6 +346,7 @@ def test_the_fit_process_gives_the_fit_bit_for_bit_and_ends_with_close():
     assert all(torch.equal(a, b) for a, b in zip(s1, s2, strict=True))
 
 
+@pytest.mark.slow
 def test_a_fit_process_that_dies_is_a_clear_error():
     value, optimizer, fit, process = fit_and_process()
     g = torch.Generator().manual_seed(0)
@@ -355,24 +371,24 @@ def test_value_fit_equals_torch_adam_on_the_autograd_loss(dtype, rtol):
     nets = [ValueFunction(5, (7, 6)).to(dtype) for _ in range(2)]
     nets[1].load_state_dict(nets[0].state_dict())
     x, r = torch.randn(100, 5, dtype=dtype), torch.randn(100, dtype=dtype)
-    cfg = TRPOConfig(vf_epochs=3, vf_minibatch=32, vf_lr=1e-2)
-    reference = torch.optim.Adam(nets[0].parameters(), lr=cfg.vf_lr)
+    cfg = ValueConfig(epochs=3, minibatch=32, lr=1e-2)
+    reference = torch.optim.Adam(nets[0].parameters(), lr=cfg.lr)
     g = torch.Generator().manual_seed(4)
     losses = []
-    for _ in range(cfg.vf_epochs):
+    for _ in range(cfg.epochs):
         perm = torch.randperm(100, generator=g)
         total = 0.0
-        for start in range(0, 100, cfg.vf_minibatch):
-            idx = perm[start:start + cfg.vf_minibatch]
+        for start in range(0, 100, cfg.minibatch):
+            idx = perm[start:start + cfg.minibatch]
             loss = (nets[0](x[idx]) - r[idx]).pow(2).mean()
             reference.zero_grad()
             loss.backward()
             reference.step()
             total += loss.item() * len(idx)
         losses.append(total / 100)
-    ours = torch.optim.Adam(nets[1].parameters(), lr=cfg.vf_lr, fused=True)
-    last = ValueFit(nets[1].net, ours).fit(x, r, epochs=cfg.vf_epochs,
-                                            minibatch=cfg.vf_minibatch,
+    ours = torch.optim.Adam(nets[1].parameters(), lr=cfg.lr, fused=True)
+    last = ValueFit(nets[1].net, ours).fit(x, r, epochs=cfg.epochs,
+                                            minibatch=cfg.minibatch,
                                             generator=torch.Generator().manual_seed(4))
     assert last == pytest.approx(losses[-1], rel=rtol)
     assert losses[-1] < losses[0]
@@ -497,15 +513,16 @@ def test_the_fisher_rows_generator_is_part_of_the_learner_state():
     assert other.rows_rng.random() == learner.rows_rng.random()
 
 
-@pytest.mark.parametrize("rows", ["random", "strided"])
-def test_the_fast_and_the_reference_trpo_give_the_same_update(rows):
+@pytest.mark.parametrize(("rows", "activation"), [("random", "tanh"), ("strided", "tanh"),
+                                                  ("random", "relu")])
+def test_the_fast_and_the_reference_trpo_give_the_same_update(rows, activation):
     """The same batch, networks, generators and settings: the same step, statistics and
     value network, to float32 rounding, over three updates in a row."""
     runs = []
     for implementation in ("fast", "reference"):
-        policy, value, batch = fixed_batch(seed=4, n=1500)
+        policy, value, batch = fixed_batch(seed=4, n=1500, activation=activation)
         cfg = TRPOConfig(implementation=implementation, fvp_stride=5, fvp_rows=rows)
-        learner = make_learner(policy, value, cfg, torch.Generator().manual_seed(3),
+        learner = make_learner(policy, value, trpo=cfg, generator=torch.Generator().manual_seed(3),
                                rows_rng=np.random.default_rng(8))
         assert isinstance(learner, FastTRPO if implementation == "fast" else reference.TRPO)
         stats = [learner.update_policy(Batch(batch.obs, batch.actions, None,
@@ -523,18 +540,18 @@ def test_the_fast_and_the_reference_trpo_give_the_same_update(rows):
     # float32 rounding, compounded over three updates (conjugate gradient amplifies it)
     torch.testing.assert_close(p_fast, p_ref, rtol=1e-3, atol=5e-5)
     torch.testing.assert_close(v_fast, v_ref, rtol=1e-3, atol=5e-5)
-    before = fixed_batch(seed=4, n=1500)[0]
+    before = fixed_batch(seed=4, n=1500, activation=activation)[0]
     assert not torch.allclose(p_fast, parameters_to_vector(before.parameters()).detach())
 
 
-def test_a_network_only_the_reference_runs_is_refused_by_the_fast_trpo_naming_it():
+def test_a_network_only_the_reference_runs_is_refused_by_the_fast_trpo_before_an_update():
     policy, value, batch = fixed_batch(seed=5)
-    policy.mean_net = torch.nn.Sequential(torch.nn.Linear(4, 16), torch.nn.ReLU(),
+    policy.mean_net = torch.nn.Sequential(torch.nn.Linear(4, 16), torch.nn.ELU(),
                                           torch.nn.Linear(16, 2))
-    with pytest.raises(TypeError, match="trpo.implementation = 'reference'"):
-        FastTRPO(policy, value, TRPOConfig(), torch.Generator().manual_seed(0))
-    learner = make_learner(policy, value, TRPOConfig(implementation="reference"),
-                           torch.Generator().manual_seed(0))
+    with pytest.raises(TypeError, match="ELU"):
+        FastTRPO(policy, value, TRPOConfig(), VALUE, torch.Generator().manual_seed(0))
+    learner = make_learner(policy, value, trpo=TRPOConfig(implementation="reference"),
+                           generator=torch.Generator().manual_seed(0))
     before = parameters_to_vector(policy.parameters()).detach().clone()
     stats = learner.update_policy(batch)
     assert stats["trpo/ls_accepted"] == 1.0
@@ -543,12 +560,12 @@ def test_a_network_only_the_reference_runs_is_refused_by_the_fast_trpo_naming_it
 
 def test_a_checkpoint_of_the_fast_trpo_resumes_in_the_reference():
     policy, value, batch = fixed_batch(seed=6)
-    fast = FastTRPO(policy, value, TRPOConfig(), torch.Generator().manual_seed(1),
+    fast = FastTRPO(policy, value, TRPOConfig(), VALUE, torch.Generator().manual_seed(1),
                     rows_rng=np.random.default_rng(2))
     fast.update_policy(batch)
     state = fast.state_dict()
     p2, v2, _ = fixed_batch(seed=7)
-    ref = reference.TRPO(p2, v2, TRPOConfig(), torch.Generator().manual_seed(9))
+    ref = reference.TRPO(p2, v2, TRPOConfig(), VALUE, torch.Generator().manual_seed(9))
     ref.load_state_dict(state)
     a = fast.update_policy(batch)
     b = ref.update_policy(batch)

@@ -2,6 +2,8 @@
 
 import random
 
+import pytest
+
 from regrow.worker.job import JobOptions
 from regrow.worker.main import Worker
 
@@ -38,6 +40,7 @@ def test_burst_stops_at_the_first_empty_answer_without_waiting():
     assert w.loop() == [] and client.claims == 1 and waits == []
 
 
+@pytest.mark.slow
 def test_one_sigterm_ends_a_worker_retrying_an_unreachable_server(tmp_path):
     """Nothing listens on the port; --retry-for would keep it retrying for 10 minutes."""
     import signal

@@ -39,7 +39,7 @@ from regrow.core.envs import BatchedEnv, make_env
 from regrow.core.fast import child
 from regrow.core.fast.child import Child
 from regrow.core.fast.passes import NumpyActor
-from regrow.core.rollouts import Played, evaluate_actor, play_seeded
+from regrow.core.play import Played, evaluate_actor, play_seeded
 from regrow.core.sampler import PairSource
 
 

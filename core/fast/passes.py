@@ -8,6 +8,9 @@ check each against autograd or the module.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
+
 import numpy as np
 import torch
 from torch import nn
@@ -16,44 +19,79 @@ from regrow.core.fast.tanh import tanh_
 from regrow.core.policy import GaussianPolicy, Tanh
 
 
-def mlp_linears(net: nn.Sequential) -> list[nn.Linear]:
-    """The Linear layers of a ``mlp`` (Linear layers with ``Tanh`` between); any other
-    network is refused, naming the learner that takes it."""
-    linears = []
+def relu_(x: np.ndarray) -> np.ndarray:
+    """x <- max(x, 0) in place; returns x."""
+    return np.maximum(x, 0, out=x)
+
+
+@dataclass(frozen=True)
+class Nonlinearity:
+    """An activation as the passes without autograd compute it: in place on a NumPy array,
+    and its slope f'(z) from its output h = f(z) (what the Jacobian products need)."""
+
+    name: str
+    apply_: Callable[[np.ndarray], np.ndarray]
+    slope: Callable[[np.ndarray], np.ndarray]
+
+
+NONLINEARITIES: dict[type[nn.Module], Nonlinearity] = {
+    Tanh: Nonlinearity("tanh", tanh_, lambda h: 1.0 - h * h),
+    nn.ReLU: Nonlinearity("relu", relu_, lambda h: (h > 0).astype(h.dtype)),
+}
+"""The modules of ``core/policy.py``'s MLPs that the passes mirror, by module type."""
+BY_NAME = {f.name: f for f in NONLINEARITIES.values()}
+
+
+def mlp_layers(net: nn.Sequential) -> list[tuple[nn.Linear, Nonlinearity | None]]:
+    """The network as its Linear layers, each with the nonlinearity after it (None after
+    the last), read off the module itself. Any other layout or module is a TypeError: the
+    passes never compute a network other than the one trained."""
+    layers: list[tuple[nn.Linear, Nonlinearity | None]] = []
     for m in net:
         if isinstance(m, nn.Linear):
-            linears.append(m)
-        elif not isinstance(m, Tanh):
-            raise TypeError(f"the fast TRPO handles Linear and Tanh layers, not {m!r}: use "
-                            "trpo.implementation = 'reference' (autograd, any network)")
-    return linears
+            layers.append((m, None))
+        elif type(m) in NONLINEARITIES and layers and layers[-1][1] is None:
+            layers[-1] = (layers[-1][0], NONLINEARITIES[type(m)])
+        else:
+            raise TypeError(f"the passes without autograd mirror Linear layers each followed "
+                            f"by one of {', '.join(f.name for f in NONLINEARITIES.values())}, "
+                            f"not {m!r} here")
+    if not layers or layers[-1][1] is not None or any(f is None for _, f in layers[:-1]):
+        raise TypeError("the passes without autograd mirror an MLP: Linear layers with one "
+                        "nonlinearity between each two and none after the last")
+    return layers
+
+
+def mlp_linears(net: nn.Sequential) -> list[nn.Linear]:
+    """The Linear layers of an MLP ``mlp_layers`` accepts."""
+    return [m for m, _ in mlp_layers(net)]
 
 
 class MlpPasses:
-    """One forward pass of a ``mlp`` (Linear layers with ``Tanh`` between) on inputs x,
-    kept for its Jacobian J = d out / d theta in closed form, without autograd:
+    """One forward pass of an MLP (``mlp_layers``: Linear layers with a nonlinearity f
+    between) on inputs x, kept for its Jacobian J = d out / d theta in closed form, without
+    autograd:
 
-        forward:  z_k = h_{k-1} W_k^T + b_k,  h_k = tanh(z_k)  (h_0 = x, no tanh last)
-        J v:      dz_k = h_{k-1} dW_k^T + db_k + dh_{k-1} W_k^T,  dh_k = (1 - h_k^2) dz_k
+        forward:  z_k = h_{k-1} W_k^T + b_k,  h_k = f(z_k)  (h_0 = x, no f last)
+        J v:      dz_k = h_{k-1} dW_k^T + db_k + dh_{k-1} W_k^T,  dh_k = f'(z_k) dz_k
         J^T u:    gW_k = u_k^T h_{k-1},  gb_k = sum_rows u_k,
-                  u_{k-1} = (u_k W_k) (1 - h_{k-1}^2)   (u_last = u)
+                  u_{k-1} = (u_k W_k) f'(z_{k-1})   (u_last = u)
 
-    Gradients and tangents are lists in the order of ``net.parameters()`` (weight, then
-    bias, per layer). The products cost a few matrix products each and no autograd graph
-    (``docs/algorithm.md``, "The learner's cost").
+    with f'(z) from h = f(z): 1 - h^2 for tanh, 1{h > 0} for ReLU. Gradients and tangents
+    are lists in the order of ``net.parameters()`` (weight, then bias, per layer).
     """
 
     def __init__(self, net: nn.Sequential, x: torch.Tensor):
-        linears = mlp_linears(net)
-        self.weights = [m.weight.detach() for m in linears]
+        layers = mlp_layers(net)
+        self.weights = [m.weight.detach() for m, _ in layers]
         self.inputs = [x.detach()]              # h_{k-1} of each layer
-        self.slopes: list[torch.Tensor] = []    # 1 - h_k^2 of each hidden layer
+        self.slopes: list[torch.Tensor] = []    # f'(z_k) of each hidden layer
         h = self.inputs[0]
-        for k, m in enumerate(linears):
+        for k, (m, f) in enumerate(layers):
             h = torch.addmm(m.bias.detach(), h, self.weights[k].T)
-            if k < len(linears) - 1:
-                tanh_(h.numpy())   # h is addmm's fresh output
-                self.slopes.append(1.0 - h * h)
+            if f is not None:
+                f.apply_(h.numpy())   # h is addmm's fresh output
+                self.slopes.append(torch.from_numpy(f.slope(h.numpy())))
                 self.inputs.append(h)
         self.out = h
         """The network's output on x."""
@@ -67,18 +105,6 @@ class MlpPasses:
         part.slopes = [s[index].contiguous() for s in self.slopes]
         part.out = self.out[index]
         return part
-
-    def jvp(self, tangents: list[torch.Tensor]) -> torch.Tensor:
-        """J v: the change of the output along the parameter change ``tangents``."""
-        dh = None
-        for k, W in enumerate(self.weights):
-            dW, db = tangents[2 * k], tangents[2 * k + 1]
-            dz = torch.addmm(db, self.inputs[k], dW.T)
-            if dh is not None:
-                dz = dz.addmm_(dh, W.T)
-            if k < len(self.slopes):
-                dh = self.slopes[k] * dz
-        return dz
 
     def vjp(self, u: torch.Tensor) -> list[torch.Tensor]:
         """J^T u: the gradient of sum(u * out) with respect to every parameter."""
@@ -104,21 +130,19 @@ class NumpyActor:
     """
 
     def __init__(self, policy: GaussianPolicy):
-        linear = [m for m in policy.mean_net if isinstance(m, nn.Linear)]
         self.layers = [(m.weight.detach().double().numpy().T.copy(),
-                        m.bias.detach().double().numpy().copy()) for m in linear]
+                        m.bias.detach().double().numpy().copy(), f)
+                       for m, f in mlp_layers(policy.mean_net)]
         self.std = np.exp(policy.log_std.detach().double().numpy())
         self.input_norm = None if policy.input_norm is None else policy.input_norm.frozen()
 
     def mean(self, x: np.ndarray) -> np.ndarray:
         h = x if self.input_norm is None else self.input_norm.apply(x)
-        for W, b in self.layers[:-1]:
-            h = h @ W           # a fresh array: the bias and tanh go in place
+        for W, b, f in self.layers:
+            h = h @ W           # a fresh array: the bias and the nonlinearity go in place
             h += b
-            tanh_(h)
-        W, b = self.layers[-1]
-        h = h @ W
-        h += b
+            if f is not None:
+                f.apply_(h)
         return h
 
     def sample(self, x: np.ndarray, generator: torch.Generator,

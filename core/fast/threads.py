@@ -12,6 +12,9 @@ steps/s each with the default pools and at 67,000 with one thread
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
+
 import torch
 from threadpoolctl import ThreadpoolController, threadpool_limits
 
@@ -36,3 +39,17 @@ def one_blas_thread():
     if _controller is None:
         _controller = ThreadpoolController()
     return _controller.limit(limits=1, user_api="blas")
+
+
+@contextmanager
+def one_thread() -> Iterator[None]:
+    """``one_blas_thread`` and torch's intra-op pool at one thread, restored after: every
+    learner's update runs in it, so its numbers are a function of the run's seed whatever
+    the caller's pools (a worker's are at one already; a notebook's may not be)."""
+    previous = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        with one_blas_thread():
+            yield
+    finally:
+        torch.set_num_threads(previous)

@@ -1,43 +1,31 @@
-"""TRPO's update, fast: the reference's algorithm (``core/trpo.py``) with its products in
-closed form.
+"""TRPO's products in closed form (``ClosedForm``) and the default learner (``FastTRPO``):
+``core/trpo.py``'s ``trpo_step`` with g and F v by hand for the MLPs of ``core/policy.py``,
+and the value fit in NumPy (``core/fast/value_fit.py``), in a process of its own when the
+environment has thread lanes.
 
-The same five steps as the reference, the same rows, the same line search. What differs:
-
-- the Fisher-vector products and the surrogate's gradient are J^T diag(1/std^2) J v / n
-  and J^T u in closed form (``MlpPasses``), in NumPy, instead of autograd's double
-  backward: a product is some 15 small matrix products, where torch's per-call dispatch
-  was a third of the time;
-- the value fit is NumPy's Adam (``core/fast/value_fit.py``), in a process of its own when
-  the environment has thread lanes.
-
-It accepts the tanh MLPs of ``core/policy.py`` only, and refuses any other network with
-an error naming the reference. The update is the reference's to float32 rounding (tested).
+Autograd's double backward costs some 15 small torch calls per Fisher-vector product, whose
+dispatch was a third of the time; here a product is the same number of NumPy matrix
+products on arrays kept from one forward pass. The update is the reference's to float32
+rounding (tested). The network is read off the module (``MlpPasses``): any other module
+than the MLP's layers is a TypeError, never a different network.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
-from dataclasses import replace
 from typing import Any
 
 import numpy as np
 import torch
-from torch.nn.utils import parameters_to_vector, vector_to_parameters
 
 from regrow.core import records as M
-from regrow.core.config import TRPOConfig
-from regrow.core.fast.passes import MlpPasses, mlp_linears
-from regrow.core.fast.threads import one_blas_thread
+from regrow.core.config import TRPOConfig, ValueConfig
+from regrow.core.fast.passes import MlpPasses, mlp_layers
+from regrow.core.fast.threads import one_thread
 from regrow.core.fast.value_fit import FitProcess, ValueFit
-from regrow.core.learner import Batch, LearnerState, Vector, conjugate_gradient, fisher_rows
-from regrow.core.policy import (
-    GaussianPolicy,
-    ValueFunction,
-    gaussian_entropy,
-    gaussian_kl,
-    gaussian_log_prob,
-)
+from regrow.core.learner import Batch, LearnerState, Vector
+from regrow.core.policy import GaussianPolicy, ValueFunction, gaussian_log_prob
+from regrow.core.trpo import trpo_step
 
 
 def fisher_vector_product(
@@ -50,23 +38,15 @@ def fisher_vector_product(
 ) -> Callable[[Vector], Vector]:
     """v -> (F + damping I) v, F the Fisher matrix of pi_old on ``obs``, in closed form.
 
-    For N(mu_theta(s), diag(std)^2) with a state-independent log std, F is the Hessian
-    of mean_s KL(pi_old || pi_theta) at theta_old, and block-diagonal:
+    For N(mu_theta(s), diag(std)^2) with a state-independent log std, F (the Hessian of
+    the mean KL at theta_old) is block-diagonal:
 
         F = [ mean_s J_s^T diag(1 / std_old^2) J_s    0  ]    (the mean's parameters)
             [ 0                                      2 I ]    (log std)
 
-    with J_s = d mu_theta(s) / d theta. F v is one forward-mode pass (J v) and one
-    reverse pass (J^T u) through the MLP by hand (the formulas of ``MlpPasses``), in
-    NumPy on the passes' arrays: on the few hundred rows TRPO gives it (n / ``fvp_stride``
-    of the batch, ``fisher_rows``) a product is some 15 small matrix products and
-    element-wise operations, and torch's per-call dispatch was about a third of its time
-    (0.55 against 0.86 ms a product, paired: ``docs/algorithm.md``, "The learner's
-    cost"). The function takes and returns a torch tensor or a NumPy array, whichever it
-    is given. F is taken at the policy's current parameters, which are theta_old when
-    TRPO calls this; in closed form it does not need ``mean_old``, which the signature
-    keeps for its callers and tests. ``passes``: the policy's forward pass on ``obs`` if
-    already made (TRPO slices its full-batch pass).
+    with J_s = d mu_theta(s) / d theta: one forward-mode pass (J v) and one reverse pass
+    (J^T u) by ``MlpPasses``' formulas. Takes and returns a torch tensor or a NumPy array.
+    ``passes``: the forward pass on ``obs`` if already made (``mean_old`` is then unused).
     """
     params = list(policy.parameters())
     if params[0] is not policy.log_std:  # a module's own parameters come before its children's
@@ -152,113 +132,76 @@ def surrogate_gradient(passes: MlpPasses, log_std: torch.Tensor, batch: Batch,
     return w.sum(), torch.cat([g_log_std] + [t.reshape(-1) for t in grads])
 
 
+class ClosedForm:
+    """``trpo_step``'s products for an MLP policy: one forward pass (``MlpPasses``) kept for
+    g (``surrogate_gradient``) and F v (``FisherProduct``), in NumPy."""
+
+    def __init__(self, policy: GaussianPolicy):
+        self.policy = policy
+        self.passes: MlpPasses | None = None
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        self.passes = MlpPasses(self.policy.mean_net, obs)
+        return self.passes.out
+
+    def gradient(self, batch: Batch, advantages: torch.Tensor) -> tuple[float, Any]:
+        assert self.passes is not None, "forward first"
+        L, g = surrogate_gradient(self.passes, self.policy.log_std.detach(), batch, advantages)
+        return float(L), g.numpy()
+
+    def fisher(self, rows: slice | np.ndarray, mean_old: torch.Tensor,
+               log_std_old: torch.Tensor, damping: float) -> Callable[[Any], Any]:
+        assert self.passes is not None, "forward first"
+        sub = torch.from_numpy(rows) if isinstance(rows, np.ndarray) else rows
+        part = self.passes.rows(sub)
+        return fisher_vector_product(self.policy, part.inputs[0], mean_old[sub], log_std_old,
+                                     damping, passes=part)
+
+
 class FastTRPO(LearnerState):
-    """TRPO actor update plus a separately fitted value network, with closed-form products."""
+    """The default learner: ``trpo_step`` with ``ClosedForm``'s products, the value fit in
+    NumPy (``ValueFit``)."""
 
     def __init__(self, policy: GaussianPolicy, value: ValueFunction, config: TRPOConfig,
-                 generator: torch.Generator, threads: int = 1,
+                 value_config: ValueConfig, generator: torch.Generator, threads: int = 1,
                  rows_rng: np.random.Generator | None = None):
         """``threads`` > 1 (an environment with thread lanes): the value fit runs in a
         process of its own (``FitProcess``) while the policy step runs on this thread.
         The two touch disjoint networks and only the value fit draws from ``generator``,
-        so the results are those of one thread exactly. ``rows_rng`` draws the Fisher
-        subsample (``fisher_rows``): a stream of its own for the same reason (default:
-        seeded from ``generator``'s seed)."""
-        mlp_linears(policy.mean_net)   # another network: an error that names the reference
-        super().__init__(policy, value, config, generator, rows_rng)
-        self.vf_optimizer = torch.optim.Adam(value.parameters(), lr=config.vf_lr, fused=True)
+        so the results are those of one thread exactly."""
+        mlp_layers(policy.mean_net)   # another network: a TypeError before any update
+        super().__init__(policy, value, value_config, generator, rows_rng)
+        self.config = config
+        self.vf_optimizer = torch.optim.Adam(value.parameters(), lr=value_config.lr, fused=True)
         """Holds the value fit's Adam state (``ValueFit`` steps it), in Adam's format."""
         self.value_fit = ValueFit(value.net, self.vf_optimizer)
         self._fit_process = FitProcess(self.value_fit) if threads > 1 else None
-        self.last_mean: torch.Tensor | None = None
-
-    def surrogate(self, batch: Batch, advantages: torch.Tensor,
-                  mean: torch.Tensor | None = None) -> torch.Tensor:
-        """L(theta) = mean[exp(log pi_theta - log pi_old) * A]; ``mean`` = mu_theta(obs) if
-        already computed."""
-        if batch.log_prob is None:
-            raise ValueError("surrogate needs the batch's log pi_old (Batch.log_prob)")
-        if mean is None:
-            mean = self.policy(batch.obs)
-        log_prob = gaussian_log_prob(mean, self.policy.log_std, batch.actions)
-        return (torch.exp(log_prob - batch.log_prob) * advantages).mean()
-
-    def mean_kl(self, batch: Batch, mean_old: torch.Tensor, log_std_old: torch.Tensor):
-        """mean_s KL(pi_old || pi_theta); keeps mu_theta(obs) as ``last_mean``, so the
-        line search's surrogate of the same try needs no second forward pass."""
-        self.last_mean = self.policy(batch.obs)
-        return gaussian_kl(mean_old, log_std_old, self.last_mean, self.policy.log_std).mean()
 
     def update_policy(self, batch: Batch) -> dict[str, float]:
-        with one_blas_thread():     # the same numbers whatever the caller's BLAS pool
-            return self._update(batch)
-
-    def _update(self, batch: Batch) -> dict[str, float]:
-        if self._fit_process is None:
-            stats = self._policy_step(batch)
-            stats[M.VALUE_LOSS] = self._fit_value(batch)
+        with one_thread():     # the same numbers whatever the caller's thread pools
+            if self._fit_process is None:
+                stats = self._policy_step(batch)
+                stats[M.VALUE_LOSS] = self._fit_value(batch)
+                return stats
+            value_loss = self._fit_value(batch, self._fit_process.submit)
+            try:
+                stats = self._policy_step(batch)
+            finally:   # the fit's reply is always read: the next update's is then its own
+                loss = value_loss()
+            stats[M.VALUE_LOSS] = loss
             return stats
-        value_loss = self._fit_value(batch, self._fit_process.submit)
-        try:
-            stats = self._policy_step(batch)
-        finally:   # the fit's reply is always read: the next update's is then its own
-            loss = value_loss()
-        stats[M.VALUE_LOSS] = loss
-        return stats
 
     def _policy_step(self, batch: Batch) -> dict[str, float]:
-        cfg = self.config
-        adv = batch.advantages
-        adv = (adv - adv.mean()) / (adv.std(correction=0) + 1e-8)
-        params = list(self.policy.parameters())
-        passes = MlpPasses(self.policy.mean_net, batch.obs)
-        mean_old = passes.out
-        log_std_old = self.policy.log_std.detach().clone()
-        if batch.log_prob is None:   # pi_old is the current policy: the same forward pass
-            batch = replace(batch, log_prob=gaussian_log_prob(mean_old, log_std_old,
-                                                              batch.actions))
-        surrogate_old, g = surrogate_gradient(passes, log_std_old, batch, adv)
-        rows = fisher_rows(len(batch.obs), cfg, self.rows_rng)
-        sub = torch.from_numpy(rows) if isinstance(rows, np.ndarray) else rows
-        fvp = fisher_vector_product(self.policy, batch.obs[sub], mean_old[sub], log_std_old,
-                                    cfg.cg_damping, passes=passes.rows(sub))
-        x = conjugate_gradient(fvp, g.numpy(), cfg.cg_iters)
-        xFx = float(x @ fvp(x))
-
-        old_params = parameters_to_vector(params).detach().clone()
-        accepted, backtracks, kl, gain = False, 0, 0.0, 0.0
-        if math.isfinite(xFx) and xFx > 0:
-            step = math.sqrt(2.0 * cfg.max_kl / xFx) * torch.from_numpy(x)
-            for k in range(cfg.ls_tries):
-                vector_to_parameters(old_params + cfg.ls_shrink**k * step, params)
-                self.last_mean = None
-                with torch.no_grad():
-                    kl_k = self.mean_kl(batch, mean_old, log_std_old).item()
-                    gain_k = ((self.surrogate(batch, adv, self.last_mean) - surrogate_old).item()
-                              if kl_k <= cfg.max_kl else 0.0)   # the gain only counts then
-                if kl_k <= cfg.max_kl and gain_k > 0.0:
-                    accepted, kl, gain = True, kl_k, gain_k
-                    break
-                backtracks = k + 1
-        if not accepted:
-            vector_to_parameters(old_params, params)
-        with torch.no_grad():
-            entropy = gaussian_entropy(self.policy.log_std).item()
-        return {
-            M.KL: kl,
-            M.SURROGATE_GAIN: gain,
-            M.LS_ACCEPTED: float(accepted),
-            M.LS_BACKTRACKS: float(backtracks),
-            M.ENTROPY: entropy,
-        }
+        return trpo_step(self.policy, batch, self.config, self.rows_rng,
+                         ClosedForm(self.policy))
 
     def _fit_value(self, batch: Batch, fit: Callable[..., Any] | None = None) -> Any:
-        """Adam on mean (V(x) - R)^2 for ``vf_epochs`` passes (``core/fast/value_fit.py``):
-        ``fit`` is ``ValueFit.fit`` (returns the last pass's loss) or
-        ``FitProcess.submit`` (returns the function that waits for it)."""
-        cfg = self.config
-        return (fit or self.value_fit.fit)(batch.obs, batch.returns, epochs=cfg.vf_epochs,
-                                           minibatch=cfg.vf_minibatch, generator=self.generator)
+        """Adam on mean (V(x) - R)^2 for ``value.epochs`` passes: ``fit`` is ``ValueFit.fit``
+        (returns the last pass's loss) or ``FitProcess.submit`` (returns the function that
+        waits for it)."""
+        cfg = self.value_config
+        return (fit or self.value_fit.fit)(batch.obs, batch.returns, epochs=cfg.epochs,
+                                           minibatch=cfg.minibatch, generator=self.generator)
 
     def close(self) -> None:
         """End the value fit's process, if any."""

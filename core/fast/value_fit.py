@@ -1,30 +1,17 @@
-"""The value network's regression on the GAE returns (step 5 of ``core/trpo.py``), in NumPy.
+"""The value network's regression on the GAE returns, in NumPy: Adam on
 
-For ``epochs`` passes over the batch in a fresh random order, minibatches of ``minibatch``
-rows, Adam (Kingma & Ba, 2015) on
+    loss(phi) = mean_i (V_phi(x_i) - R_i)^2
 
-    loss(phi) = mean_i (V_phi(x_i) - R_i)^2,
-
-its gradient J^T u with u = 2 (V - R) / n through the tanh MLP by hand (as ``MlpPasses``:
-g_W = u^T h, g_b = sum_rows u, u <- (u W) (1 - h^2) down the layers), and the Adam step
+for ``epochs`` passes in a random order, minibatches of ``minibatch`` rows, its gradient
+J^T u (u = 2 (V - R) / n) through the MLP by hand as ``MlpPasses`` does, and Adam's step
 
     m <- m + (1 - beta1) (g - m),   v <- beta2 v + (1 - beta2) g^2,
-    phi <- phi - lr / (1 - beta1^t) * m / (sqrt(v) / sqrt(1 - beta2^t) + eps)
+    phi <- phi - lr / (1 - beta1^t) * m / (sqrt(v) / sqrt(1 - beta2^t) + eps).
 
-on the flat parameter vector. Why NumPy: the fit is 33 steps on (512, 64) float32 arrays,
-where each torch call costs several microseconds of dispatch; the same steps in NumPy take
-0.73x the time of the hand-written torch version with Adam's fused kernel (9.6 against
-13.1 ms per fit of 5,224 samples, paired). Which is faster for the matrix products
-depends on the CPU (NumPy's float32 products of these shapes ran from 0.8x to 1.4x
-torch's time), which is why the full-batch passes, ``MlpPasses``, stay in torch. The
-network stays a torch module: its parameters are read at the start of a fit
-and written back at the end, and Adam's moments and step count live in ``optimizer``'s
-state, in the format of ``torch.optim.Adam``, so checkpoints are unchanged. The minibatch
-order is drawn from the torch ``generator`` as before.
-
-``AdamCore`` is the arithmetic on flat arrays; ``ValueFit`` moves the network's parameters
-and Adam's state in and out of it; ``FitProcess`` runs the same core in a process of its own
-(the TRPO update with thread lanes), with the same result bit for bit.
+Why NumPy: 33 steps on (512, 64) arrays, where each torch call costs microseconds of
+dispatch (0.73x the time of the torch version). The network stays a torch module and
+Adam's state stays in ``torch.optim.Adam``'s format, so checkpoints are those of the
+reference learner. ``FitProcess`` runs the same arithmetic in a process of its own.
 """
 
 from __future__ import annotations
@@ -37,8 +24,7 @@ from torch import nn
 
 from regrow.core.fast import child
 from regrow.core.fast.child import Child
-from regrow.core.fast.passes import mlp_linears
-from regrow.core.fast.tanh import tanh_
+from regrow.core.fast.passes import BY_NAME, Nonlinearity, mlp_layers
 
 
 class AdamCore:
@@ -46,7 +32,10 @@ class AdamCore:
     and Adam's moments m and v, laid out as the network's parameters (weight, then bias,
     per layer), each viewed in the shapes ``shapes``."""
 
-    def __init__(self, shapes: list[tuple[int, ...]], dtype: np.dtype):
+    def __init__(self, shapes: list[tuple[int, ...]], dtype: np.dtype,
+                 activations: list[str]):
+        """``activations``: each hidden layer's nonlinearity by name (``BY_NAME``)."""
+        self.activations: list[Nonlinearity] = [BY_NAME[a] for a in activations]
         sizes = [int(np.prod(shape)) for shape in shapes]
         cuts = np.cumsum([0, *sizes]).tolist()
         total = cuts[-1]
@@ -93,7 +82,7 @@ class AdamCore:
             h = h @ W.T
             h += b
             if k < len(weights) - 1:
-                tanh_(h)
+                self.activations[k].apply_(h)
                 inputs.append(h)
         residual = h[:, 0] - r
         u = (residual * np.float32(2.0 / len(r)))[:, None]
@@ -106,7 +95,7 @@ class AdamCore:
                 # (n, 1) @ (1, m) is an outer product: NumPy's matmul takes 86 us for it
                 # at n = 512, m = 64, the broadcast product 5 us, with the same numbers
                 u = u * weights[k] if u.shape[1] == 1 else u @ weights[k]
-                u *= 1.0 - h * h
+                u *= self.activations[k - 1].slope(h)
         self._adam(t, *adam)
         return residual
 
@@ -122,11 +111,11 @@ class AdamCore:
 
 
 class ValueFit:
-    """Fits ``net`` (Linear layers with ``Tanh`` between), keeping Adam's state in
-    ``optimizer`` (a ``torch.optim.Adam`` over ``net.parameters()``, one group)."""
+    """Fits ``net`` (an MLP ``mlp_layers`` accepts), keeping Adam's state in ``optimizer``
+    (a ``torch.optim.Adam`` over ``net.parameters()``, one group)."""
 
     def __init__(self, net: nn.Sequential, optimizer: torch.optim.Adam):
-        mlp_linears(net)   # refuses another network, naming the reference learner
+        self.activations = [f.name for _, f in mlp_layers(net) if f is not None]
         group = optimizer.param_groups[0]
         if len(optimizer.param_groups) != 1 or group["weight_decay"] or group["amsgrad"]:
             raise ValueError("ValueFit steps plain Adam: one group, no weight decay or AMSGrad")
@@ -134,7 +123,7 @@ class ValueFit:
         self.optimizer = optimizer
         self.shapes = [tuple(p.shape) for p in self.params]
         self.dtype = self.params[0].detach().numpy().dtype   # the network's (float32 by default)
-        self.core = AdamCore(self.shapes, self.dtype)
+        self.core = AdamCore(self.shapes, self.dtype, self.activations)
 
     @property
     def adam(self) -> tuple[float, float, float, float]:
@@ -211,7 +200,8 @@ class FitProcess:
         fit, core = self.fit, self.fit.core
         if self.child is None:
             self.child = Child("from regrow.core.fast.value_fit import serve; "
-                               f"serve({{fd}}, {fit.shapes!r}, {fit.dtype.str!r})", "value fit")
+                               f"serve({{fd}}, {fit.shapes!r}, {fit.dtype.str!r}, "
+                               f"{fit.activations!r})", "value fit")
         helper = self.child
         t = fit._load()
         orders = draw_orders(len(obs), epochs, generator)
@@ -234,9 +224,9 @@ class FitProcess:
             self.child = None
 
 
-def serve(fd: int, shapes: list[tuple[int, ...]], dtype: str) -> None:
+def serve(fd: int, shapes: list[tuple[int, ...]], dtype: str, activations: list[str]) -> None:
     """The fit process (``FitProcess``): one ``AdamCore``, a fit per message."""
-    core = AdamCore(shapes, np.dtype(dtype))
+    core = AdamCore(shapes, np.dtype(dtype), activations)
 
     def handle(message: tuple) -> tuple:
         phi, m, v, t, x, r, orders, minibatch, adam = message

@@ -14,12 +14,19 @@ from typing import Any
 
 from pydantic import TypeAdapter
 
-from regrow.core.config import CurriculumConfig, EvalConfig, RolloutConfig, TRPOConfig
+from regrow.core.config import (
+    CurriculumConfig,
+    EvalConfig,
+    PolicyConfig,
+    RolloutConfig,
+    TRPOConfig,
+    ValueConfig,
+)
 from regrow.core.spec import ExperimentSpec
 
 HERE = Path(__file__).parent
-PINNED = {"curriculum": CurriculumConfig, "trpo": TRPOConfig, "rollout": RolloutConfig,
-          "eval": EvalConfig}
+PINNED = {"curriculum": CurriculumConfig, "policy": PolicyConfig, "value": ValueConfig,
+          "trpo": TRPOConfig, "rollout": RolloutConfig, "eval": EvalConfig}
 """The sections of a spec whose every field a preset states."""
 
 

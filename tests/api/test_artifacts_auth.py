@@ -150,6 +150,7 @@ def _log_part(records, config, start, stop) -> bytes:
     return buf.getvalue()
 
 
+@pytest.mark.slow
 def test_mcap_merge_of_two_attempts_has_each_iteration_once(make_client, sqlite_url):
     import time
     cfg = TrainConfig(iterations=6, rollout=RolloutConfig(batch_size=200, n_envs=10),

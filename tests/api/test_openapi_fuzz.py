@@ -22,6 +22,8 @@ from schemathesis.specs.openapi.checks import (  # noqa: E402
     status_code_conformance,
 )
 
+pytestmark = pytest.mark.slow  # the whole module: servers, browsers, fleets or builds
+
 CHECKS = [not_a_server_error, status_code_conformance, response_schema_conformance]
 
 

@@ -3,6 +3,7 @@
 import threading
 import time
 
+import pytest
 from api_helpers import claim, create, record
 from sqlalchemy import func, select
 
@@ -67,6 +68,7 @@ def test_sixteen_concurrent_claimers_take_every_run_exactly_once(db_url):
     db.dispose()
 
 
+@pytest.mark.slow
 def test_expired_lease_requeues_with_next_attempt_and_fences_the_stale_one(make_client,
                                                                            db_url):
     c = make_client(db_url, lease_seconds=2.0)
@@ -109,6 +111,7 @@ def test_attempt_limit_fails_the_run_with_the_reason(make_client, db_url):
     assert "2 attempts" in run["error"]
 
 
+@pytest.mark.slow
 def test_heartbeat_extends_the_lease(make_client, db_url):
     c = make_client(db_url, lease_seconds=1.5)
     create(c, seeds=[0], variants=[{"name": "u", "sampler": "uniform"}])

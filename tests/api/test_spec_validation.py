@@ -41,9 +41,11 @@ from api_helpers import spec
         ({"rollout": {"batch_size": 10**30}}, ["body", "rollout", "batch_size"],
          "less than or equal to 1000000"),
         ({"eval": {"n_pairs": 10**12}}, ["body", "eval", "n_pairs"], "less than or equal"),
-        ({"trpo": {"hidden": [10**9]}}, ["body", "trpo", "hidden", 0], "less than or equal"),
-        ({"trpo": {"hidden": [64] * 9}}, ["body", "trpo", "hidden"], "at most 8"),
-        ({"trpo": {"hidden": []}}, ["body", "trpo", "hidden"], "at least 1"),
+        ({"policy": {"hidden": [10**9]}}, ["body", "policy", "hidden", 0], "less than or equal"),
+        ({"policy": {"hidden": [64] * 9}}, ["body", "policy", "hidden"], "at most 8"),
+        ({"policy": {"hidden": []}}, ["body", "policy", "hidden"], "at least 1"),
+        ({"policy": {"activation": "elu"}}, ["body", "policy", "activation"], "'tanh' or 'relu'"),
+        ({"trpo": {"hidden": [8]}, "policy": {"hidden": [8]}}, ["body"], "give it once"),
         ({"iterations": True}, ["body", "iterations"], "integer"),
     ],
 )
@@ -64,11 +66,11 @@ def test_malformed_json_and_wrong_types_are_422_not_500(client):
 
 def test_valid_spec_with_overrides_round_trips(client):
     r = client.post("/api/v1/experiments", json=spec(
-        curriculum={"K": 3, "N_new": 50}, trpo={"hidden": [32, 32]},
+        curriculum={"K": 3, "N_new": 50}, policy={"hidden": [32, 32]},
         variants=[{"name": "adaptive", "sigma": "adaptive", "sigma_init": 0.5}]))
     assert r.status_code == 201, r.text
     body = r.json()
-    assert body["spec"]["curriculum"]["K"] == 3 and body["spec"]["trpo"]["hidden"] == [32, 32]
+    assert body["spec"]["curriculum"]["K"] == 3 and body["spec"]["policy"]["hidden"] == [32, 32]
     from regrow.core.spec import ExperimentSpec
     cfg = ExperimentSpec.model_validate(body["spec"]).train_config("adaptive")
     assert cfg.variant.adaptive and cfg.variant.sigma == 0.5 and cfg.curriculum.N_new == 50
@@ -98,7 +100,8 @@ def test_the_openapi_schema_shows_the_overridable_fields_with_their_bounds(make_
     variant = schema["VariantSpec"]["properties"]["overrides"]
     assert variant["$ref"].endswith("/Overrides")
     sections = schema["Overrides"]["properties"]
-    assert set(sections) == {"learner", "curriculum", "trpo", "ppo", "rollout"}
+    assert set(sections) == {"learner", "curriculum", "policy", "value", "trpo", "ppo",
+                             "rollout"}
     r_pref = next(s for s in schema["CurriculumConfigOverride"]["properties"]["R_pref"]["anyOf"]
                   if s.get("type") == "number")
     assert (r_pref["minimum"], r_pref["maximum"]) == (0.0, 1.0)

@@ -20,6 +20,8 @@ from live_server import REPO, LiveServer, free_port, pg_schema_url, pg_unreachab
 
 from regrow.core.presets import load_spec, preset_names
 
+pytestmark = pytest.mark.slow  # the whole module: servers, browsers, fleets or builds
+
 REGROW = [sys.executable, "-m", "regrow.cli"]
 
 

@@ -24,6 +24,8 @@ from regrow.report import (
     seed_stats,
 )
 
+pytestmark = pytest.mark.slow  # the whole module: servers, browsers, fleets or builds
+
 REGROW = [sys.executable, "-m", "regrow.cli"]
 
 

@@ -22,6 +22,8 @@ from netns_hosts import Hosts, ProxiedApi, why_not
 from regrow.core.mcap_log import read_messages
 from regrow.worker.exit_codes import ExitCode
 
+pytestmark = pytest.mark.slow  # the whole module: servers, browsers, fleets or builds
+
 TOKEN = "multihost-test-token"
 ITERATIONS = 200
 PG_SOCKET = "/var/run/postgresql"

@@ -16,6 +16,8 @@ from slurm_cluster import SlurmCluster, why_not
 
 from regrow.worker.exit_codes import ExitCode
 
+pytestmark = pytest.mark.slow  # the whole module: servers, browsers, fleets or builds
+
 SBATCH = REPO / "deploy" / "slurm" / "regrow-worker.sbatch"
 
 

@@ -17,6 +17,8 @@ from regrow.core.records import TIMING_METRICS
 from regrow.core.spec import ExperimentSpec
 from regrow.worker.exit_codes import ExitCode
 
+pytestmark = pytest.mark.slow  # the whole module: servers, browsers, fleets or builds
+
 
 def uninterrupted(body: dict, variant: str, seed: int) -> dict[int, dict[str, float]]:
     cfg = ExperimentSpec.model_validate(body).train_config(variant)

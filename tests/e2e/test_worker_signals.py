@@ -10,10 +10,13 @@ import subprocess
 import sys
 import time
 
+import pytest
 from conftest import Api, spec
 from live_server import REPO
 
 from regrow.worker.exit_codes import ExitCode
+
+pytestmark = pytest.mark.slow  # the whole module: servers, browsers, fleets or builds
 
 TRIALS = 20
 """Group signals sent, SIGINT and SIGTERM alternating. Before the fix, 1 in 4 left a

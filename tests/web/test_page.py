@@ -13,6 +13,8 @@ import pytest
 from fabricated import ITERATIONS
 from live_server import REPO
 
+pytestmark = pytest.mark.slow  # the whole module: servers, browsers, fleets or builds
+
 
 def open_experiment(page, server, exp_id):
     page.goto(f"{server.url}/#/experiments/{exp_id}")
