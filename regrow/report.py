@@ -11,10 +11,15 @@ Written to ``--out``:
 - ``curves.csv``: every curve (metric, variant, iteration, env_steps, mean, std, n);
 - ``summary.md``: per variant and metric, the final value (mean over the last 10% of
   the iterations), the area under the curve (the mean of the curve) and the env steps
-  to reach ``--threshold``, each as mean and std over seeds.
+  to reach ``--threshold``, each as mean and std over seeds; then the field's statistics
+  of the success rates (``regrow/field_stats.py``): each variant's interquartile mean with
+  its 95% stratified-bootstrap interval, of the final value and of the area, and the
+  probability of improvement of each pair of variants on the final value;
+- ``seeds.csv``: each run's final value and area per metric, the numbers every statistic
+  above is made from.
 
-Curves are mean +/- sample std over the seeds that have the iteration. matplotlib is an
-extra: ``pip install 'regrow[report]'``.
+Curves are mean +/- sample std over the seeds that have the iteration. matplotlib and
+rliable are an extra: ``pip install 'regrow[report]'``.
 """
 
 from __future__ import annotations
@@ -83,6 +88,8 @@ FIGURES = (
 )
 SUMMARY_METRICS = (M.SUCCESS_RATE, M.EVAL_SUCCESS, M.EVAL_SUCCESS_MEAN_ACTION,
                    M.EVAL_SUCCESS_CORRIDOR, M.EVAL_SUCCESS_OUTSIDE, M.SIGMA, M.POLICY_STD)
+FIELD_METRICS = (M.EVAL_SUCCESS, M.SUCCESS_RATE)
+"""The metrics ``summary.md`` reads with the field's statistics."""
 UNIT_RANGE = frozenset({M.SUCCESS_RATE, M.EVAL_SUCCESS, M.EVAL_SUCCESS_MEAN_ACTION})
 """Metrics plotted on [0, 1]; the others (sigma, the policy's std) on their own scale."""
 
@@ -262,7 +269,47 @@ def summary_markdown(title: str, runs: list[RunSeries], threshold: float) -> str
             reached = sum(not math.isnan(x) for x in s.steps_to_threshold)
             lines.append(f"| {v} | {mean_std(s.final)} | {mean_std(s.auc)} | "
                          f"{mean_std(s.steps_to_threshold)} ({reached}/{len(s.final)}) |")
+    lines += field_markdown(runs)
     return "\n".join(lines) + "\n"
+
+
+def field_markdown(runs: list[RunSeries]) -> list[str]:
+    """``summary.md``'s section of the field's statistics (``regrow/field_stats.py``)."""
+    from regrow import field_stats as fs
+    lines = ["", "## The field's statistics", "",
+             "Interquartile mean over seeds with its 95% stratified-bootstrap interval "
+             f"(rliable, {fs.IQM_REPS:,} resamples; with 6 seeds the IQM is the mean of the "
+             "middle 4), and the probability that a seed of the first variant ends above a "
+             f"seed of the second ({fs.POI_REPS:,} resamples; 0.5: level)."]
+    for metric in FIELD_METRICS:
+        stats = seed_stats(runs, metric, math.inf)
+        if not stats:
+            continue
+        lines += ["", f"### `{metric}`", "", "| variant | IQM of final | IQM of AUC |",
+                  "|---|---|---|"]
+        lines += [f"| {v} | {fs.interval(*fs.iqm(s.final))} | {fs.interval(*fs.iqm(s.auc))} |"
+                  for v, s in stats.items()]
+        names = list(stats)
+        pairs = [(a, b) for i, a in enumerate(names) for b in names[i + 1:]]
+        if pairs:
+            lines += ["", "| final value | P(first > second) |", "|---|---|"]
+            for a, b in pairs:
+                p = fs.improvement(stats[a].final, stats[b].final)
+                lines.append(f"| {a} > {b} | {fs.interval(*p)} |")
+    return lines
+
+
+def write_seeds(path: Path, runs: list[RunSeries]) -> None:
+    """Each run's final value and area under the curve of every summary metric."""
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["metric", "variant", "seed", "final", "auc"])
+        for metric in SUMMARY_METRICS:
+            for r in runs:
+                s = seed_stats([r], metric, math.inf).get(r.variant)
+                if s is not None:
+                    w.writerow([metric, r.variant, r.seed, f"{s.final[0]:.6g}",
+                                f"{s.auc[0]:.6g}"])
 
 
 OUTCOME_COLUMNS = ((M.EVAL_SUCCESS, "eval success"),
@@ -312,8 +359,9 @@ def write_csv(path: Path, runs: list[RunSeries]) -> None:
 def _pyplot():
     try:
         import matplotlib
-    except ImportError:
-        raise CliError("the figures need matplotlib: pip install 'regrow[report]'") from None
+        import rliable  # noqa: F401  (the summary's statistics)
+    except ImportError as e:
+        raise CliError(f"the report needs {e.name}: pip install 'regrow[report]'") from None
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     return plt
@@ -375,4 +423,5 @@ def write_report(out: Path, title: str, runs: list[RunSeries], threshold: float)
     written = write_figures(out, runs, title)
     write_csv(out / "curves.csv", runs)
     (out / "summary.md").write_text(summary_markdown(title, runs, threshold))
-    return [*written, out / "curves.csv", out / "summary.md"]
+    write_seeds(out / "seeds.csv", runs)
+    return [*written, out / "curves.csv", out / "seeds.csv", out / "summary.md"]
