@@ -50,6 +50,23 @@ def test_c1_c2_c3_verdicts():
     assert rows == {"C1": "holds", "C2": "partly", "C3": "holds"}
 
 
+@pytest.mark.slow
+def test_the_field_s_reading_by_intervals_of_the_probability_of_improvement():
+    """Six seeds each: every seed of sigma 0.1 above every seed of 0.5 (P = 1, its interval
+    above 0.5: C1's first half); uniform's seeds interleaved with 0.5's (P about 0.5, an
+    interval holding it: level); the IQM ratio decides C1's second half."""
+    runs = []
+    for seed, e in enumerate((-0.02, -0.01, 0.0, 0.005, 0.01, 0.02)):
+        runs += [run("sigma 0.1", seed, flat(0.6 + e)), run("sigma 0.5", seed, flat(0.2 + e)),
+                 run("uniform", seed, flat(0.2 - e)), run("adaptive", seed, flat(0.59 - e))]
+    rows = {c: (n, v) for c, n, v in judge.judge_multi(runs, M.SUCCESS_RATE, judge.FIELD)}
+    assert rows["C1"][1] == "holds" and "P(a > b) = 1.000" in rows["C1"][0]
+    assert rows["C2"][1] == "partly"      # adaptive interleaves with 0.1: level
+    assert rows["C3"][1] == "holds"       # uniform level with 0.5, below 0.1
+    assert judge.FIELD.point(judge.final(runs, M.SUCCESS_RATE)["sigma 0.5"]) == pytest.approx(
+        0.2 + (-0.01 + 0.0 + 0.005 + 0.01) / 4)
+
+
 def test_c1_partly_when_better_but_not_1_5_times():
     runs = []
     for seed, e in enumerate((-0.001, 0.0, 0.001)):

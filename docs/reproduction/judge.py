@@ -14,6 +14,12 @@ verdict) and evaluation success (``eval/success_rate``, beside it); for the Maze
 way round. Written with the criteria, before any of the runs it judges had finished; the
 numbers (F, SE, S(T), sigma_early, sigma_late) are the ones the criteria define, the
 variant names those of the presets.
+
+Each verdict is read three ways (``Reading``): by 2 SE, as the criteria are written; by
+2.57 SE, t(5)'s 5% value for six seeds; and by the field's statistics (Agarwal et al.
+2021, ``regrow/field_stats.py``), where "a above b by more than k SE_ab" becomes "the 95%
+interval of P(a > b) lies above 0.5", "level" an interval that holds 0.5, a ratio of
+means a ratio of interquartile means, and the best variant the one of the highest IQM.
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from regrow import field_stats
 from regrow.client import UserClient
 from regrow.core import records as M
 from regrow.report import RunSeries, from_api, from_logs, seed_stats
@@ -42,16 +49,19 @@ METRICS = (M.SUCCESS_RATE, M.EVAL_SUCCESS)
 
 @dataclass(frozen=True)
 class Estimate:
-    """A mean over seeds and its standard error (sample std / sqrt(n))."""
+    """A mean over seeds and its standard error (sample std / sqrt(n)), with the seeds'
+    values (empty for a figure taken from a committed report)."""
 
     mean: float
     se: float
     n: int
+    values: tuple[float, ...] = ()
 
     @classmethod
     def of(cls, values: list[float]) -> Estimate:
         sd = statistics.stdev(values) if len(values) > 1 else math.nan
-        return cls(statistics.fmean(values), sd / math.sqrt(len(values)), len(values))
+        return cls(statistics.fmean(values), sd / math.sqrt(len(values)), len(values),
+                   tuple(values))
 
     def __str__(self) -> str:
         return f"{self.mean:.3f} (SE {self.se:.3f})"
@@ -59,6 +69,43 @@ class Estimate:
 
 def se_ab(a: Estimate, b: Estimate) -> float:
     return math.hypot(a.se, b.se)
+
+
+@dataclass(frozen=True)
+class Reading:
+    """How a criterion's comparisons are read: ``k`` standard errors, or (``k`` None) the
+    field's statistics."""
+
+    k: float | None = 2.0
+
+    @property
+    def label(self) -> str:
+        return f"{self.k:g} SE" if self.k is not None else "IQM and P(a > b)"
+
+    def point(self, e: Estimate) -> float:
+        """The variant's figure: the mean over seeds, or the interquartile mean."""
+        return e.mean if self.k is not None else field_stats.iqm(e.values)[0]
+
+    def compare(self, a: Estimate, b: Estimate) -> tuple[int, str]:
+        """(+1 a above b, -1 below, 0 level; the numbers): d against k SE_ab, or the 95%
+        interval of the probability of improvement P(a > b) against 0.5."""
+        if self.k is not None:
+            d, s = a.mean - b.mean, se_ab(a, b)
+            sign = 1 if d > self.k * s + EPS else -1 if d < -self.k * s - EPS else 0
+            return sign, f"difference {d:+.3f}, {self.k:g} SE_ab = {self.k * s:.3f}"
+        p, lo, hi = field_stats.improvement(a.values, b.values)
+        sign = 1 if lo > 0.5 else -1 if hi < 0.5 else 0
+        return sign, (f"IQM {field_stats.iqm(a.values)[0]:.3f} against "
+                      f"{field_stats.iqm(b.values)[0]:.3f}, P(a > b) = "
+                      f"{field_stats.interval(p, lo, hi)}")
+
+
+def as_reading(k: Reading | float) -> Reading:
+    return k if isinstance(k, Reading) else Reading(float(k))
+
+
+FIELD = Reading(None)
+"""The third reading: the field's statistics."""
 
 
 def final(runs: list[RunSeries], metric: str) -> dict[str, Estimate]:
@@ -94,38 +141,35 @@ def verdict(holds: bool, partly: bool) -> str:
     return "holds" if holds else "partly" if partly else "does not hold"
 
 
-def judge_multi(runs: list[RunSeries], metric: str, k: float = 2.0) -> list[tuple[str, str, str]]:
+def judge_multi(runs: list[RunSeries], metric: str,
+                k: Reading | float = 2.0) -> list[tuple[str, str, str]]:
     """(claim, numbers, verdict) for C1, C2, C3 on ``metric``."""
+    r = as_reading(k)
     F = final(runs, metric)
     lo, hi, uni, ada = F[LOW], F[HIGH], F[UNIFORM], F[ADAPTIVE]
     rows = []
-    d, s = lo.mean - hi.mean, se_ab(lo, hi)
-    ratio = lo.mean / hi.mean if hi.mean > 0 else math.inf
-    rows.append(("C1", f"F(0.1) = {lo}, F(0.5) = {hi}; difference {d:+.3f}, {k:g} SE_ab = "
-                 f"{k * s:.3f}; ratio {ratio:.2f}",
-                 verdict(d > k * s + EPS and lo.mean >= 1.5 * hi.mean, d > k * s + EPS)))
-    best_name = LOW if lo.mean >= hi.mean else HIGH
+    above, text = r.compare(lo, hi)
+    ratio = r.point(lo) / r.point(hi) if r.point(hi) > 0 else math.inf
+    rows.append(("C1", f"F(0.1) = {lo}, F(0.5) = {hi}; {text}; ratio {ratio:.2f}",
+                 verdict(above > 0 and ratio >= 1.5, above > 0)))
+    best_name = LOW if r.point(lo) >= r.point(hi) else HIGH
     best = F[best_name]
-    d, s = ada.mean - best.mean, se_ab(ada, best)
-    rows.append(("C2", f"F(adaptive) = {ada}, best constant ({best_name}) {best}; "
-                 f"difference {d:+.3f}, {k:g} SE_ab = {k * s:.3f}",
-                 "holds" if d > k * s + EPS else "partly" if abs(d) <= k * s + EPS
-                 else "does not hold"))
-    d1, s1 = uni.mean - hi.mean, se_ab(uni, hi)
-    d2, s2 = lo.mean - uni.mean, se_ab(lo, uni)
-    level, above = abs(d1) <= k * s1 + EPS, d2 > k * s2 + EPS
-    rows.append(("C3", f"F(uniform) = {uni}; F(uniform) - F(0.5) = {d1:+.3f} ({k:g} SE_ab "
-                 f"{k * s1:.3f}); F(0.1) - F(uniform) = {d2:+.3f} ({k:g} SE_ab {k * s2:.3f})",
-                 verdict(level and above, level or above)))
+    sign, text = r.compare(ada, best)
+    rows.append(("C2", f"F(adaptive) = {ada}, best constant ({best_name}) {best}; {text}",
+                 "holds" if sign > 0 else "partly" if sign == 0 else "does not hold"))
+    s1, t1 = r.compare(uni, hi)
+    s2, t2 = r.compare(lo, uni)
+    level, above = s1 == 0, s2 > 0
+    rows.append(("C3", f"F(uniform) = {uni}; uniform against 0.5: {t1}; 0.1 against uniform: "
+                 f"{t2}", verdict(level and above, level or above)))
     return rows
 
 
-def judge_c7(runs: list[RunSeries], k: float = 2.0) -> tuple[str, str, str]:
+def judge_c7(runs: list[RunSeries], k: Reading | float = 2.0) -> tuple[str, str, str]:
     early, late = sigma_phases(runs)
-    d, s = late.mean - early.mean, se_ab(early, late)
-    return ("C7", f"sigma_early = {early}, sigma_late = {late}; difference {d:+.3f}, "
-            f"{k:g} SE_ab = {k * s:.3f}",
-            verdict(early.mean <= 0.2 and d > k * s + EPS, early.mean <= 0.2))
+    relaxes, text = as_reading(k).compare(late, early)
+    return ("C7", f"sigma_early = {early}, sigma_late = {late}; late against early: {text}",
+            verdict(early.mean <= 0.2 and relaxes > 0, early.mean <= 0.2))
 
 
 def judge_single(runs: list[RunSeries], metric: str) -> tuple[str, str, str]:
@@ -157,41 +201,40 @@ def initial(runs: list[RunSeries], metric: str) -> dict[str, Estimate]:
     return {v: Estimate.of(x) for v, x in per.items()}
 
 
-def _best(F: dict[str, Estimate], names) -> str:
-    return max((v for v in names if v in F), key=lambda v: F[v].mean)
+def _best(F: dict[str, Estimate], names, reading: Reading | None = None) -> str:
+    point = (reading or Reading()).point
+    return max((v for v in names if v in F), key=lambda v: point(F[v]))
 
 
-def judge_maze(runs: list[RunSeries], metric: str, k: float = 2.0) -> list[tuple[str, str, str]]:
+def judge_maze(runs: list[RunSeries], metric: str,
+               k: Reading | float = 2.0) -> list[tuple[str, str, str]]:
     """(claim, numbers, verdict) for C4a, C4b, C5, C6 on ``metric``."""
+    r = as_reading(k)
     F = final(runs, metric)
     rows = []
     one = F["sigma 1.0"]
-    other = _best(F, [v for v in MAZE_CONSTANTS if v != "sigma 1.0"])
-    d, s = one.mean - F[other].mean, se_ab(one, F[other])
-    rows.append(("C4a", f"F(1.0) = {one}, best other constant ({other}) {F[other]}; "
-                 f"difference {d:+.3f}, {k:g} SE_ab = {k * s:.3f}",
-                 "holds" if d > k * s + EPS else "partly" if abs(d) <= k * s + EPS
-                 else "does not hold"))
-    best = _best(F, MAZE_CONSTANTS)
+    other = _best(F, [v for v in MAZE_CONSTANTS if v != "sigma 1.0"], r)
+    sign, text = r.compare(one, F[other])
+    rows.append(("C4a", f"F(1.0) = {one}, best other constant ({other}) {F[other]}; {text}",
+                 "holds" if sign > 0 else "partly" if sign == 0 else "does not hold"))
+    best = _best(F, MAZE_CONSTANTS, r)
     lo = F["sigma 0.1"]
-    d, s = F[best].mean - lo.mean, se_ab(F[best], lo)
-    ratio = lo.mean / F[best].mean if F[best].mean > 0 else math.nan
-    rows.append(("C4b", f"F(0.1) = {lo}, best constant ({best}) {F[best]}; difference "
-                 f"{d:+.3f}, {k:g} SE_ab = {k * s:.3f}; F(0.1) / F(best) = {ratio:.2f}",
-                 verdict(d > k * s + EPS and lo.mean <= 0.5 * F[best].mean, d > k * s + EPS)))
+    sign, text = r.compare(F[best], lo)
+    ratio = r.point(lo) / r.point(F[best]) if r.point(F[best]) > 0 else math.nan
+    rows.append(("C4b", f"F(0.1) = {lo}, best constant ({best}) {F[best]}; best against 0.1: "
+                 f"{text}; F(0.1) / F(best) = {ratio:.2f}",
+                 verdict(sign > 0 and ratio <= 0.5 + EPS, sign > 0)))
     ada = F[ADAPTIVE]
-    d, s = ada.mean - F[best].mean, se_ab(ada, F[best])
-    rows.append(("C5", f"F(adaptive) = {ada}, best constant ({best}) {F[best]}; difference "
-                 f"{d:+.3f}, {k:g} SE_ab = {k * s:.3f}",
-                 "does not hold" if d < -k * s - EPS else "holds"))
+    sign, text = r.compare(ada, F[best])
+    rows.append(("C5", f"F(adaptive) = {ada}, best constant ({best}) {F[best]}; {text}",
+                 "does not hold" if sign < 0 else "holds"))
     uni, start = F[UNIFORM], initial(runs, metric)[UNIFORM]
-    d1, s1 = uni.mean - start.mean, se_ab(uni, start)
-    region = _best(F, [*MAZE_CONSTANTS, ADAPTIVE])
-    d2, s2 = F[region].mean - uni.mean, se_ab(F[region], uni)
-    learns, below = d1 > k * s1 + EPS, d2 > k * s2 + EPS
-    rows.append(("C6", f"F(uniform) = {uni}, I(uniform) = {start}: learnt {d1:+.3f} (2 SE_ab "
-                 f"{k * s1:.3f}); best region variant ({region}) {F[region]}, above uniform "
-                 f"by {d2:+.3f} ({k:g} SE_ab {k * s2:.3f})",
+    region = _best(F, [*MAZE_CONSTANTS, ADAPTIVE], r)
+    s1, t1 = r.compare(uni, start)
+    s2, t2 = r.compare(F[region], uni)
+    learns, below = s1 > 0, s2 > 0
+    rows.append(("C6", f"F(uniform) = {uni}, I(uniform) = {start}: learnt: {t1}; best region "
+                 f"variant ({region}) {F[region]} against uniform: {t2}",
                  verdict(learns and below, learns or below)))
     return rows
 
@@ -275,24 +318,14 @@ def figure_e(run: RunSeries) -> float:
     return sum(parts) / 2
 
 
-def judge_obs_norm(runs: list[RunSeries], k: float = 2.0) -> list[tuple[str, str, str]]:
+def judge_obs_norm(runs: list[RunSeries],
+                   k: Reading | float = 2.0) -> list[tuple[str, str, str]]:
     """docs/algorithm.md, 'Input normalisation': per arm d_s = E_on(s) - E_off(s) over the
     seeds both have; *learns more* when D > k SE, *less* when D < -k SE or D < -0.02."""
     rows = []
     for off, on in OBS_NORM_PAIRS:
         e = {v: {r.seed: figure_e(r) for r in runs if r.variant == v} for v in (off, on)}
-        seeds = sorted(set(e[off]) & set(e[on]))
-        d = Estimate.of([e[on][s] - e[off][s] for s in seeds])
-        if d.mean > k * d.se:
-            reading = "learns more"
-        elif d.mean < -k * d.se or d.mean < -0.02:
-            reading = "learns less"
-        else:
-            reading = "level"
-        numbers = (f"E {statistics.fmean(e[off][s] for s in seeds):.3f} without, "
-                   f"{statistics.fmean(e[on][s] for s in seeds):.3f} with; D = {d.mean:+.3f} "
-                   f"({k:g} SE {k * d.se:.3f}); d per seed "
-                   + ", ".join(f"{e[on][s] - e[off][s]:+.3f}" for s in seeds))
+        numbers, reading = paired_reading(e[off], e[on], k)
         rows.append((f"obs_norm, {off}", numbers, reading))
     return rows
 
@@ -302,25 +335,35 @@ NORM_SETTINGS = ("", " + obs_norm", " + floored")
 ``obs_norm`` false, true (running) and ``floored``."""
 
 
-def paired_reading(e_a: dict[int, float], e_b: dict[int, float], k: float) -> tuple[str, str]:
+def paired_reading(e_a: dict[int, float], e_b: dict[int, float],
+                   k: Reading | float) -> tuple[str, str]:
     """B against A over the seeds both ran: (numbers, reading), by the rule of
-    docs/algorithm.md: *less* when D < -k SE or D < -0.02, *more* when D > k SE, else level."""
+    docs/algorithm.md: *less* when D < -k SE or D < -0.02, *more* when D > k SE, else level.
+    The field's reading puts the IQM of the d_s and its 95% interval in place of D and
+    D +/- k SE."""
+    r = as_reading(k)
     seeds = sorted(set(e_a) & set(e_b))
     d = Estimate.of([e_b[s] - e_a[s] for s in seeds])
-    if d.mean < -k * d.se or d.mean < -0.02:
+    if r.k is not None:
+        centre, lo, hi = d.mean, d.mean - r.k * d.se, d.mean + r.k * d.se
+        spread = f"D = {d.mean:+.3f} ({r.k:g} SE {r.k * d.se:.3f})"
+    else:
+        centre, lo, hi = field_stats.iqm(d.values)
+        spread = f"IQM of d {field_stats.interval(centre, lo, hi)}"
+    if hi < 0 or centre < -0.02:
         reading = "learns less"
-    elif d.mean > k * d.se:
+    elif lo > 0:
         reading = "learns more"
     else:
         reading = "level"
     numbers = (f"E {statistics.fmean(e_a[s] for s in seeds):.3f} against "
-               f"{statistics.fmean(e_b[s] for s in seeds):.3f}; D = {d.mean:+.3f} "
-               f"({k:g} SE {k * d.se:.3f}); d per seed "
+               f"{statistics.fmean(e_b[s] for s in seeds):.3f}; {spread}; d per seed "
                + ", ".join(f"{e_b[s] - e_a[s]:+.3f}" for s in seeds))
     return numbers, reading
 
 
-def judge_obs_norm3(runs: list[RunSeries], k: float = 2.0) -> list[tuple[str, str, str]]:
+def judge_obs_norm3(runs: list[RunSeries],
+                    k: Reading | float = 2.0) -> list[tuple[str, str, str]]:
     """docs/algorithm.md, 'Input normalisation on the Maze': in each arm, every pair of the
     three settings, the later against the earlier (true vs false, floored vs false,
     floored vs true)."""
@@ -338,11 +381,53 @@ def judge_obs_norm3(runs: list[RunSeries], k: float = 2.0) -> list[tuple[str, st
     return rows
 
 
-def table(rows: list[tuple[str, str, str]], strict: list[tuple[str, str, str]]) -> str:
-    return "\n".join(["| claim | numbers | verdict (2 SE) | stricter (2.57 SE) |",
-                      "|---|---|---|---|",
-                      *(f"| {c} | {n} | {v} | {w} |"
-                        for (c, n, v), (_, _, w) in zip(rows, strict, strict=True))])
+READINGS = (Reading(2.0), Reading(STRICT), FIELD)
+"""Each verdict's three readings, in the order the tables show them."""
+
+
+def table(columns: list[list[tuple[str, str, str]]]) -> str:
+    """One row per claim: the first reading's numbers, then each reading's verdict."""
+    heads = ["verdict (2 SE)", "stricter (2.57 SE)", "the field's (IQM, P(a > b))"]
+    lines = ["| claim | numbers | " + " | ".join(heads[:len(columns)]) + " |",
+             "|---|---|" + "---|" * len(columns)]
+    for cells in zip(*columns, strict=True):
+        (claim, numbers, _), verdicts = cells[0], [v for _, _, v in cells]
+        lines.append(f"| {claim} | {numbers} | " + " | ".join(verdicts) + " |")
+    field = [f"{c}: {n}" for c, n, _ in columns[-1]] if len(columns) == len(heads) else []
+    return "\n".join(lines + ([""] + [f"- {x}" for x in field] if field else []))
+
+
+def readings(judge, runs: list[RunSeries], *args) -> list[list[tuple[str, str, str]]]:
+    """``judge``'s rows under each of ``READINGS`` (its last argument)."""
+    return [judge(runs, *args, r) for r in READINGS]
+
+
+def load_runs(p: argparse.ArgumentParser, args: argparse.Namespace) -> list[RunSeries]:
+    if args.logs:
+        return from_logs(args.logs)[1]
+    if args.experiment is not None:
+        return from_api(UserClient(args.server), args.experiment)[1]
+    p.error("give EXPERIMENT (with --server) or --logs DIR")
+
+
+def print_claims(which: str, runs: list[RunSeries]) -> None:
+    """The reproduction's claims, each metric's table: the Maze's on evaluation success
+    first (REPRODUCTION.md says why), SparseReacher's on training reward."""
+    metrics = (M.EVAL_SUCCESS, M.SUCCESS_RATE) if which == "maze" else METRICS
+    for metric in metrics:
+        if which == "maze":
+            columns = readings(judge_maze, runs, metric)
+            if metric == M.EVAL_SUCCESS:     # C7 (Maze) compares with no SE: one reading
+                columns = [rows + [judge_c7_maze(runs)] for rows in columns]
+        elif which == "multi":
+            columns = readings(judge_multi, runs, metric)
+            if metric == M.SUCCESS_RATE:
+                columns = [rows + [judge_c7(runs, r)]
+                           for rows, r in zip(columns, READINGS, strict=True)]
+        else:                                # C8 compares with no SE: one reading
+            columns = [[judge_single(runs, metric)]] * len(READINGS)
+        role = "the verdict" if metric == metrics[0] else "beside it"
+        print(f"\n### On `{metric}` ({role})\n\n{table(columns)}")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -353,38 +438,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--server", default="http://127.0.0.1:8000")
     p.add_argument("--logs", type=Path)
     args = p.parse_args(argv)
-    if args.logs:
-        _, runs = from_logs(args.logs)
-    elif args.experiment is not None:
-        _, runs = from_api(UserClient(args.server), args.experiment)
+    runs = load_runs(p, args)
+    if args.which in ("reference", "sensitivity"):   # figures without seeds: two readings
+        judge = {"reference": judge_reference, "sensitivity": judge_sensitivity}[args.which]
+        print(f"\n### The {args.which}\n\n{table([judge(runs), judge(runs, STRICT)])}")
+    elif args.which in ("obs_norm", "obs_norm3"):
+        judge = {"obs_norm": judge_obs_norm, "obs_norm3": judge_obs_norm3}[args.which]
+        print(f"\n### The {args.which}\n\n{table(readings(judge, runs))}")
     else:
-        p.error("give EXPERIMENT (with --server) or --logs DIR")
-    if args.which in ("reference", "sensitivity", "obs_norm", "obs_norm3"):
-        judge = {"reference": judge_reference, "sensitivity": judge_sensitivity,
-                 "obs_norm": judge_obs_norm, "obs_norm3": judge_obs_norm3}[args.which]
-        rows, strict = judge(runs), judge(runs, STRICT)
-        print(f"\n### The {args.which}\n\n{table(rows, strict)}")
-        return 0
-    if args.which == "maze":  # judged on evaluation success (REPRODUCTION.md says why)
-        for metric in (M.EVAL_SUCCESS, M.SUCCESS_RATE):
-            rows, strict = judge_maze(runs, metric), judge_maze(runs, metric, STRICT)
-            if metric == M.EVAL_SUCCESS:     # C7 (Maze) compares with no SE: one reading
-                c7 = judge_c7_maze(runs)
-                rows.append(c7)
-                strict.append(c7)
-            role = "the verdict" if metric == M.EVAL_SUCCESS else "beside it"
-            print(f"\n### On `{metric}` ({role})\n\n{table(rows, strict)}")
-        return 0
-    for metric in METRICS:
-        if args.which == "multi":
-            rows, strict = judge_multi(runs, metric), judge_multi(runs, metric, STRICT)
-        else:                                # C8 compares with no SE: one reading
-            rows = strict = [judge_single(runs, metric)]
-        if args.which == "multi" and metric == M.SUCCESS_RATE:
-            rows.append(judge_c7(runs))
-            strict.append(judge_c7(runs, STRICT))
-        role = "the verdict" if metric == M.SUCCESS_RATE else "beside it"
-        print(f"\n### On `{metric}` ({role})\n\n{table(rows, strict)}")
+        print_claims(args.which, runs)
     return 0
 
 
