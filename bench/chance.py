@@ -54,11 +54,13 @@ def main() -> None:
     parser.add_argument("--env-kwargs", default="{}", help="JSON keyword arguments")
     parser.add_argument("--std", type=float, nargs="+", default=[0.6, 1.0])
     parser.add_argument("--pairs", type=int, default=400)
-    parser.add_argument("--horizon", type=int, default=50)
+    parser.add_argument("--horizon", type=int, default=None,
+                        help="episode steps (default: the environment's own horizon)")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     kwargs = json.loads(args.env_kwargs)
     env = make_env(args.env, **kwargs)
+    args.horizon = args.horizon or env.horizon
     rng = np.random.default_rng(args.seed)
     starts = env.sample_uniform_states(args.pairs, rng)
     goals = env.goal_of(env.sample_uniform_states(args.pairs, rng))
