@@ -212,18 +212,21 @@ def judge_maze(runs: list[RunSeries], metric: str,
     r = as_reading(k)
     F = final(runs, metric)
     rows = []
-    one = F["sigma 1.0"]
-    other = _best(F, [v for v in MAZE_CONSTANTS if v != "sigma 1.0"], r)
-    sign, text = r.compare(one, F[other])
-    rows.append(("C4a", f"F(1.0) = {one}, best other constant ({other}) {F[other]}; {text}",
-                 "holds" if sign > 0 else "partly" if sign == 0 else "does not hold"))
     best = _best(F, MAZE_CONSTANTS, r)
-    lo = F["sigma 0.1"]
-    sign, text = r.compare(F[best], lo)
-    ratio = r.point(lo) / r.point(F[best]) if r.point(F[best]) > 0 else math.nan
-    rows.append(("C4b", f"F(0.1) = {lo}, best constant ({best}) {F[best]}; best against 0.1: "
-                 f"{text}; F(0.1) / F(best) = {ratio:.2f}",
-                 verdict(sign > 0 and ratio <= 0.5 + EPS, sign > 0)))
+    others = [v for v in MAZE_CONSTANTS if v != "sigma 1.0" and v in F]
+    if others:   # v3 runs sigma 1.0 as its only constant: C4a and C4b are v1's and v2's
+        one, other = F["sigma 1.0"], _best(F, others, r)
+        sign, text = r.compare(one, F[other])
+        rows.append(("C4a", f"F(1.0) = {one}, best other constant ({other}) {F[other]}; "
+                     f"{text}", "holds" if sign > 0 else "partly" if sign == 0
+                     else "does not hold"))
+    if "sigma 0.1" in F:
+        lo = F["sigma 0.1"]
+        sign, text = r.compare(F[best], lo)
+        ratio = r.point(lo) / r.point(F[best]) if r.point(F[best]) > 0 else math.nan
+        rows.append(("C4b", f"F(0.1) = {lo}, best constant ({best}) {F[best]}; best against "
+                     f"0.1: {text}; F(0.1) / F(best) = {ratio:.2f}",
+                     verdict(sign > 0 and ratio <= 0.5 + EPS, sign > 0)))
     ada = F[ADAPTIVE]
     sign, text = r.compare(ada, F[best])
     rows.append(("C5", f"F(adaptive) = {ada}, best constant ({best}) {F[best]}; {text}",
