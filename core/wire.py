@@ -97,6 +97,11 @@ class RunOut(BaseModel):
 
 class ClaimIn(Strict):
     worker: str = Field(default="worker", min_length=1, max_length=200)
+    key: str | None = Field(
+        default=None, pattern=r"^[A-Za-z0-9_-]{8,64}$",
+        description="chosen by the worker for this claim and sent again with its retries: "
+                    "a repeat within the lease gets the same run and lease back, not a new "
+                    "attempt (a claim whose answer was lost costs nothing)")
     skip_experiments: list[Annotated[int, Field(ge=1)]] = Field(
         default_factory=list, max_length=10_000,
         description="experiments this worker cannot train (it lacks their environment): "

@@ -39,6 +39,7 @@ class Run(Base):
     __table_args__ = (
         UniqueConstraint("experiment_id", "variant", "seed"),
         Index("ix_runs_state_id", "state", "id"),
+        Index("ix_runs_claim_key", "claim_key"),
     )
 
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
@@ -53,6 +54,9 @@ class Run(Base):
                                               "retry: not counted against the limit")
     lease_until: Mapped[float | None] = mapped_column(Float, nullable=True)
     worker: Mapped[str | None] = mapped_column(String(200), nullable=True)
+    claim_key: Mapped[str | None] = mapped_column(
+        String(64), nullable=True, doc="the key of the claim that holds the lease (a repeat "
+                                       "of that claim gets the same lease back)")
     claimed_at: Mapped[float | None] = mapped_column(Float, nullable=True)
     heartbeat_at: Mapped[float | None] = mapped_column(Float, nullable=True)
     finished_at: Mapped[float | None] = mapped_column(Float, nullable=True)

@@ -42,14 +42,30 @@ def fail_exhausted(session: Session, *, now: float, max_attempts: int) -> int:
     return result.rowcount or 0
 
 
+def claimed_with(session: Session, key: str, now: float) -> Run | None:
+    """The run a claim with ``key`` holds, while its lease lasts: the answer to a repeated
+    claim whose first answer was lost. On PostgreSQL the claim's key is first locked for
+    the transaction (an advisory lock on its hash), so a repeat that arrives while the first
+    is still being answered waits for it and sees its run."""
+    if session.get_bind().dialect.name == "postgresql":
+        session.execute(select(func.pg_advisory_xact_lock(func.hashtext(key))))
+    return session.execute(
+        select(Run).where(Run.claim_key == key, Run.state == RunState.RUNNING,
+                          Run.lease_until >= now)).scalar_one_or_none()
+
+
 def claim(session: Session, *, worker: str, now: float, lease_seconds: float,
-          max_attempts: int, skip_experiments: Sequence[int] = ()) -> Run | None:
+          max_attempts: int, skip_experiments: Sequence[int] = (),
+          key: str | None = None) -> Run | None:
     """Take the oldest queued run, or one whose lease expired, of an experiment not in
-    ``skip_experiments``; None if there is none.
+    ``skip_experiments``; None if there is none. A claim repeated with the ``key`` of one
+    that holds a run (``claimed_with``) gets that run, attempt and lease again.
 
     Runs past the attempt limit are never taken (the WHERE clause); marking them failed
     is ``fail_exhausted``'s job, which the caller runs first.
     """
+    if key is not None and (again := claimed_with(session, key, now)) is not None:
+        return again
     available = [or_(Run.state == RunState.QUEUED,
                      and_(Run.state == RunState.RUNNING, Run.lease_until < now)),
                  Run.attempt - Run.released < max_attempts]
@@ -62,7 +78,8 @@ def claim(session: Session, *, worker: str, now: float, lease_seconds: float,
         update(Run)
         .where(Run.id == candidate.scalar_subquery())
         .values(state=RunState.RUNNING, attempt=Run.attempt + 1, worker=worker,
-                lease_until=now + lease_seconds, claimed_at=now, heartbeat_at=now)
+                lease_until=now + lease_seconds, claimed_at=now, heartbeat_at=now,
+                claim_key=key)
         .returning(Run.id)
         .execution_options(synchronize_session=False)).first()
     if row is None:

@@ -9,6 +9,7 @@ import logging
 import random
 import threading
 import time
+import uuid
 from collections.abc import Callable, Collection
 from typing import Any
 
@@ -104,8 +105,11 @@ class ServerClient(ApiClient):
         return r
 
     def claim(self, worker: str, skip_experiments: Collection[int] = ()) -> ClaimOut | None:
-        """The next run, or None when the queue holds none but those of ``skip_experiments``."""
-        body = ClaimIn(worker=worker, skip_experiments=sorted(skip_experiments))
+        """The next run, or None when the queue holds none but those of ``skip_experiments``.
+        The claim's key is drawn once and sent with every retry of it, so an answer lost on
+        the way (a dropped connection, a proxy's timeout) costs the run no attempt."""
+        body = ClaimIn(worker=worker, skip_experiments=sorted(skip_experiments),
+                       key=uuid.uuid4().hex)
         r = self._request("POST", "/worker/claim", json=body.model_dump())
         return None if r.status_code == 204 else ClaimOut.model_validate(r.json())
 

@@ -60,7 +60,7 @@ def claim(body: ClaimIn, state: State) -> ClaimOut | Response:
         while True:
             run = queue.claim(s, worker=body.worker, now=now, lease_seconds=cfg.lease_seconds,
                               max_attempts=cfg.max_attempts,
-                              skip_experiments=body.skip_experiments)
+                              skip_experiments=body.skip_experiments, key=body.key)
             if run is None:
                 queue.fail_exhausted(s, now=now, max_attempts=cfg.max_attempts)
                 return Response(status_code=status.HTTP_204_NO_CONTENT)

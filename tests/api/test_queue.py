@@ -259,3 +259,56 @@ def test_a_row_whose_spec_cannot_be_read_fails_at_claim_and_blocks_nothing(make_
     assert sorted(detail.json()["variants"]) == ["adaptive", "uniform"]
     assert c.post(f"/api/v1/experiments/{bad['id']}/cancel").status_code == 200
     assert claim(c) is None
+
+
+def test_a_repeated_claim_gets_the_same_run_and_lease_not_a_new_attempt(make_client, db_url):
+    """The worker's retry of a claim whose answer was lost carries the same key."""
+    c = make_client(db_url)
+    create(c)
+    body = {"worker": "w", "key": "k" * 32}
+    first = c.post("/api/v1/worker/claim", json=body).json()
+    again = c.post("/api/v1/worker/claim", json=body).json()
+    assert (again["run"]["id"], again["attempt"], again["lease_until"]) == (
+        first["run"]["id"], first["attempt"], first["lease_until"])
+    assert c.get(f"/api/v1/runs/{first['run']['id']}").json()["attempt"] == 1
+    other = c.post("/api/v1/worker/claim", json={"worker": "w", "key": "m" * 32}).json()
+    assert other["run"]["id"] != first["run"]["id"]              # a new key: the next run
+    # once the run is given back, the key holds nothing: a late repeat claims afresh
+    c.post(f"/api/v1/runs/{first['run']['id']}/release", json={"attempt": first["attempt"]})
+    late = c.post("/api/v1/worker/claim", json=body).json()
+    assert (late["run"]["id"], late["attempt"]) == (first["run"]["id"], 2)
+    assert c.post("/api/v1/worker/claim", json={"worker": "w", "key": "bad key!"}
+                  ).status_code == 422
+
+
+def test_concurrent_repeats_of_one_claim_take_one_run(db_url):
+    """Eight copies of one claim at once (a client retrying while the first is answered):
+    one run, one attempt, whatever the interleaving."""
+    db = Database.connect(db_url)
+    upgrade(db.write_engine)
+    with db.write() as s:
+        exp = Experiment(name="e", env="PointRoom", goal_mode="multi", iterations=3, spec="{}",
+                         created_at=0.0)
+        s.add(exp)
+        s.flush()
+        s.add_all([Run(experiment_id=exp.id, variant="v", seed=k, created_at=0.0,
+                       state="queued", attempt=0, released=0, iteration=0) for k in range(4)])
+    got: list[tuple[int, int]] = []
+    lock = threading.Lock()
+
+    def repeat() -> None:
+        with db.write() as s:
+            run = queue.claim(s, worker="w", now=time.time(), lease_seconds=60, max_attempts=3,
+                              key="same-key-123")
+            with lock:
+                got.append((run.id, run.attempt))
+
+    threads = [threading.Thread(target=repeat) for _ in range(8)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert len(set(got)) == 1 and got[0][1] == 1, got
+    with db.read() as s:
+        assert s.scalar(select(func.count()).select_from(Run).where(Run.state == "running")) == 1
+    db.dispose()
