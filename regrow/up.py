@@ -200,6 +200,30 @@ def _print_outcome(client: UserClient, runs: list[dict]) -> None:
         print(f"regrow: {text}")
 
 
+def _others_to_do(client: UserClient, experiment_id: int) -> int:
+    """Runs still queued or running in the server's other experiments (submitted beside
+    ``regrow up``'s own with ``regrow submit``)."""
+    return sum(e["counts"]["queued"] + e["counts"]["running"]
+               for e in client.experiments() if e["id"] != experiment_id)
+
+
+def _serve_the_rest(client: UserClient, experiment_id: int,
+                    workers: subprocess.Popen | None, interrupts: _Interrupts) -> None:
+    """Keep the local workers on the server's other experiments until they are done too
+    (or Ctrl-C): stopping them with ``regrow up``'s own experiment would leave those
+    queued with nothing to run them."""
+    left = _others_to_do(client, experiment_id)
+    if not left or workers is None or workers.poll() is not None:
+        return
+    print(f"regrow: {left} runs of other experiments on this server are still to do; the "
+          "workers go on with them (Ctrl-C stops and keeps the progress)")
+    while not interrupts.seen and workers.poll() is None:
+        time.sleep(2.0)
+        if not _others_to_do(client, experiment_id):
+            print("regrow: the server's other experiments are done too")
+            return
+
+
 def up(args: argparse.Namespace, spec: ExperimentSpec) -> int:
     directory = Path(args.dir).resolve()
     directory.mkdir(parents=True, exist_ok=True)
@@ -230,13 +254,14 @@ def up(args: argparse.Namespace, spec: ExperimentSpec) -> int:
                 _stop(server)
                 print("regrow: stopped; run `regrow up` again in this directory to resume")
                 return 130
-            _stop(workers)
             counts: dict[str, int] = {}
             for r in runs:
                 counts[r["state"]] = counts.get(r["state"], 0) + 1
             view.final(runs)
             print(f"regrow: done: {', '.join(f'{n} {s}' for s, n in sorted(counts.items()))}")
             _print_outcome(client, runs)
+            _serve_the_rest(client, exp["id"], workers, interrupts)
+            _stop(workers, interrupts.stop_signal)
             if not args.exit_when_done:
                 print(f"regrow: `regrow report {exp['id']} --server {url}` writes its figures "
                       "and summary")

@@ -16,6 +16,7 @@ lost on the way back, a connection cut for a few seconds, a partition.
 
 from __future__ import annotations
 
+import contextlib
 import socket
 import threading
 import time
@@ -86,10 +87,8 @@ class FaultProxy:
 
     def _close(self, s: socket.socket) -> None:
         self.sockets.discard(s)
-        try:
+        with contextlib.suppress(OSError):
             s.shutdown(socket.SHUT_RDWR)
-        except OSError:
-            pass
         s.close()
 
     def _accept(self) -> None:

@@ -41,7 +41,10 @@ def db_counts(path: Path) -> tuple[int, int, int]:
 
 SMALL_PRESETS = {"demo": "a short demo", "sweep_demo": "3 seeds, as its study asks",
                  "reference_reacher_dense": "one variant: the learner without a curriculum",
-                 "study_obs_norm": "a paired study of one learner setting, 4 seeds"}
+                 "study_obs_norm": "a paired study of one learner setting, 4 seeds",
+                 "study_obs_norm_maze": "a paired study of one learner setting, 4 seeds",
+                 "study_obs_norm_reacher": "a paired study of one learner setting, 4 seeds",
+                 "probe_pointmaze": "a short probe of one learner setting, 2 seeds"}
 """Presets that are not a paper-sized comparison, and why."""
 
 
