@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import time
@@ -27,6 +28,8 @@ from regrow.server.artifacts import merged_log_name
 from regrow.server.deps import RunId, State, Writer
 from regrow.server.errors import NotFound, documented
 
+STALE_MERGE_SECONDS = 60.0
+"""A merged log of superseded parts is deleted once it is this old."""
 router = APIRouter(prefix="/api/v1/runs", tags=["runs"],
                    responses=documented(400, 401, 404, 409, 413))
 
@@ -138,9 +141,12 @@ def download_log(run_id: RunId, state: State) -> FileResponse:
         path.parent.mkdir(parents=True, exist_ok=True)
         merge_segments([(p.attempt, state.store.path(p.path)) for p in parts], tmp)
         os.replace(tmp, path)
+        # earlier merges go, once no download can still be starting on them: another server
+        # process (a replica) may have just merged one and be about to send it
         for old in path.parent.glob("merged-*.mcap"):
-            if old != path:
-                old.unlink(missing_ok=True)
+            with contextlib.suppress(FileNotFoundError):   # another process took it
+                if old != path and time.time() - old.stat().st_mtime > STALE_MERGE_SECONDS:
+                    old.unlink()
     return FileResponse(path, media_type="application/octet-stream",
                         filename=f"run-{run.id}-{run.variant}-seed{run.seed}.mcap"
                         .replace(" ", "_"))
