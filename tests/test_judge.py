@@ -241,3 +241,27 @@ def test_obs_norm_pairs_by_hand():
     level = arm(off_b, (0.20, 0.22, 0.24, 0.26)) + arm(on_b, (0.25, 0.20, 0.27, 0.22))
     assert judge.judge_obs_norm(arm(off_a, (0.2,) * 4) + arm(on_a, (0.2,) * 4) + level
                                 )[1][2] == "level"
+
+
+def test_pointmaze_readings_at_equal_env_steps_by_hand():
+    """Uniform's iterations are longer (2,000 env steps against 1,000): its runs end at
+    200k, the others at 100k, so B = 100k and every variant is read in (90k, 100k]."""
+    runs = []
+    for seed, e in enumerate((-0.01, 0.0, 0.01)):
+        uni = np.r_[np.linspace(0.0, 0.4, 50), np.full(50, 0.9)] + e   # 0.4 at 100k, late 0.9
+        runs.append(RunSeries("uniform", seed, ITS, 2000.0 * ITS,
+                              {M.EVAL_SUCCESS: uni, M.SUCCESS_RATE: uni}))
+        for v, level in (("sigma 0.25", 0.5), ("sigma 1.0", 0.7), ("adaptive", 0.65)):
+            x = np.r_[np.linspace(0.0, level, 20), np.full(80, level)] + e
+            runs.append(RunSeries(v, seed, ITS, 1000.0 * ITS,
+                                  {M.EVAL_SUCCESS: x, M.SUCCESS_RATE: x,
+                                   M.SIGMA: np.full(100, 0.9)}))
+    assert judge.common_budget(runs) == 100_000
+    F = judge.at_budget(runs, M.EVAL_SUCCESS, 100_000)
+    assert F["uniform"].mean == pytest.approx(np.mean(np.linspace(0.0, 0.4, 50)[45:50]))
+    rows = {c: (n, v) for c, n, v in judge.judge_pointmaze(runs, M.EVAL_SUCCESS)}
+    assert rows["P1"][1] == "holds" and "best region: sigma 1.0" in rows["P1"][0]
+    # adaptive 0.65 against sigma 1.0's 0.70, seeds within +/-0.01: far more than 2 SE below
+    assert rows["P2"][1] == "does not hold"
+    assert rows["P3"][1] == "holds"          # sigma 1.0 passes 0.5 at 15k, uniform never
+    assert judge.judge_p4(runs)[2] == "holds"

@@ -3,6 +3,7 @@
     python docs/reproduction/judge.py multi  EXPERIMENT --server URL   # C1, C2, C3, C7
     python docs/reproduction/judge.py single EXPERIMENT --server URL   # C8
     python docs/reproduction/judge.py maze   EXPERIMENT --server URL   # C4a, C4b, C5, C6, C7
+    python docs/reproduction/judge.py pointmaze EXPERIMENT --server URL  # docs/pointmaze.md
     python docs/reproduction/judge.py reference EXPERIMENT --server URL  # the dense reference
     python docs/reproduction/judge.py sensitivity EXPERIMENT --server URL  # docs/sweeps.md
     python docs/reproduction/judge.py obs_norm EXPERIMENT --server URL  # docs/algorithm.md
@@ -113,14 +114,17 @@ def final(runs: list[RunSeries], metric: str) -> dict[str, Estimate]:
     return {v: Estimate.of(s.final) for v, s in seed_stats(runs, metric, 0.0).items()}
 
 
-def steps_to(runs: list[RunSeries], variant: str, metric: str, level: float) -> Estimate:
+def steps_to(runs: list[RunSeries], variant: str, metric: str, level: float,
+             budget: float | None = None) -> Estimate:
     """S(T): per seed the env steps at which the metric first reaches ``level``, or the
-    seed's whole budget (its last env step count) if it never does; then over seeds."""
+    seed's whole budget (its last env step count, or ``budget``) if it never does within
+    it; then over seeds."""
     per_seed = []
     for r in (r for r in runs if r.variant == variant):
         _, steps, values = r.metric(metric)
-        reached = np.flatnonzero(values >= level)
-        per_seed.append(float(steps[reached[0]]) if len(reached) else float(r.env_steps[-1]))
+        limit = float(r.env_steps[-1]) if budget is None else budget
+        reached = np.flatnonzero((values >= level) & (steps <= limit))
+        per_seed.append(float(steps[reached[0]]) if len(reached) else limit)
     return Estimate.of(per_seed)
 
 
@@ -248,6 +252,61 @@ def judge_c7_maze(runs: list[RunSeries]) -> tuple[str, str, str]:
     near = 0.8 * SIGMA_MAX
     return ("C7 (Maze)", f"sigma_early' = {e}, sigma_late = {lt}; near the maximum: >= "
             f"{near:.2f}", verdict(e.mean >= near - EPS, lt.mean >= near - EPS))
+
+
+REGION_VARIANTS = ("sigma 0.25", "sigma 1.0", ADAPTIVE)
+"""study_pointmaze_large's region variants (docs/pointmaze.md)."""
+SPEED_LEVEL = 0.5
+"""P3's level of evaluation success (docs/pointmaze.md)."""
+
+
+def common_budget(runs: list[RunSeries]) -> float:
+    """B: the fewest env steps any run of the experiment ended with."""
+    return float(min(r.env_steps[-1] for r in runs))
+
+
+def at_budget(runs: list[RunSeries], metric: str, budget: float) -> dict[str, Estimate]:
+    """F_B per variant: per seed the metric's mean over the iterations whose env steps lie
+    in the last 10% of the common budget B, (0.9 B, B]; then over seeds."""
+    per: dict[str, list[float]] = {}
+    for r in runs:
+        _, steps, values = r.metric(metric)
+        window = values[(steps > 0.9 * budget) & (steps <= budget)]
+        per.setdefault(r.variant, []).append(float(window.mean()))
+    return {v: Estimate.of(x) for v, x in per.items()}
+
+
+def judge_pointmaze(runs: list[RunSeries], metric: str,
+                    k: Reading | float = 2.0) -> list[tuple[str, str, str]]:
+    """docs/pointmaze.md's P1-P3 on ``metric``, at equal env steps."""
+    r = as_reading(k)
+    B = common_budget(runs)
+    F = at_budget(runs, metric, B)
+    rows = []
+    region = _best(F, REGION_VARIANTS, r)
+    sign, text = r.compare(F[region], F[UNIFORM])
+    rows.append(("P1", f"B = {B / 1e6:.2f}M env steps; F_B(best region: {region}) = "
+                 f"{F[region]}, F_B(uniform) = {F[UNIFORM]}; {text}",
+                 "holds" if sign > 0 else "partly" if sign == 0 else "does not hold"))
+    best = _best(F, [v for v in REGION_VARIANTS if v != ADAPTIVE], r)
+    sign, text = r.compare(F[ADAPTIVE], F[best])
+    rows.append(("P2", f"F_B(adaptive) = {F[ADAPTIVE]}, best constant ({best}) {F[best]}; "
+                 f"{text}", "does not hold" if sign < 0 else "holds"))
+    s_uni = steps_to(runs, UNIFORM, metric, SPEED_LEVEL, B)
+    s_reg = steps_to(runs, region, metric, SPEED_LEVEL, B)
+    sign, text = r.compare(s_uni, s_reg)
+    rows.append(("P3", f"S({SPEED_LEVEL:g}): uniform {s_uni.mean / 1e6:.2f}M, {region} "
+                 f"{s_reg.mean / 1e6:.2f}M env steps; uniform against {region}: {text}",
+                 "holds" if sign > 0 else "partly" if sign == 0 else "does not hold"))
+    return rows
+
+
+def judge_p4(runs: list[RunSeries]) -> tuple[str, str, str]:
+    """P4: adaptive sigma over the last 25% of the iterations near its maximum."""
+    _, late = sigma_phases(runs)
+    near = 0.8 * SIGMA_MAX
+    return ("P4", f"sigma_late = {late}; near the maximum: >= {near:.2f}",
+            "holds" if late.mean >= near - EPS else "does not hold")
 
 
 STRICT = 2.57
@@ -416,9 +475,13 @@ def load_runs(p: argparse.ArgumentParser, args: argparse.Namespace) -> list[RunS
 def print_claims(which: str, runs: list[RunSeries]) -> None:
     """The reproduction's claims, each metric's table: the Maze's on evaluation success
     first (REPRODUCTION.md says why), SparseReacher's on training reward."""
-    metrics = (M.EVAL_SUCCESS, M.SUCCESS_RATE) if which == "maze" else METRICS
+    metrics = (M.EVAL_SUCCESS, M.SUCCESS_RATE) if which in ("maze", "pointmaze") else METRICS
     for metric in metrics:
-        if which == "maze":
+        if which == "pointmaze":
+            columns = readings(judge_pointmaze, runs, metric)
+            if metric == M.EVAL_SUCCESS:     # P4 compares with no SE: one reading
+                columns = [rows + [judge_p4(runs)] for rows in columns]
+        elif which == "maze":
             columns = readings(judge_maze, runs, metric)
             if metric == M.EVAL_SUCCESS:     # C7 (Maze) compares with no SE: one reading
                 columns = [rows + [judge_c7_maze(runs)] for rows in columns]
@@ -435,8 +498,8 @@ def print_claims(which: str, runs: list[RunSeries]) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("which", choices=["multi", "single", "maze", "reference", "sensitivity",
-                                     "obs_norm", "obs_norm3"])
+    p.add_argument("which", choices=["multi", "single", "maze", "pointmaze", "reference",
+                                     "sensitivity", "obs_norm", "obs_norm3"])
     p.add_argument("experiment", nargs="?", type=int)
     p.add_argument("--server", default="http://127.0.0.1:8000")
     p.add_argument("--logs", type=Path)
