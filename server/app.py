@@ -19,7 +19,7 @@ from regrow.server.db import Database, sqlite_file_warning
 from regrow.server.deps import AppState
 from regrow.server.errors import ApiError, CatchAll
 from regrow.server.limits import BodyLimit
-from regrow.server.routes import experiments, health, runs, worker
+from regrow.server.routes import experiments, health, runs, session, worker
 from regrow.server.settings import Settings
 
 log = logging.getLogger("regrow.server")
@@ -65,13 +65,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                    "type": e.get("type", "")} for e in exc.errors()]
         return JSONResponse({"detail": errors}, status_code=422)
 
-    for module in (experiments, runs, worker, health):
+    for module in (experiments, runs, worker, health, session):
         app.include_router(module.router)
     app.add_middleware(CatchAll)  # innermost: an unhandled error is answered, not re-raised
     # Added last, so it runs first: no body is read before the token is checked.
     app.add_middleware(BodyLimit, json_limit=settings.max_body_bytes,
                        artifact_limit=settings.max_artifact_bytes)
-    app.add_middleware(TokenGate, token=settings.token)
+    app.add_middleware(TokenGate, token=settings.token, private=settings.private,
+                       read_token=settings.read_token)
     web = settings.web_dir or packaged_web()
     if web.is_dir():
         app.mount("/", StaticFiles(directory=web, html=True), name="web")

@@ -19,6 +19,13 @@ class Settings(BaseSettings):
                            description="where checkpoints and MCAP segments are kept")
     token: str | None = Field(default=None,
                               description="if set, write endpoints need 'Bearer <token>'")
+    private: bool = Field(default=False,
+                          description="every read needs a token too: the API, the logs, "
+                                      "the artifacts and so the page's data (the write token "
+                                      "or read_token)")
+    read_token: str | None = Field(default=None,
+                                   description="a token that may read a private server, "
+                                               "not write")
     host: str = "127.0.0.1"
     port: int = Field(default=8000, ge=0, le=65535)
     lease_seconds: float = Field(default=60.0, gt=0,
@@ -30,7 +37,7 @@ class Settings(BaseSettings):
     max_artifact_bytes: int = Field(default=1 << 30, description="one checkpoint or segment")
     web_dir: Path | None = Field(default=None, description="static page; default the packaged web/")
 
-    @field_validator("token")
+    @field_validator("token", "read_token")
     @classmethod
     def _normalised(cls, token: str | None) -> str | None:
         """The one normalisation of both sides of the comparison (``normalise_token``); a
@@ -63,7 +70,11 @@ def normalise_token(token: str | None) -> str:
 
 
 def check_bind(settings: Settings) -> None:
-    """Refuse to listen beyond this machine without a token of ``MIN_TOKEN_LENGTH``."""
+    """Refuse to listen beyond this machine without a token of ``MIN_TOKEN_LENGTH``, and to
+    keep reads private without a token to read with."""
+    if settings.private and not (settings.token or settings.read_token):
+        raise SystemExit("REGROW_PRIVATE needs REGROW_TOKEN or REGROW_READ_TOKEN: the token "
+                         "that reads")
     if is_loopback(settings.host):
         return
     if not settings.token:

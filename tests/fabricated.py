@@ -80,9 +80,10 @@ def upload(http: httpx.Client, run_id: int, attempt: int, records: list[Iteratio
              ).raise_for_status()
 
 
-def fabricate(url: str) -> dict:
+def fabricate(url: str, token: str | None = None) -> dict:
     """An experiment of 3 variants x 3 seeds; 2 runs done, some running, one failed."""
-    http = httpx.Client(base_url=url + "/api/v1", timeout=30)
+    http = httpx.Client(base_url=url + "/api/v1", timeout=30,
+                        headers={"Authorization": f"Bearer {token}"} if token else {})
     spec = {"name": "browser test", "env": "PointRoom", "iterations": ITERATIONS,
             "seeds": [0, 1, 2],
             "env_kwargs": {"walls": [[-0.1, -1.0, 0.1, 0.2]]},

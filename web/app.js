@@ -55,14 +55,39 @@ function banner(text, kind = "warn") {
   b.className = text ? `banner ${kind === "error" ? "error" : ""}` : "banner hidden";
 }
 
-async function api(path, options = {}) {
+// A private server (REGROW_PRIVATE) answers reads 401 until the page has its session: the
+// user gives the token once, the page exchanges it for the server's session cookie
+// (POST /api/v1/session, the token in the body, never in a URL), and the browser sends
+// that cookie with every read, the MCAP links and videos included, until the session ends.
+let session = null;
+
+function readSession() {
+  session ??= (async () => {
+    for (;;) {
+      const t = prompt("This server is private: the token to read it (kept for this browser session):");
+      if (t === null || !t.trim()) throw new Error("401: this server is private; reload to give the token");
+      const r = await fetch(API + "/session", { method: "POST", headers: { "Content-Type": "application/json" },
+                                               body: JSON.stringify({ token: t }) });
+      if (r.ok) return;
+      alert("Wrong token.");
+    }
+  })().finally(() => { session = null; });
+  return session;
+}
+
+async function api(path, options = {}, retried = false) {
   const headers = { ...(options.headers ?? {}) };
   const token = localStorage.getItem("regrow-token");
   if (token && options.method && options.method !== "GET") headers.Authorization = `Bearer ${token}`;
   let r;
   try {
     r = await fetch(API + path, { ...options, headers });
+    if (r.status === 401 && (options.method ?? "GET") === "GET" && !retried) {
+      await readSession();
+      return api(path, options, true);
+    }
   } catch (e) {
+    if (e.message?.startsWith("401")) { banner(e.message, "error"); throw Object.assign(e, { status: 401 }); }
     unreachableSince ??= Date.now();
     banner(`The server is unreachable (${e.message}). Retrying every ${POLL_MS / 1000} s; ` +
            "what is shown is the last data received.", "error");

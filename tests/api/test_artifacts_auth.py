@@ -300,3 +300,46 @@ def test_evaluation_videos_are_stored_listed_and_served_as_webp(client):
     assert put(first, 12, a=attempt + 1).status_code == 409     # not the holder
     data = client.app.state.regrow.store.root
     assert not list((data / "tmp").iterdir())                   # the refused body is gone
+
+
+def test_a_private_server_needs_a_token_to_read_and_only_the_write_token_writes(make_client,
+                                                                              sqlite_url):
+    from api_helpers import spec
+    c = make_client(sqlite_url, token="w" * 16, read_token="r" * 16, private=True)
+    write, read = {"Authorization": "Bearer " + "w" * 16}, {"Authorization": "Bearer " + "r" * 16}
+    assert c.post("/api/v1/experiments", json=spec(), headers=write).status_code == 201
+    for path in ("/api/v1/experiments", "/api/v1/experiments/1", "/api/v1/experiments/1/runs",
+                 "/api/v1/experiments/1/curves", "/api/v1/runs/1", "/api/v1/runs/1/metrics",
+                 "/api/v1/runs/1/log.mcap", "/api/v1/runs/1/videos"):
+        r = c.get(path)
+        assert r.status_code == 401 and "private" in r.json()["detail"], path
+        assert c.get(path, headers={"Authorization": "Bearer nope"}).status_code == 401
+        assert c.get(path, headers=read).status_code in (200, 404), path   # 404: no log yet
+        assert c.get(path, headers=write).status_code in (200, 404), path
+    assert c.post("/api/v1/experiments/1/cancel", headers=read).status_code == 401  # reads only
+    assert c.get("/api/v1/health").status_code == 200                 # probes stay open
+
+
+def test_the_page_s_session_cookie_reads_and_never_writes(make_client, sqlite_url):
+    from regrow.server.auth import COOKIE, session_value
+    c = make_client(sqlite_url, token="w" * 16, private=True)
+    assert c.post("/api/v1/session", json={"token": "wrong"}).status_code == 401
+    assert c.get("/api/v1/experiments").status_code == 401
+    r = c.post("/api/v1/session", json={"token": "w" * 16})
+    assert r.status_code == 204
+    cookie = r.headers["set-cookie"]
+    assert "HttpOnly" in cookie and "SameSite=strict" in cookie and "Max-Age" not in cookie
+    assert c.cookies[COOKIE] == session_value("w" * 16) != "w" * 16   # not the token itself
+    assert c.get("/api/v1/experiments").status_code == 200            # the cookie reads
+    from api_helpers import spec
+    assert c.post("/api/v1/experiments", json=spec()).status_code == 401   # and never writes
+    assert c.delete("/api/v1/session").status_code == 204
+    c.cookies.clear()
+    assert c.get("/api/v1/experiments").status_code == 401
+
+
+def test_an_open_server_stays_open_to_reads_and_private_needs_a_token_to_read_with():
+    assert not Settings().private
+    with pytest.raises(SystemExit, match="REGROW_PRIVATE needs REGROW_TOKEN or REGROW_READ_TOKEN"):
+        check_bind(Settings(private=True))
+    check_bind(Settings(private=True, read_token="r"))
