@@ -8,7 +8,7 @@ from pathlib import Path
 
 import httpx
 import pytest
-from browser import CHROMIUM, FLAGS
+from browser import CHROMIUM
 from fabricated import fabricate
 from live_server import LiveServer
 
