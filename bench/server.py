@@ -15,17 +15,32 @@ Targets (issue 4): >= 1,000 records/s on SQLite with 8 clients, claim p99 <= 50 
 curves <= 200 ms, and no "database is locked" error. At many clients (issue 33: 64 and
 128 workers on PostgreSQL) the targets are no 5xx and no exhausted connection pool
 (SQLAlchemy's "QueuePool limit ... reached" in the server's log); the experiment then has
-enough seeds that every client holds a run. Usage:
+enough seeds that every client holds a run.
+
+Past 128 clients (issue 42: a thousand) the clients are simulated workers
+(``bench/fleet.py``: asyncio tasks in ``--client-procs`` processes) that claim, post their
+records every second as a worker's sender does, heartbeat every lease / 3, complete and
+claim again, for ``--seconds``, on PostgreSQL, with each of ``--server-procs`` server
+process counts (``regrow serve --workers N``). Printed: claim, post and heartbeat latency
+p50 / p99, records stored per second, 5xx, transport errors, leases lost by workers that
+were alive (409s, runs claimed twice), pool timeouts in the server's log, and the server's
+CPU time per record (its processes' user + system time over the phase), from which a
+process's capacity in workers follows: one record a second per worker.
 
     python bench/server.py [--clients 8] [--iterations 500] [--no-postgres | --postgres-only]
+    python bench/server.py --clients 1000 [--seconds 60] [--server-procs 1 2]
 """
 
 from __future__ import annotations
 
 import argparse
 import base64
+import json
+import math
+import os
 import re
 import statistics
+import subprocess
 import sys
 import tempfile
 import threading
@@ -198,13 +213,105 @@ def report(name: str, res: dict) -> bool:
     return ok
 
 
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU seconds of ``pid`` and its live children (uvicorn's processes)."""
+    tick = os.sysconf("SC_CLK_TCK")
+    total = 0.0
+    pids = [pid] + [int(c) for task in Path(f"/proc/{pid}/task").iterdir()
+                    for c in (task / "children").read_text().split()]
+    for p in pids:
+        try:
+            fields = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        total += (int(fields[11]) + int(fields[12])) / tick
+    return total
+
+
+def fleet_bench(server: LiveServer, clients: int, seconds: float, client_procs: int,
+                iterations: int) -> dict:
+    """``clients`` simulated workers for ``seconds`` (``bench/fleet.py``)."""
+    base = f"{server.url}/api/v1"
+    runs_needed = int(clients * (seconds / iterations + 2))
+    for k in range(-(-runs_needed // (64 * len(VARIANTS)))):
+        spec = {"name": f"fleet {k}", "env": "PointRoom", "iterations": iterations,
+                "seeds": list(range(64)), "variants": VARIANTS}
+        httpx.post(f"{base}/experiments", json=spec, timeout=60).raise_for_status()
+    share = -(-clients // client_procs)
+    cpu0, t0 = cpu_seconds(server.proc.pid), time.monotonic()
+    procs = [subprocess.Popen([sys.executable, str(_HERE / "fleet.py"), server.url,
+                               "--workers", str(min(share, clients - i * share)),
+                               "--seconds", str(seconds), "--index", str(i)],
+                              stdout=subprocess.PIPE, text=True)
+             for i in range(client_procs) if clients - i * share > 0]
+    tallies = [json.loads(p.communicate(timeout=seconds + 600)[0]) for p in procs]
+    wall, cpu = time.monotonic() - t0, cpu_seconds(server.proc.pid) - cpu0
+    latency: dict[str, list[float]] = {}
+    status: dict[str, int] = {}
+    for t in tallies:
+        for kind, xs in t["latency"].items():
+            latency.setdefault(kind, []).extend(xs)
+        for code, n in t["status"].items():
+            status[code] = status.get(code, 0) + n
+    records = sum(t["records"] for t in tallies)
+    runs = httpx.get(f"{base}/experiments", params={"limit": 200}, timeout=60).json()["items"]
+    claimed_twice = 0
+    for e in runs:
+        claimed_twice += sum(r["attempt"] > 1 for r in
+                             httpx.get(f"{base}/experiments/{e['id']}/runs", timeout=60).json())
+    return {"clients": clients, "wall": wall, "records": records,
+            "records_per_s": records / wall, "cpu_s": cpu,
+            "cpu_ms_per_record": 1000 * cpu / max(records, 1),
+            "p": {k: (percentile(v, 50), percentile(v, 99)) for k, v in latency.items() if v},
+            "five_xx": sum(n for code, n in status.items() if int(code) >= 500),
+            "transport_errors": sum(t["transport_errors"] for t in tallies),
+            "lost_leases": sum(t["lost_leases"] for t in tallies),
+            "claimed_twice": claimed_twice, "completed": sum(t["completed"] for t in tallies),
+            "pool_timeouts": server.log.read_text().count("QueuePool limit")}
+
+
+def fleet_report(procs: int, res: dict) -> None:
+    p = res["p"]
+    per_core = 1000 / res["cpu_ms_per_record"] if res["cpu_ms_per_record"] else math.inf
+    print(f"postgresql, {procs} server process(es), {res['clients']} simulated workers, "
+          f"{res['wall']:.0f} s:")
+    for kind in ("claim", "post", "heartbeat", "complete"):
+        if kind in p:
+            print(f"  {kind:9s} p50 {p[kind][0]:8.1f} ms, p99 {p[kind][1]:8.1f} ms")
+    print(f"  records stored: {res['records']:,} = {res['records_per_s']:,.0f} records/s; "
+          f"runs completed {res['completed']}")
+    print(f"  5xx {res['five_xx']}, transport errors {res['transport_errors']}, leases lost by "
+          f"live workers {res['lost_leases']} (runs claimed twice {res['claimed_twice']}), "
+          f"pool timeouts {res['pool_timeouts']}")
+    print(f"  server CPU: {res['cpu_s']:.1f} s = {res['cpu_ms_per_record']:.2f} ms per record: "
+          f"one core stores about {per_core:,.0f} records/s, so about {per_core:,.0f} workers "
+          "posting a record a second per server process on a core of its own")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--clients", type=int, default=8)
     parser.add_argument("--iterations", type=int, default=500)
     parser.add_argument("--no-postgres", action="store_true")
     parser.add_argument("--postgres-only", action="store_true")
+    parser.add_argument("--seconds", type=float, default=60.0,
+                        help="the simulated workers' phase, past 128 clients")
+    parser.add_argument("--server-procs", type=int, nargs="+", default=[1, 2])
+    parser.add_argument("--client-procs", type=int, default=4)
+    parser.add_argument("--fleet", action="store_true",
+                        help="simulated workers whatever the count (they are past 128)")
     args = parser.parse_args()
+    if args.clients > 128 or args.fleet:
+        reason = pg_unreachable()
+        if reason:
+            raise SystemExit(f"the fleet needs PostgreSQL: {reason}")
+        for procs in args.server_procs:
+            with (pg_schema_url("regrow_fleet") as url, tempfile.TemporaryDirectory() as d,
+                  LiveServer(Path(d), database_url=url,
+                             env={"REGROW_SERVER_WORKERS": str(procs)}) as server):
+                fleet_report(procs, fleet_bench(server, args.clients, args.seconds,
+                                                args.client_procs, iterations=30))
+        return
     print(f"{args.clients} concurrent clients, {args.iterations} iterations a run")
     if not args.postgres_only:
         with tempfile.TemporaryDirectory() as d, LiveServer(Path(d)) as server:
