@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import time
 from contextlib import asynccontextmanager
 from importlib import resources
 from pathlib import Path
@@ -11,6 +12,7 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from fastapi.staticfiles import StaticFiles
+from sqlalchemy.exc import OperationalError
 
 from regrow.server import migrate
 from regrow.server.artifacts import ArtifactStore
@@ -31,6 +33,25 @@ def packaged_web() -> Path:
     return Path(str(resources.files("regrow.server.web")))
 
 
+def upgrade_when_reachable(db: Database, wait: float) -> None:
+    """Migrate the database, waiting up to ``wait`` seconds for it to answer. A server
+    process that fails to start stops all of ``regrow serve --workers N`` (uvicorn takes a
+    failed start for a broken app), so one restarted while the database's link is down
+    waits for it instead."""
+    deadline, delay = time.monotonic() + wait, 0.5
+    while True:
+        try:
+            migrate.upgrade(db.write_engine)
+            return
+        except OperationalError as e:
+            if time.monotonic() + delay > deadline:
+                raise
+            log.warning("regrow server: the database does not answer (%s); trying again in "
+                        "%.1f s", str(e).splitlines()[0][:200], delay)
+            time.sleep(delay)
+            delay = min(2 * delay, 5.0)
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or Settings()
 
@@ -40,7 +61,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         if warning := sqlite_file_warning(settings.database_url):
             log.warning("regrow server: %s", warning)
         db = Database.connect(settings.database_url)
-        migrate.upgrade(db.write_engine)
+        upgrade_when_reachable(db, settings.start_wait_seconds)
         app.state.regrow = AppState(
             settings=settings, db=db,
             store=ArtifactStore(settings.data_dir, max_bytes=settings.max_artifact_bytes))

@@ -33,6 +33,10 @@ class Settings(BaseSettings):
                                              "after its last heartbeat")
     max_attempts: int = Field(default=3, ge=1,
                               description="attempts (claims) per run before it fails")
+    start_wait_seconds: float = Field(
+        default=60.0, ge=0, description="how long a starting server waits for its database "
+                                        "(a replica restarted while the database's link is "
+                                        "down must not stop the others)")
     max_body_bytes: int = Field(default=16 << 20, description="JSON request bodies")
     max_artifact_bytes: int = Field(default=1 << 30, description="one checkpoint or segment")
     web_dir: Path | None = Field(default=None, description="static page; default the packaged web/")

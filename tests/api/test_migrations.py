@@ -27,3 +27,32 @@ def test_restart_keeps_the_data(make_client, sqlite_url):
     second = make_client(sqlite_url)  # runs the migrations again on start
     got = second.get(f"/api/v1/experiments/{exp['id']}").json()
     assert got["name"] == "keep me" and got["runs"] == 4
+
+
+def test_a_starting_server_waits_for_its_database_then_gives_up(monkeypatch):
+    """A replica restarted while the database's link is down must not fail its start (which
+    stops every process of `regrow serve --workers N`): it waits, within a bound."""
+    import pytest
+    from sqlalchemy.exc import OperationalError
+
+    from regrow.server import app
+
+    calls = []
+
+    def flaky(engine):
+        calls.append(engine)
+        if len(calls) < 3:
+            raise OperationalError("connect", {}, Exception("connection refused"))
+
+    monkeypatch.setattr(app.migrate, "upgrade", flaky)
+    monkeypatch.setattr(app.time, "sleep", lambda s: None)
+
+    class Db:
+        write_engine = object()
+
+    app.upgrade_when_reachable(Db(), wait=60)
+    assert len(calls) == 3
+    calls.clear()
+    with pytest.raises(OperationalError):
+        app.upgrade_when_reachable(Db(), wait=0)
+    assert len(calls) == 1
