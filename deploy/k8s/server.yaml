@@ -1,6 +1,11 @@
-# The regrow server: the API, the page and the queue. One replica: it keeps the artifacts
-# (MCAP logs, checkpoints, videos) on a ReadWriteOnce volume, so updates recreate it
-# rather than run two at once. Workers reach it at http://regrow-server:8000.
+# The regrow server: the API, the page and the queue. Workers reach it at
+# http://regrow-server:8000.
+# Replicas: ONE pod, of REGROW_SERVER_WORKERS server processes (4 here; one per core the pod
+# gets: docs/server.md, "Replicas"). The processes share the database and the artifacts'
+# directory. The artifacts (MCAP logs, checkpoints, videos) sit on a ReadWriteOnce volume,
+# which one node mounts, so the pod count stays 1 and updates recreate it. More pods need the
+# data directory on a ReadWriteMany volume (NFS, CephFS): with it set replicas > 1 and drop
+# the Recreate strategy; nothing else a request needs lives in a pod's memory.
 # The image: `docker build -t REGISTRY/regrow:0.1.0 .` from the repository, pushed where
 # the cluster can pull it; set it here and in workers-*.yaml.
 apiVersion: v1
@@ -46,6 +51,7 @@ spec:
             - {name: REGROW_HOST, value: 0.0.0.0}
             - {name: REGROW_PORT, value: "8000"}
             - {name: REGROW_DATA_DIR, value: /data}
+            - {name: REGROW_SERVER_WORKERS, value: "4"}
             - name: REGROW_DATABASE_URL
               valueFrom: {secretKeyRef: {name: regrow, key: database-url}}
             - name: REGROW_TOKEN
