@@ -200,14 +200,21 @@ def _regions(args: argparse.Namespace, out: Path) -> list[Path]:
 
 
 def cmd_presets(args: argparse.Namespace) -> int:
-    from regrow.core.presets import load_spec, preset_names
-    for name in preset_names():
-        spec = load_spec(name)
-        print(f"{name}: {spec.name}")
-        print(f"    {spec.env}, {spec.goal_mode}-goal, {len(spec.variants)} variants "
-              f"({', '.join(v.name for v in spec.variants)}) x {len(spec.seeds)} seeds, "
-              f"{spec.iterations} iterations of {spec.rollout.batch_size} env steps")
-        print(f"    {spec.description}")
+    from regrow.core.presets import is_record, load_spec, preset_names
+    groups = (("The paper's experiments and the demo, with today's best-known settings "
+               "(regrow up NAME):", False),
+              ("Frozen records: each runs exactly as the reproduction or study it records "
+               "ran (docs/REPRODUCTION.md, docs/algorithm.md):", True))
+    for title, records in groups:
+        print(title)
+        for name in (n for n in preset_names() if is_record(n) == records):
+            spec = load_spec(name)
+            print(f"  {name}: {spec.name}")
+            print(f"      {spec.env}, {spec.goal_mode}-goal, {len(spec.variants)} variants "
+                  f"({', '.join(v.name for v in spec.variants)}) x {len(spec.seeds)} seeds, "
+                  f"{spec.iterations} iterations of {spec.rollout.batch_size} env steps")
+            print(f"      {spec.description}")
+        print()
     return 0
 
 

@@ -45,6 +45,16 @@ def preset_names() -> list[str]:
     return sorted(p.stem for p in HERE.glob("*.json"))
 
 
+RECORD_PREFIXES = ("repro_", "study_", "probe_", "reference_")
+"""Presets named so are frozen records: each runs exactly as the reproduction or study it
+records ran (docs/REPRODUCTION.md, docs/algorithm.md), whatever the defaults became."""
+
+
+def is_record(name: str) -> bool:
+    """Whether a preset is a frozen record rather than an experiment to run today."""
+    return name.startswith(RECORD_PREFIXES)
+
+
 def load_spec(name_or_path: str) -> ExperimentSpec:
     """A preset by name (``demo``, ``maze_multi``, ...) or a spec file (JSON) by path.
 
