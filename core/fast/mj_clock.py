@@ -1,30 +1,11 @@
 """MuJoCo's profiling clock, made cheap: regrow never reads ``mjData.timer``.
 
-MuJoCo times each stage of a step into ``mjData.timer``, reading a clock at every stage's
-start and end: with no ``mjcb_time`` callback, MuJoCo 4 reads its own monotonic clock,
-about 80 times a step of SparseReacher's RK4 (41 timed stages: four evaluations of ten,
-and the step). Where a read costs about 30 ns (a virtual machine's clock), the clock
-took 2.5 us of an 8.6 us ``mj_step``. The timers change nothing the physics computes:
-they are statistics for profiling.
-
-``use_cheap_clock`` sets ``mjcb_time`` to libc's ``drand48``, the cheapest C function of
-the callback's type (``double f(void)``) on hand without compiling anything: a few
-nanoseconds, a value in [0, 1), never NaN. Measured there, alternating blocks:
-
-    mj_step of SparseReacher's model      8.59 -> 6.61 us  (a clock returning 0: 6.09)
-    SparseReacher env.step, batch 64      16.6 -> 13.4 us an env step
-    Maze env.step, batch 64               226  -> 220 us  (contacts dominate)
-
-with the same states bit for bit (tested). What it costs:
-
-- ``mjData.timer`` durations are meaningless in this process (counts stay right). Set
-  ``REGROW_MUJOCO_TIMERS=1`` to keep MuJoCo's clock, to profile with them.
-- libc's ``drand48`` sequence advances with every read; nothing in regrow, NumPy, torch or
-  MuJoCo draws from it (their shared libraries import no ``*rand48``; checked). Lane
-  threads read it side by side unsynchronised: the values are then arbitrary, which a
-  clock whose readings nobody uses may be.
-- A callback the process set itself (``mujoco.set_mjcb_time``) is kept: this only replaces
-  the default.
+MuJoCo reads a clock at every stage of a step (about 80 reads a step of SparseReacher's
+RK4) only to fill ``mjData.timer``. ``use_cheap_clock`` sets ``mjcb_time`` to libc's
+``drand48``, the cheapest C function of that type on hand: ``mj_step`` 8.6 -> 6.6 us, the
+same states bit for bit (tests/test_mj_clock.py; figures in docs/environments.md).
+``REGROW_MUJOCO_TIMERS=1`` keeps MuJoCo's clock, to profile; a callback the process set
+itself is kept. Nothing in regrow, NumPy, torch or MuJoCo draws from ``drand48``.
 """
 
 from __future__ import annotations

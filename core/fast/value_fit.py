@@ -1,17 +1,12 @@
 """The value network's regression on the GAE returns, in NumPy: Adam on
 
-    loss(phi) = mean_i (V_phi(x_i) - R_i)^2
+    loss(phi) = mean_i (V_phi(x_i) - R_i)^2,
 
-for ``epochs`` passes in a random order, minibatches of ``minibatch`` rows, its gradient
-J^T u (u = 2 (V - R) / n) through the MLP by hand as ``MlpPasses`` does, and Adam's step
-
-    m <- m + (1 - beta1) (g - m),   v <- beta2 v + (1 - beta2) g^2,
-    phi <- phi - lr / (1 - beta1^t) * m / (sqrt(v) / sqrt(1 - beta2^t) + eps).
-
-Why NumPy: 33 steps on (512, 64) arrays, where each torch call costs microseconds of
-dispatch (0.73x the time of the torch version). The network stays a torch module and
-Adam's state stays in ``torch.optim.Adam``'s format, so checkpoints are those of the
-reference learner. ``FitProcess`` runs the same arithmetic in a process of its own.
+its gradient through the MLP by hand as ``MlpPasses`` does. Why NumPy: an epoch is a few
+dozen steps on (512, 64) arrays, where each torch call's dispatch costs microseconds (0.73x
+the torch version's time). The network stays a torch module and Adam's state stays in
+``torch.optim.Adam``'s format, so checkpoints are the reference learner's. ``FitProcess``
+runs the same arithmetic in a process of its own.
 """
 
 from __future__ import annotations
@@ -100,6 +95,11 @@ class AdamCore:
         return residual
 
     def _adam(self, t: int, lr: float, beta1: float, beta2: float, eps: float) -> None:
+        """Adam's step t, as ``torch.optim.Adam`` computes it:
+
+            m <- m + (1 - beta1) (g - m),   v <- beta2 v + (1 - beta2) g^2,
+            phi <- phi - lr / (1 - beta1^t) * m / (sqrt(v) / sqrt(1 - beta2^t) + eps)
+        """
         g = self.grad
         self.m += (1.0 - beta1) * (g - self.m)
         self.v *= beta2
