@@ -215,6 +215,9 @@ class PolicyConfig:
     """Normalise the networks' inputs by their running mean and variance, clipped to +/-5
     (``core/input_norm.py``, as OpenAI Baselines); ``floored``: the same, each variance
     floored by that input's variance over uniform start-goal pairs; false: raw inputs."""
+    obs_norm_min_std: Annotated[float, Field(ge=0.0, le=1e3, allow_inf_nan=False)] = 0.0
+    """With ``obs_norm``: no input is divided by less than this std, in its own units, so
+    an input that hardly varies (the Maze cube's height) is not magnified into noise."""
 
 
 @dataclass(frozen=True, config=CONFIG)

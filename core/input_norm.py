@@ -1,4 +1,4 @@
-"""The running normalisation of the networks' inputs (``trpo.obs_norm``), as OpenAI
+"""The running normalisation of the networks' inputs (``policy.obs_norm``), as OpenAI
 Baselines' TRPO and PPO normalise observations.
 
 Each input dimension j is standardised by the running mean and variance of every raw
@@ -16,7 +16,7 @@ batch's raw inputs join them (Chan et al.'s pairwise update of mean and variance
 with (m, mu_b, var_b) the batch's count, mean and (population) variance. Before any batch
 (n = 0) the normalisation is the identity's clip: mu 0, var 1.
 
-``floored`` (``trpo.obs_norm = "floored"``) floors each dimension's variance by its variance
+``floored`` (``policy.obs_norm = "floored"``) floors each dimension's variance by its variance
 v_j over uniform feasible start-goal pairs, the pairs the run is evaluated on:
 
     x'_j = clip((x_j - mu_j) / sqrt(max(var_j, v_j) + 1e-8), -5, 5)
@@ -27,6 +27,10 @@ cannot tell them apart (on Maze-v1 the cube's x had a running std of 0.13 m by i
 while uniform states have 0.43 m, and 12% of the evaluation starts were clipped at +5).
 Dimensions that uniform states do not vary (velocities, at rest) keep their running
 variance.
+
+``obs_norm_min_std`` s adds a floor on every dimension, v_j <- max(v_j, s^2) (with or
+without ``floored``): an input that hardly varies at all (the Maze cube's height, running
+std 2.6e-4 m, a tilted cube's at the clip) is then not magnified into +/-5 of noise.
 
 Why: SparseReacher's inputs mix joint velocities of several rad/s with fingertip and goal
 coordinates of a few cm, and its success asks for 2 cm; unscaled, the goal's few cm move a

@@ -132,9 +132,12 @@ class Trainer:
         in_dim = input_dim(env, pc.relative_goal)
         norm = None
         if pc.obs_norm:
-            norm = InputNorm(in_dim, uniform_input_variance(env, pc.relative_goal,
-                                                            self.single_goal)
-                             if pc.obs_norm == "floored" else None)
+            floor = (uniform_input_variance(env, pc.relative_goal, self.single_goal)
+                     if pc.obs_norm == "floored" else None)
+            if pc.obs_norm_min_std > 0.0:
+                floor = np.maximum(np.zeros(in_dim) if floor is None else floor,
+                                   pc.obs_norm_min_std ** 2)
+            norm = InputNorm(in_dim, floor)
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(torch_seeds[1])
             policy = GaussianPolicy(in_dim, env.action_dim, pc.hidden, pc.init_log_std, norm,

@@ -157,3 +157,23 @@ def test_a_floored_run_floors_by_the_inputs_variance_over_uniform_pairs_the_same
     # PointRoom's positions vary over the room, its velocities (at rest) not at all
     np.testing.assert_allclose(floor, want, rtol=0.05, atol=1e-12)
     assert floor.min() == 0.0 and floor.max() > 0.1
+
+
+def test_min_std_floors_every_input_so_a_near_constant_one_is_not_magnified():
+    # by hand: running std 2e-4 on dimension 1 (a resting cube's height) and 1 on
+    # dimension 0; min_std 0.01 floors dimension 1's variance at 1e-4, leaves dimension 0
+    cfg = TrainConfig(**SMALL, policy=PolicyConfig(obs_norm=True, obs_norm_min_std=0.01))
+    floor = Trainer(cfg, seed=0).learner.policy.input_norm.floor
+    np.testing.assert_array_equal(floor, np.full(len(floor), 1e-4))
+    norm = InputNorm(2, floor=np.array([1e-4, 1e-4]))
+    norm.update(np.array([[1.0, 0.0200], [3.0, 0.0204]]))   # mean (2, 0.0202), var (1, 4e-8)
+    np.testing.assert_allclose(norm.apply(np.array([[4.0, 0.0212]])),
+                               [[2.0 / np.sqrt(1 + 1e-8), 0.001 / np.sqrt(1e-4 + 1e-8)]],
+                               rtol=1e-6)
+    # with floored: the larger of the uniform pairs' variance and min_std^2, per input
+    floored = Trainer(TrainConfig(**SMALL, policy=PolicyConfig(obs_norm="floored",
+                                                             obs_norm_min_std=0.01)), seed=0)
+    plain = Trainer(TrainConfig(**SMALL, policy=PolicyConfig(obs_norm="floored")), seed=0)
+    np.testing.assert_array_equal(floored.learner.policy.input_norm.floor,
+                                  np.maximum(plain.learner.policy.input_norm.floor, 1e-4))
+    assert plain.learner.policy.input_norm.floor.min() == 0.0   # PointRoom's velocities

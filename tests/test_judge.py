@@ -1,5 +1,6 @@
 """docs/reproduction/judge.py against hand-computed cases: the criteria of REPRODUCTION.md."""
 
+import argparse
 import importlib.util
 import math
 import sys
@@ -227,6 +228,27 @@ def test_obs_norm3_reads_every_pair_of_the_three_settings_by_hand():
     noisy = arm("a", (0.5, 0.5, 0.5, 0.5)) + arm("a + obs_norm", (0.9, 0.1, 0.9, 0.0)) + arm(
         "a + floored", (0.5, 0.5, 0.5, 0.5))
     assert judge.judge_obs_norm3(noisy)[0][2] == "learns less"
+
+
+def test_obs_norm3_takes_a_fourth_setting_run_as_another_experiment(monkeypatch):
+    first = (arm("adaptive", (0.30, 0.32, 0.34, 0.36))
+             + arm("adaptive + obs_norm", (0.10, 0.12, 0.14, 0.16)))
+    later = arm("adaptive + floored + min std", (0.40, 0.42, 0.44, 0.46))   # d = +0.1 vs false
+    served = {("http://a", 1): first, ("http://b", 7): later}
+    monkeypatch.setattr(judge, "UserClient", lambda url: url)
+    monkeypatch.setattr(judge, "from_api", lambda url, exp: (None, served[(url, exp)]))
+    p = argparse.ArgumentParser()
+    args = argparse.Namespace(logs=None, experiment=1, server="http://a",
+                              also=[("http://b", "7")])
+    rows = judge.judge_obs_norm3(judge.load_runs(p, args))
+    assert [r[0] for r in rows] == [
+        "adaptive: true against false", "adaptive: floored + min std against false",
+        "adaptive: floored + min std against true"]
+    assert rows[1][2] == "learns more" and "D = +0.100" in rows[1][1]
+    assert rows[2][2] == "learns more" and "D = +0.300" in rows[2][1]
+    with pytest.raises(SystemExit):   # the same variant in both experiments is refused
+        judge.load_runs(p, argparse.Namespace(logs=None, experiment=1, server="http://a",
+                                              also=[("http://a", "1")]))
 
 
 def test_obs_norm_pairs_by_hand():

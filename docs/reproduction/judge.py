@@ -7,7 +7,8 @@
     python docs/reproduction/judge.py reference EXPERIMENT --server URL  # the dense reference
     python docs/reproduction/judge.py sensitivity EXPERIMENT --server URL  # docs/sweeps.md
     python docs/reproduction/judge.py obs_norm EXPERIMENT --server URL  # docs/algorithm.md
-    python docs/reproduction/judge.py obs_norm3 EXPERIMENT --server URL  # the same, 3 settings
+    python docs/reproduction/judge.py obs_norm3 EXPERIMENT --server URL  # the same, 3-4 settings
+        [--also URL EXPERIMENT]   # with another experiment's runs (a study's later arms)
     (--logs DIR instead of EXPERIMENT --server: from pulled MCAP logs)
 
 Prints a Markdown table per metric judged: training reward (``train/success_rate``, the
@@ -392,9 +393,11 @@ def judge_obs_norm(runs: list[RunSeries],
     return rows
 
 
-NORM_SETTINGS = ("", " + obs_norm", " + floored")
-"""study_obs_norm_maze's and _reacher's settings per arm, as suffixes of the arm's name:
-``obs_norm`` false, true (running) and ``floored``."""
+NORM_SETTINGS = {"": "false", " + obs_norm": "true", " + floored": "floored",
+                 " + floored + min std": "floored + min std"}
+"""The input normalisation studies' settings per arm, as suffixes of the arm's name, and
+their labels: ``obs_norm`` false, true (running), ``floored`` (study_obs_norm_maze and
+_reacher), and ``floored`` with ``obs_norm_min_std`` 0.01 (study_obs_norm_min_std_*)."""
 
 
 def paired_reading(e_a: dict[int, float], e_b: dict[int, float],
@@ -426,20 +429,22 @@ def paired_reading(e_a: dict[int, float], e_b: dict[int, float],
 
 def judge_obs_norm3(runs: list[RunSeries],
                     k: Reading | float = 2.0) -> list[tuple[str, str, str]]:
-    """docs/algorithm.md, 'Input normalisation on the Maze': in each arm, every pair of the
-    three settings, the later against the earlier (true vs false, floored vs false,
-    floored vs true)."""
+    """docs/bench-log/2026-12-19-input-normalisation.md: in each arm (a variant name that
+    some setting's suffix extends), every pair of the settings it ran, the later against
+    the earlier in ``NORM_SETTINGS``' order (true vs false, floored vs false, ...)."""
     names = {r.variant for r in runs}
-    arms = sorted(n for n in names if all(n + x in names for x in NORM_SETTINGS[1:]))
-    label = {"": "false", " + obs_norm": "true", " + floored": "floored"}
+    arms = sorted(n for n in names
+                  if not any(n.endswith(x) for x in NORM_SETTINGS if x)
+                  and any(n + x in names for x in NORM_SETTINGS if x))
     rows = []
     for arm in arms:
-        e = {x: {r.seed: figure_e(r) for r in runs if r.variant == arm + x}
-             for x in NORM_SETTINGS}
-        for i, a in enumerate(NORM_SETTINGS):
-            for b in NORM_SETTINGS[i + 1:]:
+        ran = [x for x in NORM_SETTINGS if arm + x in names]
+        e = {x: {r.seed: figure_e(r) for r in runs if r.variant == arm + x} for x in ran}
+        for i, a in enumerate(ran):
+            for b in ran[i + 1:]:
                 numbers, reading = paired_reading(e[a], e[b], k)
-                rows.append((f"{arm}: {label[b]} against {label[a]}", numbers, reading))
+                rows.append((f"{arm}: {NORM_SETTINGS[b]} against {NORM_SETTINGS[a]}",
+                             numbers, reading))
     return rows
 
 
@@ -466,10 +471,18 @@ def readings(judge, runs: list[RunSeries], *args) -> list[list[tuple[str, str, s
 
 def load_runs(p: argparse.ArgumentParser, args: argparse.Namespace) -> list[RunSeries]:
     if args.logs:
-        return from_logs(args.logs)[1]
-    if args.experiment is not None:
-        return from_api(UserClient(args.server), args.experiment)[1]
-    p.error("give EXPERIMENT (with --server) or --logs DIR")
+        runs = from_logs(args.logs)[1]
+    elif args.experiment is not None:
+        runs = from_api(UserClient(args.server), args.experiment)[1]
+    else:
+        p.error("give EXPERIMENT (with --server) or --logs DIR")
+    for server, experiment in args.also or ():   # a study's arms run as two experiments
+        more = from_api(UserClient(server), int(experiment))[1]
+        clash = {r.variant for r in more} & {r.variant for r in runs}
+        if clash:
+            p.error(f"--also {server} {experiment}: variants {sorted(clash)} are in both")
+        runs = runs + more
+    return runs
 
 
 def print_claims(which: str, runs: list[RunSeries]) -> None:
@@ -503,6 +516,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("experiment", nargs="?", type=int)
     p.add_argument("--server", default="http://127.0.0.1:8000")
     p.add_argument("--logs", type=Path)
+    p.add_argument("--also", nargs=2, action="append", metavar=("SERVER", "EXPERIMENT"),
+                   help="join the runs of another experiment (another server's too)")
     args = p.parse_args(argv)
     runs = load_runs(p, args)
     if args.which in ("reference", "sensitivity"):   # figures without seeds: two readings
