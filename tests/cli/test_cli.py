@@ -203,7 +203,9 @@ def test_ctrl_c_during_a_checkpoint_upload_stops_cleanly_and_up_resumes(tmp_path
     megabytes, so the upload lasts long enough to be caught between the worker's
     'uploading' and 'stored' log lines): the upload completes, the run is given back,
     nothing is left running, and `regrow up` again resumes after it."""
-    proc, path, port = start_up(tmp_path, 12, "--exit-when-done", trpo={"hidden": [1024, 1024]})
+    policy = json.loads((REPO / "core/presets/demo.json").read_text())["policy"]
+    proc, path, port = start_up(tmp_path, 12, "--exit-when-done",
+                                policy={**policy, "hidden": [1024, 1024]})
     log = tmp_path / "regrow-worker.log"
     deadline = time.monotonic() + 300
     while "uploading the checkpoint after iteration 10" not in (
@@ -308,7 +310,9 @@ def test_cli_error_paths_are_readable(tmp_path):
                                     "variants": [{"name": "a", "sigma": 5.0}]}))
     r = run_cli("submit", str(bad_spec), "--server", dead)
     assert r.returncode == 1 and "Traceback" not in r.stderr
-    assert "env:" in r.stderr and "iterations:" in r.stderr
+    # the fields checked here; the environment's name is the server's to check (its
+    # registry, plugins included: tests/api), so a dead server leaves it unchecked
+    assert "iterations:" in r.stderr and "variants:" in r.stderr
     r = run_cli("submit", "no-such-preset", "--server", dead)
     assert r.returncode == 1 and "neither a spec file nor a preset" in r.stderr
     r = run_cli("submit", str(tmp_path / "missing.json"), "--server", dead)
