@@ -95,6 +95,11 @@ class RunOut(BaseModel):
     log_parts: int
 
 
+MAX_ID = 2**31 - 1
+"""The largest id the server stores (PostgreSQL's INTEGER; ``server/deps.py`` bounds the
+paths' ids by it too): a larger one is a 422, not an overflow in the database driver."""
+
+
 class ClaimIn(Strict):
     worker: str = Field(default="worker", min_length=1, max_length=200)
     key: str | None = Field(
@@ -102,7 +107,7 @@ class ClaimIn(Strict):
         description="chosen by the worker for this claim and sent again with its retries: "
                     "a repeat within the lease gets the same run and lease back, not a new "
                     "attempt (a claim whose answer was lost costs nothing)")
-    skip_experiments: list[Annotated[int, Field(ge=1)]] = Field(
+    skip_experiments: list[Annotated[int, Field(ge=1, le=MAX_ID)]] = Field(
         default_factory=list, max_length=10_000,
         description="experiments this worker cannot train (it lacks their environment): "
                     "their runs are left to other workers")

@@ -10,14 +10,13 @@ from sqlalchemy.orm import Session
 
 from regrow.core.envs import make_env
 from regrow.core.spec import ExperimentSpec
+from regrow.core.wire import MAX_ID
 from regrow.server.artifacts import ArtifactStore
 from regrow.server.auth import token_problem
 from regrow.server.db import Database
 from regrow.server.errors import ApiError, NotFound
 from regrow.server.models import Experiment
 from regrow.server.settings import Settings
-
-MAX_ID = 2**53  # ids beyond this cannot be stored: answer 404-free 422 instead of overflowing
 
 
 class SpecUnreadable(ApiError):

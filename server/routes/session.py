@@ -14,7 +14,7 @@ from regrow.server.deps import State, Unauthorized
 from regrow.server.errors import documented
 from regrow.server.settings import normalise_token
 
-router = APIRouter(prefix="/api/v1", tags=["session"], responses=documented(401))
+router = APIRouter(prefix="/api/v1", tags=["session"], responses=documented(400, 401))
 
 
 class SessionIn(BaseModel):

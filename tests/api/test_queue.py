@@ -312,3 +312,16 @@ def test_concurrent_repeats_of_one_claim_take_one_run(db_url):
     with db.read() as s:
         assert s.scalar(select(func.count()).select_from(Run).where(Run.state == "running")) == 1
     db.dispose()
+
+
+def test_a_claim_naming_an_experiment_id_beyond_storable_ones_is_a_422(make_client, db_url):
+    """Found by the schema fuzzer: an id past 2**63 overflowed SQLite's driver, one past
+    2**31 - 1 PostgreSQL's INTEGER (a 500 each)."""
+    c = make_client(db_url)
+    create(c, seeds=[0])
+    for bad in (2**70, 2**31, 0):
+        r = c.post("/api/v1/worker/claim", json={"worker": "w", "skip_experiments": [bad]})
+        assert r.status_code == 422, (bad, r.text)
+        assert r.json()["detail"][0]["loc"][-2:] == ["skip_experiments", 0]
+    assert c.post("/api/v1/worker/claim", json={"worker": "w", "skip_experiments": [2**31 - 1]}
+                  ).status_code == 200
