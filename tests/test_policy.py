@@ -82,3 +82,16 @@ def test_a_relu_policy_trains_and_plays_as_relu_in_every_learner(learner):
         want = trainer.learner.policy(torch.as_tensor(norm.apply(x), dtype=torch.float32))
     np.testing.assert_allclose(actor.mean(x), want.numpy(), rtol=1e-5, atol=1e-6)
     trainer.close()
+
+
+@pytest.mark.parametrize("activation", ACTIVATIONS)
+def test_an_actor_of_every_activation_pickles_as_the_lane_processes_receive_it(activation):
+    """Lanes send the actor to their processes (``core/fast/lanes.py``); the copy acts the
+    same. A lambda in the activation table once made every 2-lane run fail."""
+    import pickle
+    torch.manual_seed(0)
+    actor = NumpyActor(GaussianPolicy(6, 3, (16,), init_log_std=-0.4, activation=activation))
+    copy = pickle.loads(pickle.dumps(actor))
+    x = np.random.default_rng(1).normal(size=(20, 6))
+    assert np.array_equal(copy.sample(x, torch.Generator().manual_seed(2)),
+                          actor.sample(x, torch.Generator().manual_seed(2)))

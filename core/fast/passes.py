@@ -24,6 +24,16 @@ def relu_(x: np.ndarray) -> np.ndarray:
     return np.maximum(x, 0, out=x)
 
 
+def tanh_slope(h: np.ndarray) -> np.ndarray:
+    """tanh'(z) = 1 - h^2 for h = tanh(z)."""
+    return 1.0 - h * h
+
+
+def relu_slope(h: np.ndarray) -> np.ndarray:
+    """relu'(z) = 1{h > 0} for h = relu(z)."""
+    return (h > 0).astype(h.dtype)
+
+
 @dataclass(frozen=True)
 class Nonlinearity:
     """An activation as the passes without autograd compute it: in place on a NumPy array,
@@ -35,10 +45,11 @@ class Nonlinearity:
 
 
 NONLINEARITIES: dict[type[nn.Module], Nonlinearity] = {
-    Tanh: Nonlinearity("tanh", tanh_, lambda h: 1.0 - h * h),
-    nn.ReLU: Nonlinearity("relu", relu_, lambda h: (h > 0).astype(h.dtype)),
+    Tanh: Nonlinearity("tanh", tanh_, tanh_slope),
+    nn.ReLU: Nonlinearity("relu", relu_, relu_slope),
 }
-"""The modules of ``core/policy.py``'s MLPs that the passes mirror, by module type."""
+"""The modules of ``core/policy.py``'s MLPs that the passes mirror, by module type. Module-level
+functions, not lambdas: an actor holding them is pickled to the lane processes."""
 BY_NAME = {f.name: f for f in NONLINEARITIES.values()}
 
 
