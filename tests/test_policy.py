@@ -4,6 +4,7 @@ distribution, for every activation ``policy.activation`` offers; a network the p
 mirror is refused, never played as another."""
 
 import math
+import pickle
 
 import numpy as np
 import pytest
@@ -88,7 +89,6 @@ def test_a_relu_policy_trains_and_plays_as_relu_in_every_learner(learner):
 def test_an_actor_of_every_activation_pickles_as_the_lane_processes_receive_it(activation):
     """Lanes send the actor to their processes (``core/fast/lanes.py``); the copy acts the
     same. A lambda in the activation table once made every 2-lane run fail."""
-    import pickle
     torch.manual_seed(0)
     actor = NumpyActor(GaussianPolicy(6, 3, (16,), init_log_std=-0.4, activation=activation))
     copy = pickle.loads(pickle.dumps(actor))
