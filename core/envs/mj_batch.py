@@ -103,6 +103,7 @@ class MjBatch:
         self._owns_lanes = owns_lanes
         self.nthread = len(lanes)
         self.nstate = mujoco.mj_stateSize(model, FULL)
+        self.nwarm = mujoco.mj_stateSize(model, WARM)
         self.qpos = slice(1, 1 + model.nq)               # after time
         self.qvel = slice(1 + model.nq, 1 + model.nq + model.nv)
         self._pool = (ThreadPoolExecutor(self.nthread - 1, thread_name_prefix="mjbatch")
@@ -176,22 +177,24 @@ class MjBatch:
                 f.result()
         return out[:, -1, :].copy()
 
-    def run_warm(self, states: np.ndarray, ctrl: np.ndarray, nstep: int) -> np.ndarray:
-        """States (qpos, qvel, qacc_warmstart) after ``nstep`` steps of ``ctrl`` (n, nu), each
-        instance with its solver warm-started as a single ``MjData`` would be after its
-        previous step: ``mj_setState``, ``mj_step``, ``mj_getState`` on lane 0's data, one
-        instance at a time. The very computation of Gymnasium's ``MujocoEnv.step``; a
-        ``rollout`` call starts each instance's solver cold, which in contact moves the
-        result by up to the solver's tolerance (6e-6 m within 100 steps of PointMaze)."""
+    def run_warm(self, rows: np.ndarray, nstep: int) -> np.ndarray:
+        """States (qpos, qvel, qacc_warmstart) after ``nstep`` steps, from ``rows`` (n, state
+        and then ctrl: ``WARM_IN``'s order), each instance with its solver warm-started as a
+        single ``MjData`` would be after its previous step: ``mj_setState``, ``mj_step``,
+        ``mj_getState`` on lane 0's data, one instance at a time. The very computation of
+        Gymnasium's ``MujocoEnv.step``; a ``rollout`` call starts each instance's solver
+        cold, which in contact moves the result by up to the solver's tolerance (6e-6 m
+        within 100 steps of PointMaze). Two MuJoCo calls per instance beside ``mj_step``
+        are all the Python left in the loop (rows and outputs iterated as lists of views)."""
         lane = self._lanes[0]
         m, d = self.model, lane.data[0]
-        rows = np.concatenate([states, ctrl], axis=1)
-        out = np.empty_like(states)
+        out = np.empty((len(rows), self.nwarm))
+        set_state, step, get_state = mujoco.mj_setState, mujoco.mj_step, mujoco.mj_getState
         t0 = time.perf_counter()
-        for i in range(len(rows)):
-            mujoco.mj_setState(m, d, rows[i], WARM_IN)
-            mujoco.mj_step(m, d, nstep)
-            mujoco.mj_getState(m, d, out[i], WARM)
+        for row, o in zip(rows, out, strict=True):
+            set_state(m, d, row, WARM_IN)
+            step(m, d, nstep)
+            get_state(m, d, o, WARM)
         lane.seconds += time.perf_counter() - t0
         lane.steps += len(rows) * nstep
         return out

@@ -222,16 +222,35 @@ class MujocoTask(MjLanes, BatchedEnv):
     def step(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
         e, nq, nv = self.engine, self.nq, self.nv
         e.count_env_steps(len(states))
+        if self.warmstart:
+            return e.run_warm(self.warm_rows(states, actions), self.frame_skip)
         ctrl = self._ctrl_mid + self._ctrl_half * self.clip_actions(actions)
         qvel = states[:, nq:nq + nv]
         if self.qvel_limit is not None:
             qvel = np.clip(qvel, -self.qvel_limit, self.qvel_limit)
-        if self.warmstart:
-            return e.run_warm(np.concatenate([states[:, :nq], qvel, states[:, nq + nv:]], axis=1),
-                              ctrl, self.frame_skip)
         controls = np.broadcast_to(ctrl[:, None, :], (len(ctrl), self.frame_skip, ctrl.shape[1]))
         full = e.run(e.full_state(states[:, :nq], qvel), controls)
         return np.concatenate([full[:, e.qpos], full[:, e.qvel]], axis=1)
+
+    def warm_rows(self, states: np.ndarray, actions: np.ndarray) -> np.ndarray:
+        """What ``MjBatch.run_warm`` steps: per instance its state (qpos, qvel clipped to
+        ``qvel_limit``, warm start) and then its control ``mid + half * clip(a)``, in one
+        array (``WARM_IN``'s order). The control is mapped on a contiguous array before it
+        is copied in: a ufunc on a strided two-column view costs about three times as
+        much at batch 64."""
+        nq, nv, ns = self.nq, self.nv, self.state_dim
+        rows = np.empty((len(states), ns + self.action_dim))
+        rows[:, :ns] = states
+        if self.qvel_limit is not None:
+            qvel = rows[:, nq:nq + nv]
+            np.minimum(qvel, self.qvel_limit, out=qvel)
+            np.maximum(qvel, -self.qvel_limit, out=qvel)
+        ctrl = np.minimum(actions, self.action_high)
+        np.maximum(ctrl, self.action_low, out=ctrl)
+        ctrl *= self._ctrl_half
+        ctrl += self._ctrl_mid
+        rows[:, ns:] = ctrl
+        return rows
 
     def goal_of(self, states: np.ndarray) -> np.ndarray:
         if self.goal.kind == "qpos":
