@@ -107,6 +107,18 @@ def test_actions_map_onto_the_ctrlrange_and_a_step_is_frame_skip_mujoco_steps():
     np.testing.assert_array_equal(env.step(s, a * [2.0, 3.0]), env.step(s, [[1.0, -1.0]]))
 
 
+def test_warm_rows_clip_the_velocity_and_map_the_action_by_hand():
+    env = box(qvel_limit=1.0)                 # ctrl = 2 a, a clipped to [-1, 1]
+    s = np.array([[0.1, 0.2, 3.0, -0.5, 0.25, -0.75]])
+    rows = env.warm_rows(s, np.array([[0.7, -4.0]]))
+    np.testing.assert_array_equal(rows, [[0.1, 0.2, 1.0, -0.5, 0.25, -0.75, 1.4, -2.0]])
+    assert s[0, 2] == 3.0                     # the caller's states are not written
+    lopsided = MujocoTask(ARM.replace('ctrlrange="-2 2"', 'ctrlrange="0 4"'),
+                          goal=Goal.site("tip"), epsilon=0.02)
+    np.testing.assert_array_equal(lopsided.warm_rows(np.zeros((1, 6)), [[0.5, -2.0]])[0, 6:],
+                                  [3.0, 0.0])
+
+
 def test_the_batched_path_equals_the_warm_started_one_without_contacts():
     warm, cold = arm(), arm(warmstart=False)
     rng = np.random.default_rng(0)
