@@ -296,8 +296,9 @@ def robotics_targets(S: float, repeats: int, B: float, P: int, verdicts: list) -
     every 200 steps (``raw_mj_step``), whose ball mostly rolls free of the walls.
 
     The target (issue 39) is the task's stepping: random actions at batch 64 >= 0.8x raw.
-    With the policy in the loop the ratio also counts the actor's forward pass (NumPy, at
-    about 1.5 us a row, 40% of this model's physics), printed without a target."""
+    With the policy in the loop the ratio also counts the actor's forward pass (NumPy, a
+    64x64 network), printed without a target, as is ``warmstart=False``'s stepping (one
+    ``rollout`` call a batch, within the solver's tolerance of Gymnasium-Robotics)."""
     for name in ("PointMaze_Medium", "AntMaze_UMaze"):
         env = make_env(name)
         torch.manual_seed(0)
@@ -336,6 +337,12 @@ def robotics_targets(S: float, repeats: int, B: float, P: int, verdicts: list) -
                 if pol is None:
                     verdicts.append((f"{name} (MujocoTask) b64 >= 0.8x raw mj_step on the "
                                      "same states", ratio >= 0.8, ratio))
+            cold = make_env(name, warmstart=False)
+            ratio, r, c = paired(lambda t, e=env, q=random_pairs: raw_task(e, q, t),
+                                 lambda t, e=cold: batched(e, 64, t, None), B, P)
+            print(f"  paired: {name} b64, random actions, warmstart=False (one rollout call, "
+                  f"the solver cold): {c:,.0f} vs {r:,.0f} env steps/s, ratio {ratio:.2f}")
+            cold.close()
         env.close()
 
 

@@ -75,6 +75,25 @@ def test_point_maze_steps_as_gymnasium_robotics_for_100_steps(maze):
 
 
 @pytest.mark.slow
+def test_point_maze_with_a_cold_solver_stays_within_its_tolerance_of_gymnasium_robotics():
+    """``warmstart=False``: one rollout call, the solver cold at every step. In contact the
+    states move off Gymnasium-Robotics' by the solver's tolerance, far below a cell, and
+    they do move off (else the warm start would be carried for nothing)."""
+    env = make_env("PointMaze_Medium", warmstart=False)
+    assert env.state_dim == 4
+    rng = np.random.default_rng(1)
+    states = env.sample_uniform_states(6, rng)
+    actions = actions_for(6, env.action_dim, rng)
+    ours = batched_trajectory(env, states, actions)
+    gaps = [np.abs(ours[i] - gym_trajectory(POINT_MAZES["Medium"][0], states[i, :2],
+                                            states[i, 2:4], actions[i])).max()
+            for i in range(6)]
+    assert max(gaps) < 1e-4, gaps
+    assert max(gaps) > 1e-9, gaps
+    env.close()
+
+
+@pytest.mark.slow
 def test_ant_maze_steps_as_gymnasium_robotics_for_100_steps():
     env = make_env("AntMaze_UMaze")
     rng = np.random.default_rng(2)

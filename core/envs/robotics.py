@@ -86,8 +86,13 @@ class MazeCells:
 
 
 def point_maze(maze: str, *, seed_cell: tuple[int, int] | None = None,
-               horizon: int | None = None, nthread: int | None = None) -> MujocoTask:
-    """PointMaze_``maze`` (UMaze, Medium, Large) through the generic MuJoCo task."""
+               horizon: int | None = None, nthread: int | None = None,
+               warmstart: bool = True) -> MujocoTask:
+    """PointMaze_``maze`` (UMaze, Medium, Large) through the generic MuJoCo task.
+
+    ``warmstart=False`` (a spec's ``env_kwargs``) steps a batch in one ``mujoco.rollout``
+    call with the solver started cold: about a quarter less time a step here, and in
+    contact within the solver's tolerance of Gymnasium-Robotics rather than to the bit."""
     env_id, default_cell, steps = POINT_MAZES[maze]
     gym_env = _make(env_id)
     try:
@@ -100,12 +105,16 @@ def point_maze(maze: str, *, seed_cell: tuple[int, int] | None = None,
     return MujocoTask(
         model, name=f"PointMaze_{maze}", goal=Goal.qpos(0, 1), epsilon=SUCCESS_RADIUS,
         seed_qpos=seed, uniform_qpos=cells.reset_xy, frame_skip=frame_skip,
-        horizon=horizon or steps, qvel_limit=5.0, walls=cells.walls, nthread=nthread)
+        horizon=horizon or steps, qvel_limit=5.0, walls=cells.walls, nthread=nthread,
+        warmstart=warmstart)
 
 
 def ant_maze(maze: str, *, seed_cell: tuple[int, int] | None = None,
-             horizon: int | None = None, nthread: int | None = None) -> MujocoTask:
-    """AntMaze_``maze`` (UMaze) through the generic MuJoCo task, warm start in the state."""
+             horizon: int | None = None, nthread: int | None = None,
+             warmstart: bool = True) -> MujocoTask:
+    """AntMaze_``maze`` (UMaze) through the generic MuJoCo task, warm start in the state
+    unless ``warmstart=False`` (as ``point_maze``; the Ant's many contacts make the cold
+    start drift further)."""
     env_id, default_cell, steps = ANT_MAZES[maze]
     gym_env = _make(env_id)
     try:
@@ -125,7 +134,7 @@ def ant_maze(maze: str, *, seed_cell: tuple[int, int] | None = None,
     return MujocoTask(
         model, name=f"AntMaze_{maze}", goal=Goal.qpos(0, 1), epsilon=SUCCESS_RADIUS,
         seed_qpos=seed, uniform_qpos=uniform_qpos, frame_skip=frame_skip,
-        horizon=horizon or steps, walls=cells.walls, nthread=nthread)
+        horizon=horizon or steps, walls=cells.walls, nthread=nthread, warmstart=warmstart)
 
 
 def point_maze_umaze(**kwargs: Any) -> MujocoTask:
