@@ -30,8 +30,9 @@ and actions, so the same pushes and settle steps; ``gym.make_vec`` of SparseReac
 64 environments (regrow's native VectorEnv, autoreset included) >= 0.8x raw, printed
 beside Gymnasium's ``sync`` vectorisation; the generic ``MujocoTask`` (issue 39) on
 Gymnasium-Robotics' PointMaze_Medium model stepping at batch 64 >= 0.8x raw ``mj_step``
-of that model over the same states and actions (the policy's ratio printed beside it),
-and AntMaze_UMaze's rate beside it.
+of that model over the same states and actions, with its warm start carried (the
+default) and without (``warmstart=False``), the policy's ratio printed beside them, and
+AntMaze_UMaze's rate beside it.
 
     python bench/envs.py [--seconds 1.0] [--repeats 3] [--block 0.25] [--pairs 15]
     python bench/envs.py --only robotics
@@ -295,10 +296,12 @@ def robotics_targets(S: float, repeats: int, B: float, P: int, verdicts: list) -
     ``mj_step`` under random controls from the model's reset state, one trajectory reset
     every 200 steps (``raw_mj_step``), whose ball mostly rolls free of the walls.
 
-    The target (issue 39) is the task's stepping: random actions at batch 64 >= 0.8x raw.
-    With the policy in the loop the ratio also counts the actor's forward pass (NumPy, a
-    64x64 network), printed without a target, as is ``warmstart=False``'s stepping (one
-    ``rollout`` call a batch, within the solver's tolerance of Gymnasium-Robotics)."""
+    The target (issue 39) is the task's stepping: random actions at batch 64 >= 0.8x raw,
+    judged for both of its paths: the default, which carries the warm start (three MuJoCo
+    calls per instance, Gymnasium-Robotics' step to the bit), and ``warmstart=False`` (one
+    ``rollout`` call a batch, within the solver's tolerance of it). With the policy in the
+    loop the ratio also counts the actor's forward pass (NumPy, a 64x64 network), printed
+    without a target."""
     for name in ("PointMaze_Medium", "AntMaze_UMaze"):
         env = make_env(name)
         torch.manual_seed(0)
@@ -342,6 +345,8 @@ def robotics_targets(S: float, repeats: int, B: float, P: int, verdicts: list) -
                                  lambda t, e=cold: batched(e, 64, t, None), B, P)
             print(f"  paired: {name} b64, random actions, warmstart=False (one rollout call, "
                   f"the solver cold): {c:,.0f} vs {r:,.0f} env steps/s, ratio {ratio:.2f}")
+            verdicts.append((f"{name} (MujocoTask, warmstart=False) b64 >= 0.8x raw mj_step "
+                             "on the same states", ratio >= 0.8, ratio))
             cold.close()
         env.close()
 
