@@ -88,17 +88,24 @@ class Reading:
         """The variant's figure: the mean over seeds, or the interquartile mean."""
         return e.mean if self.k is not None else field_stats.iqm(e.values)[0]
 
+    @staticmethod
+    def num(x: float) -> str:
+        """A success rate to 3 decimals; env steps (1,000 or more) in millions."""
+        return f"{x:.3f}" if abs(x) < 1000 else f"{x / 1e6:.2f}M"
+
     def compare(self, a: Estimate, b: Estimate) -> tuple[int, str]:
         """(+1 a above b, -1 below, 0 level; the numbers): d against k SE_ab, or the 95%
         interval of the probability of improvement P(a > b) against 0.5."""
         if self.k is not None:
             d, s = a.mean - b.mean, se_ab(a, b)
             sign = 1 if d > self.k * s + EPS else -1 if d < -self.k * s - EPS else 0
-            return sign, f"difference {d:+.3f}, {self.k:g} SE_ab = {self.k * s:.3f}"
+            sign_char = "+" if d >= 0 else "-"
+            return sign, (f"difference {sign_char}{self.num(abs(d))}, {self.k:g} SE_ab = "
+                          f"{self.num(self.k * s)}")
         p, lo, hi = field_stats.improvement(a.values, b.values)
         sign = 1 if lo > 0.5 else -1 if hi < 0.5 else 0
-        return sign, (f"IQM {field_stats.iqm(a.values)[0]:.3f} against "
-                      f"{field_stats.iqm(b.values)[0]:.3f}, P(a > b) = "
+        return sign, (f"IQM {self.num(field_stats.iqm(a.values)[0])} against "
+                      f"{self.num(field_stats.iqm(b.values)[0])}, P(a > b) = "
                       f"{field_stats.interval(p, lo, hi)}")
 
 
