@@ -117,6 +117,8 @@ def test_warm_rows_clip_the_velocity_and_map_the_action_by_hand():
                           goal=Goal.site("tip"), epsilon=0.02)
     np.testing.assert_array_equal(lopsided.warm_rows(np.zeros((1, 6)), [[0.5, -2.0]])[0, 6:],
                                   [3.0, 0.0])
+    with pytest.raises(ValueError, match="warmstart=True"):
+        box(warmstart=False).warm_rows(s[:, :4], np.zeros((1, 2)))
 
 
 def test_the_batched_path_equals_the_warm_started_one_without_contacts():

@@ -185,7 +185,7 @@ class MjBatch:
         Gymnasium's ``MujocoEnv.step``; a ``rollout`` call starts each instance's solver
         cold, which in contact moves the result by up to the solver's tolerance (6e-6 m
         within 100 steps of PointMaze). Two MuJoCo calls per instance beside ``mj_step``
-        are all the Python left in the loop (rows and outputs iterated as lists of views)."""
+        are all the Python left in the loop."""
         lane = self._lanes[0]
         m, d = self.model, lane.data[0]
         out = np.empty((len(rows), self.nwarm))

@@ -237,7 +237,10 @@ class MujocoTask(MjLanes, BatchedEnv):
         ``qvel_limit``, warm start) and then its control ``mid + half * clip(a)``, in one
         array (``WARM_IN``'s order). The control is mapped on a contiguous array before it
         is copied in: a ufunc on a strided two-column view costs about three times as
-        much at batch 64."""
+        much at batch 64. Only for a task that carries its warm start (``warmstart=True``)."""
+        if not self.warmstart:
+            raise ValueError(f"{self.name}: warm_rows needs warmstart=True (a state with its "
+                             "warm start)")
         nq, nv, ns = self.nq, self.nv, self.state_dim
         rows = np.empty((len(states), ns + self.action_dim))
         rows[:, :ns] = states
