@@ -91,6 +91,11 @@ def test_point_maze_with_a_cold_solver_stays_within_its_tolerance_of_gymnasium_r
     assert max(gaps) < 1e-4, gaps
     assert max(gaps) > 1e-9, gaps
     env.close()
+    ant = make_env("AntMaze_UMaze", warmstart=False)     # the same switch on the Ant
+    s = ant.sample_uniform_states(2, rng)
+    assert ant.state_dim == ant.nq + ant.nv == 29
+    assert np.isfinite(ant.step(s, np.zeros((2, ant.action_dim)))).all()
+    ant.close()
 
 
 @pytest.mark.slow
