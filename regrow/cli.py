@@ -173,17 +173,22 @@ def cmd_report(args: argparse.Namespace) -> int:
         raise CliError("give an EXPERIMENT id, or --logs DIR")
     else:
         title, runs = report.from_api(_client(args), args.experiment)
+    # The region's frames first: a bad --regions fails before the figures and the
+    # bootstrap's half minute, not after them.
+    frames = _region_frames(args) if args.regions else None
     out = Path(args.out) if args.out else Path(f"report-{args.experiment or 'logs'}")
     written = report.write_report(out, title, runs, args.threshold)
     variants = report.variants_of(runs)
-    if args.regions:
-        written += _regions(args, out)
+    if frames is not None:
+        from regrow import regions
+        written += regions.write_regions(out, frames)
     print(f"{len(runs)} runs of {len(variants)} variants ({', '.join(variants)}): "
           f"{len(written)} files in {out}")
     return 0
 
 
-def _regions(args: argparse.Namespace, out: Path) -> list[Path]:
+def _region_frames(args: argparse.Namespace):
+    """``--regions``' run and snapshots (``regions.Regions``), read and checked."""
     from regrow import regions
     wanted = None
     if args.region_iterations:
@@ -193,10 +198,8 @@ def _regions(args: argparse.Namespace, out: Path) -> list[Path]:
             raise CliError(f"--region-iterations {args.region_iterations!r}: give iterations "
                            "separated by commas, e.g. 5,60,120,240") from None
     if args.logs:
-        frames = regions.from_logs(Path(args.logs), args.regions, wanted)
-    else:
-        frames = regions.from_api(_client(args), args.experiment, args.regions, wanted)
-    return regions.write_regions(out, frames)
+        return regions.from_logs(Path(args.logs), args.regions, wanted)
+    return regions.from_api(_client(args), args.experiment, args.regions, wanted)
 
 
 def cmd_presets(args: argparse.Namespace) -> int:
