@@ -272,7 +272,8 @@ def raw_task(env, pairs: list[tuple[np.ndarray, np.ndarray]], seconds: float) ->
     least a loop must do to step a given state) and ``mj_step`` x frame skip; nothing is
     read back. The same MuJoCo steps, contacts and solver work as the task takes for them."""
     m, d = env.model, mujoco.MjData(env.model)
-    rows = list(np.concatenate([env.warm_rows(st[None], a[None]) for st, a in pairs]))
+    states, actions = (np.array(x) for x in zip(*pairs, strict=True))
+    rows = list(env.warm_rows(states, actions))
     k, fs = [0], env.frame_skip
     set_state, step = mujoco.mj_setState, mujoco.mj_step
 
@@ -292,7 +293,7 @@ def robotics_targets(S: float, repeats: int, B: float, P: int, verdicts: list) -
 
     Raw is plain ``mj_step`` over the same states and actions (``raw_task``: the runs of
     ``play_pairs``, random actions for the random rows and the policy's for the policy
-    rows), as the Maze's reference is. Printed beside it, the reference of 2026-12-19: raw
+    rows), as the Maze's reference is. Printed beside it, the earlier reference: raw
     ``mj_step`` under random controls from the model's reset state, one trajectory reset
     every 200 steps (``raw_mj_step``), whose ball mostly rolls free of the walls.
 
@@ -324,7 +325,7 @@ def robotics_targets(S: float, repeats: int, B: float, P: int, verdicts: list) -
               f"{raw['random']:10,.0f}")
         print(f"  raw mj_step x{env.frame_skip}, the same states and policy actions: "
               f"{raw['policy']:10,.0f}")
-        print(f"  raw mj_step x{env.frame_skip} from the reset state (reference of 2026-12-19): "
+        print(f"  raw mj_step x{env.frame_skip} from the reset state (the earlier reference): "
               f"{raw['reset']:10,.0f}")
         for row, values in rows.items():
             v, ref = statistics.median(values), raw[row.split()[0]]

@@ -25,9 +25,13 @@ import importlib.util
 import os
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from regrow.client import CliError, UserClient
 from regrow.progress import Bar, format_table
+
+if TYPE_CHECKING:
+    from regrow.regions import Regions
 
 DEFAULT_SERVER = "http://127.0.0.1:8000"
 
@@ -187,7 +191,7 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
-def _region_frames(args: argparse.Namespace):
+def _region_frames(args: argparse.Namespace) -> Regions:
     """``--regions``' run and snapshots (``regions.Regions``), read and checked."""
     from regrow import regions
     wanted = None

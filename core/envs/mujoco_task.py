@@ -224,7 +224,7 @@ class MujocoTask(MjLanes, BatchedEnv):
         e.count_env_steps(len(states))
         if self.warmstart:
             return e.run_warm(self.warm_rows(states, actions), self.frame_skip)
-        ctrl = self._ctrl_mid + self._ctrl_half * self.clip_actions(actions)
+        ctrl = self.control(actions)
         qvel = states[:, nq:nq + nv]
         if self.qvel_limit is not None:
             qvel = np.clip(qvel, -self.qvel_limit, self.qvel_limit)
@@ -248,12 +248,16 @@ class MujocoTask(MjLanes, BatchedEnv):
             qvel = rows[:, nq:nq + nv]
             np.minimum(qvel, self.qvel_limit, out=qvel)
             np.maximum(qvel, -self.qvel_limit, out=qvel)
+        rows[:, ns:] = self.control(actions)
+        return rows
+
+    def control(self, actions: np.ndarray) -> np.ndarray:
+        """ctrl = mid + half * clip(a, -1, 1), on a fresh contiguous array (n, nu)."""
         ctrl = np.minimum(actions, self.action_high)
         np.maximum(ctrl, self.action_low, out=ctrl)
         ctrl *= self._ctrl_half
         ctrl += self._ctrl_mid
-        rows[:, ns:] = ctrl
-        return rows
+        return ctrl
 
     def goal_of(self, states: np.ndarray) -> np.ndarray:
         if self.goal.kind == "qpos":
