@@ -366,6 +366,10 @@ class RolloutConfig:
     units). 0: the paper's sparse reward. Not the method but a reference: with it the same
     learner is shown the way and still judged on sparse success (docs/REPRODUCTION.md)."""
 
+DEFAULT_VIDEO_EPISODES = 3
+"""Episodes in an evaluation video when the spec does not say (``EvalConfig.video_episodes``)."""
+
+
 @dataclass(frozen=True, config=CONFIG)
 class EvalConfig:
     """Evaluation against the real objective: uniform start-goal pairs.
@@ -383,9 +387,12 @@ class EvalConfig:
     """Evaluate every this many iterations (E), and at the last iteration."""
     n_pairs: Count = 100
     """Start-goal pairs, drawn once per run uniformly over feasible states."""
-    video_episodes: VideoEpisodes = 3
+    video_episodes: VideoEpisodes | None = None
     """Evaluation pairs (the first ones) played again with sampled actions and rendered
-    side by side as a video at the run's last evaluation (``core/video.py``); 0: none."""
+    side by side as a video at the run's last evaluation (``core/video.py``); 0: none.
+    None (the default): ``DEFAULT_VIDEO_EPISODES`` where the task renders; where it does
+    not, the run skips the video and records ``eval/video_skipped``. A number asks for
+    video explicitly, which a spec on a task that cannot render is refused for (422)."""
     video_every: EveryOrZero = 0
     """Also render every this many evaluations (0: the last evaluation only)."""
     video_size: Pixels = 96

@@ -35,7 +35,7 @@ import numpy as np
 import torch
 
 from regrow.core import records as M
-from regrow.core.config import TrainConfig
+from regrow.core.config import DEFAULT_VIDEO_EPISODES, TrainConfig
 from regrow.core.envs import BatchedEnv, make_env
 from regrow.core.envs.render import render_fps
 from regrow.core.fast.lanes import LaneProcesses
@@ -274,13 +274,16 @@ class Trainer:
             self._check_finite(i, update_stats)
         with clock(M.TIME_EVAL):
             evaluation = self.evaluate() if self.eval_due(i) else {}
+        video_due, renders = self.video_due(i), self.env.renders
         with clock(M.TIME_VIDEO):
-            video = self.video(i) if self.video_due(i) else None
+            video = self.video(i) if video_due and renders else None
         self.iteration = i
         self.env_steps += len(batch.obs)
         steps = len(batch.obs) + self.sampler_env_steps - sampler_steps_before
         metrics = {**evaluation, **self._learner_metrics(episodes, len(batch.obs), update_stats),
                    **self._sampler_metrics(resampled), **clock.metrics(steps)}
+        if video_due and not renders:   # an optional artifact: the run goes on without it
+            metrics[M.VIDEO_SKIPPED] = 1.0
         return IterationRecord(iteration=i, env_steps=self.env_steps, metrics=metrics,
                                snapshot=self._snapshot(), video=video)
 
@@ -377,11 +380,18 @@ class Trainer:
                                            else float("nan"))
         return out
 
+    @property
+    def video_episodes(self) -> int:
+        """``eval.video_episodes``, its default (None) resolved: ``DEFAULT_VIDEO_EPISODES``."""
+        n = self.config.eval.video_episodes
+        return DEFAULT_VIDEO_EPISODES if n is None else n
+
     def video_due(self, i: int) -> bool:
-        """Whether evaluation iteration i renders a video: the last one, and every
-        ``video_every``-th evaluation if set (``EvalConfig``)."""
+        """Whether evaluation iteration i is due a video: the last one, and every
+        ``video_every``-th evaluation if set (``EvalConfig``). A task that does not render
+        (``BatchedEnv.renders``) skips it and records ``eval/video_skipped``."""
         e = self.config.eval
-        if not e.video_episodes:
+        if not self.video_episodes:
             return False
         if i == self.config.iterations:
             return True
@@ -391,7 +401,7 @@ class Trainer:
         """The first ``video_episodes`` evaluation pairs, played with sampled actions and
         rendered (``core/video.py``); the same pairs and action seed at every video."""
         e = self.config.eval
-        k = min(e.video_episodes, len(self.eval_starts))
+        k = min(self.video_episodes, len(self.eval_starts))
         return record_video(self.env, self.learner.policy, self.eval_starts[:k],
                             self.eval_goals[:k], iteration=i,
                             horizon=self.horizon, seed=self.eval_action_seed,
@@ -430,6 +440,12 @@ class Trainer:
         if self.lanes is not None:
             self.lanes.close()
         self.learner.close()
+
+    def __enter__(self) -> Trainer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
     # -- checkpoint ------------------------------------------------------------------
 

@@ -56,6 +56,10 @@ EVAL_SUCCESS_MEAN_ACTION = "eval/success_rate_mean_action"
 # (the Maze): the pairs whose goal is inside it, and the others (NaN where a run has none).
 EVAL_SUCCESS_CORRIDOR = "eval/success_rate_corridor"
 EVAL_SUCCESS_OUTSIDE = "eval/success_rate_outside_corridor"
+VIDEO_SKIPPED = "eval/video_skipped"
+"""1 at an iteration whose evaluation video was due but was not made, because the task does
+not render (``BatchedEnv.renders``): the run goes on, and ``regrow status`` and the page say
+why it has no video."""
 # Machine-dependent.
 TIME_SAMPLING = "time/sampling"
 TIME_ROLLOUTS = "time/rollouts"

@@ -61,12 +61,19 @@ VariantName = Annotated[str, Field(min_length=1, max_length=64,
 
 
 class EnvProblem(ValueError):
-    """What ``ExperimentSpec.check_env`` found wrong, and the field it is about (``env`` or
-    ``env_kwargs``), for the server's 422."""
+    """What ``ExperimentSpec.check_env`` found wrong, and the field it is about as a dotted
+    path (``env``, ``env_kwargs``, ``eval.video_episodes``), for the server's 422."""
 
     def __init__(self, field: str, message: str):
         self.field = field
         super().__init__(message)
+
+    def input(self, spec: ExperimentSpec) -> Any:
+        """The value the spec gave that field."""
+        value: Any = spec
+        for part in self.field.split("."):
+            value = getattr(value, part)
+        return value
 
 
 def _registered_names(schema: dict[str, Any]) -> None:
@@ -182,7 +189,15 @@ class ExperimentSpec(BaseModel):
             raise EnvProblem("env_kwargs", f"does not fit {self.env}: {e}") from None
         except EnvironmentUnavailable as e:
             raise EnvProblem("env", str(e)) from None
-        env.close()
+        try:
+            renders = env.renders
+        finally:
+            env.close()
+        if self.eval.video_episodes and not renders:   # asked for explicitly: None is the default
+            raise EnvProblem("eval.video_episodes",
+                             f"{self.env} does not render, so it can have no evaluation "
+                             "video: leave video_episodes out (its runs then skip the video "
+                             "and say so) or set it to 0")
 
     @field_validator("seeds")
     @classmethod

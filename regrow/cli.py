@@ -128,11 +128,21 @@ def cmd_status(args: argparse.Namespace) -> int:
             errors.setdefault(r["error"].strip().split("\n")[-1], []).append(str(r["id"]))
     for message, ids in errors.items():
         print(f"\nrun{'s' * (len(ids) > 1)} {', '.join(ids)} failed: {message}")
+    if skipped := _videos_skipped(c, exp["id"]):
+        print(f"\nno evaluation video: {exp['env']} does not render, so the runs of "
+              f"{', '.join(skipped)} skipped it (eval/video_skipped)")
     from regrow import report
     text = report.outcome(c, runs)
     if text is not None:
         print(f"\n{text}")
     return 0
+
+
+def _videos_skipped(c: UserClient, experiment_id: int) -> list[str]:
+    """The variants whose runs recorded ``eval/video_skipped``: their task does not render."""
+    from regrow.core.records import VIDEO_SKIPPED
+    curves = c.curves(experiment_id, VIDEO_SKIPPED).get(VIDEO_SKIPPED, {})
+    return [v for v, curve in curves.items() if curve["iteration"]]
 
 
 def cmd_cancel(args: argparse.Namespace) -> int:
@@ -235,9 +245,10 @@ def cmd_envs(args: argparse.Namespace) -> int:
             failed.append(d)
             continue
         rows.append([d["name"], d["package"], d["state_dim"], d["obs_dim"], d["goal_dim"],
-                     d["action_dim"], f"{d['epsilon']:g}", d["horizon"]])
+                     d["action_dim"], f"{d['epsilon']:g}", d["horizon"],
+                     "yes" if d["renders"] else "no"])
     print(format_table(["name", "from", "state", "obs", "goal", "action", "epsilon",
-                        "horizon"], rows))
+                        "horizon", "video"], rows))
     for d in failed:
         print(f"\n{d['name']} ({d['package']}) cannot be used here: {d['error']}")
     return 0

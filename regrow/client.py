@@ -52,6 +52,11 @@ class UserClient(ApiClient):
     def runs(self, experiment_id: int) -> list[dict]:
         return self.request("GET", f"/experiments/{experiment_id}/runs")
 
+    def curves(self, experiment_id: int, *metrics: str) -> dict:
+        """Per metric, per variant: the curve over the seeds (``CurvesOut.metrics``)."""
+        return self.request("GET", f"/experiments/{experiment_id}/curves",
+                            params={"metric": list(metrics)})["metrics"]
+
     def run_metrics(self, run_id: int) -> dict:
         return self.request("GET", f"/runs/{run_id}/metrics")
 

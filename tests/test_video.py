@@ -10,8 +10,9 @@ import torch
 from mcap.reader import make_reader
 from PIL import Image
 
-from regrow.core.config import EvalConfig, TrainConfig
-from regrow.core.envs import PointRoom
+from regrow.core import records as M
+from regrow.core.config import DEFAULT_VIDEO_EPISODES, EvalConfig, TrainConfig
+from regrow.core.envs import BatchedEnv, PointRoom, make_env
 from regrow.core.loop import Trainer
 from regrow.core.mcap_log import ITERATION_NS, RunLogWriter, load_run
 from regrow.core.policy import GaussianPolicy
@@ -138,3 +139,31 @@ def test_no_video_when_video_episodes_is_zero():
     cfg = TrainConfig(env="PointRoom", iterations=2, eval=EvalConfig(period=1, n_pairs=4,
                                                                      video_episodes=0))
     assert all(r.video is None for r in Trainer(cfg, seed=0))
+
+
+class Unrendered(PointRoom):
+    """PointRoom as a task that does not render: ``render_frames`` is the base class's."""
+
+    render_frames = BatchedEnv.render_frames
+
+
+def test_a_task_says_whether_it_renders():
+    assert PointRoom().renders and not Unrendered().renders
+    for name in ("SparseReacher", "Maze-v1"):
+        env = make_env(name)
+        assert env.renders, name
+        env.close()
+
+
+@pytest.mark.parametrize("video_episodes", [None, 2])
+def test_a_task_that_cannot_render_skips_its_video_and_records_so(video_episodes):
+    """The default (None) and an explicit count alike: the run ends, without a video, and
+    the iteration that was due one says it was skipped."""
+    cfg = TrainConfig(env="PointRoom", iterations=4, eval=EvalConfig(
+        period=2, n_pairs=4, video_episodes=video_episodes, video_size=24))
+    records = list(Trainer(cfg, seed=0, env=Unrendered()))
+    assert all(r.video is None for r in records)
+    assert [r.metrics.get(M.VIDEO_SKIPPED) for r in records] == [None, None, None, 1.0]
+    rendered = list(Trainer(cfg, seed=0))
+    assert rendered[-1].video is not None and M.VIDEO_SKIPPED not in rendered[-1].metrics
+    assert rendered[-1].video.episodes == (video_episodes or DEFAULT_VIDEO_EPISODES)

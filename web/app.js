@@ -544,6 +544,14 @@ async function showExperiment(id) {
 
 // Evaluation video ----------------------------------------------------------------
 
+// Whether any run of the experiment recorded that its video was due but skipped: the
+// task does not render (core/records.py, VIDEO_SKIPPED).
+async function videoSkipped() {
+  const skipped = "eval/video_skipped";
+  const curves = await api(`/experiments/${view.id}/curves?metric=${encodeURIComponent(skipped)}`);
+  return Object.values(curves.metrics[skipped] ?? {}).some((c) => c.iteration.length > 0);
+}
+
 async function updateVideo() {
   const videos = await api(`/experiments/${view.id}/videos`);
   const select = $("#video-run");
@@ -557,7 +565,9 @@ async function updateVideo() {
   }
   if (!videos.length) {
     img.hidden = true;
-    $("#video-label").textContent = "No evaluation video yet: each run renders one at its last evaluation.";
+    $("#video-label").textContent = (await videoSkipped())
+      ? `No evaluation video: ${view.detail.env} does not render, so its runs skip the video (eval/video_skipped).`
+      : "No evaluation video yet: each run renders one at its last evaluation.";
     regrow.video = null;
     return;
   }

@@ -12,6 +12,9 @@ The training loop is the core iterator; around it the job:
 - every ``checkpoint_every`` iterations waits until the records so far are stored,
   closes and uploads the log part, then uploads the checkpoint (in that order, so a
   checkpoint never runs ahead of the records and log it resumes after);
+- before the first iteration of an attempt tries each path the run will take (the task's
+  step, a rendered frame, a checkpoint, the MCAP log: ``core/preflight.py``), so what would
+  fail at the end fails the run at once, with the reason;
 - on a stop request finishes the iteration, checkpoints and releases the run; on an
   exception fails the run with the traceback, except for an ``OSError`` (the worker's
   own disk or installation): then it releases the run, which keeps its attempts, and
@@ -37,6 +40,7 @@ from pathlib import Path
 from regrow.core import records as M
 from regrow.core.envs import EnvironmentUnavailable, UnknownEnvironment
 from regrow.core.loop import Trainer
+from regrow.core.preflight import PreflightFailed, preflight
 from regrow.core.records import IterationRecord
 from regrow.core.wire import ClaimOut
 from regrow.worker.client import GaveUp, LeaseLost, ServerClient, ServerError
@@ -144,6 +148,7 @@ class Job:
 
     def _iterate(self, trainer: Trainer, beat: Heartbeat, lost: threading.Event,
                  sender: Sender) -> Outcome:
+        preflight(trainer)   # what would fail at the end fails now, before an iteration
         self.part = self._new_part(trainer)
         while not trainer.done:
             if beat.cancelled.is_set():
@@ -199,6 +204,16 @@ class Job:
             return Outcome.LOST
         return Outcome.UNAVAILABLE
 
+    def _on_preflight(self, e: Exception, _: Sender) -> Outcome:
+        """A path the run would take fails before its first iteration (``core/preflight.py``):
+        fail the run with the reason, no traceback (a retry would fail the same way)."""
+        log.error("%s failed: %s", self.name, e)
+        try:
+            self.client.fail(self.run_id, self.attempt, str(e))
+        except (LeaseLost, GaveUp):
+            return Outcome.LOST
+        return Outcome.FAILED
+
     def _on_failed(self, _: Exception, sender: Sender) -> Outcome:
         """Training raised: store what was done, then fail the run with the traceback."""
         error = traceback.format_exc()
@@ -217,6 +232,7 @@ class Job:
         (LeaseLost, _on_refused),     # a write of this job was refused (409)
         (GaveUp, _on_unreachable),    # the server stayed unreachable past the retry budget
         (EnvironmentMissing, _on_missing),  # this worker lacks the run's environment
+        (PreflightFailed, _on_preflight),   # a path the run takes fails before it starts
         (OSError, _on_broken),        # the worker's disk or installation
         (Exception, _on_failed),      # anything else: a bug, a diverged run
     )

@@ -94,10 +94,18 @@ class BatchedEnv(ABC):
         """The policy's observation of each state; the full state by default."""
         return states
 
+    @property
+    def renders(self) -> bool:
+        """Whether ``render_frames`` draws this task: True where the class overrides it.
+        Rendering is optional: a run of a task that does not render skips its evaluation
+        video and says so (``eval/video_skipped``); ``regrow envs`` shows which do."""
+        return type(self).render_frames is not BatchedEnv.render_frames
+
     def render_frames(self, states: np.ndarray, goals: np.ndarray,
                       size: tuple[int, int] = (96, 96)) -> np.ndarray:
         """RGB frames of ``states`` with their ``goals``, seen from above: uint8 array
-        (n, height, width, 3), ``size`` = (width, height); ``core/envs/render.py``."""
+        (n, height, width, 3), ``size`` = (width, height); ``core/envs/render.py``.
+        Optional (``renders``)."""
         raise NotImplementedError(f"{self.name} does not render")
 
     def geometry(self) -> dict:

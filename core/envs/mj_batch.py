@@ -234,9 +234,15 @@ class MjLanes:
     def threads(self) -> int:
         return self.engine.nthread
 
+    @property
+    def renders(self) -> bool:
+        """A MuJoCo task renders once it says which qpos shows a state (``render_qpos``)."""
+        return type(self).render_qpos is not MjLanes.render_qpos
+
     def render_qpos(self, states: np.ndarray, goals: np.ndarray) -> np.ndarray:
         """The model's qpos that shows each state (with its goal, where the model has one)."""
-        raise NotImplementedError
+        raise NotImplementedError(f"{getattr(self, 'name', type(self).__name__)} does not "
+                                  "render: it has no render_qpos")
 
     def render_frames(self, states: np.ndarray, goals: np.ndarray,
                       size: tuple[int, int] = (96, 96)) -> np.ndarray:

@@ -197,8 +197,9 @@ def make_env(name: str, **kwargs: Any) -> BatchedEnv:
 
 
 def describe(reg: Registration) -> dict[str, Any]:
-    """What ``regrow envs`` shows of a registration: its dimensions, success radius and
-    horizon, read off the task built with no arguments, or the error that building raised."""
+    """What ``regrow envs`` shows of a registration: its dimensions, success radius,
+    horizon and whether it renders (an evaluation video needs it), read off the task built
+    with no arguments, or the error that building raised."""
     out: dict[str, Any] = {"name": reg.name, "package": reg.package, "target": reg.target,
                            "error": reg.problem}
     if reg.problem:
@@ -212,7 +213,7 @@ def describe(reg: Registration) -> dict[str, Any]:
     try:
         out.update(state_dim=env.state_dim, obs_dim=env.obs_dim, goal_dim=env.goal_dim,
                    action_dim=env.action_dim, epsilon=float(env.epsilon),
-                   horizon=int(env.horizon))
+                   horizon=int(env.horizon), renders=bool(env.renders))
     finally:
         env.close()
     return out

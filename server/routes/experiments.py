@@ -36,9 +36,9 @@ def create_experiment(spec: ExperimentSpec, state: State) -> ExperimentDetail:
     try:  # the one environment build of an experiment's life on the server
         spec.check_env()
     except EnvProblem as e:
-        raise RequestValidationError([{"loc": ("body", e.field), "msg": f"Value error, {e}",
-                                       "type": "value_error",
-                                       "input": getattr(spec, e.field)}]) from None
+        raise RequestValidationError([{"loc": ("body", *e.field.split(".")),
+                                       "msg": f"Value error, {e}", "type": "value_error",
+                                       "input": e.input(spec)}]) from None
     with state.db.write() as s:
         exp = store.create_experiment(s, spec=spec, now=time.time())
         return store.experiment_detail(s, exp, spec)
