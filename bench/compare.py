@@ -54,7 +54,8 @@ def coverage(trainer, radius: float) -> float:
     """Share of the evaluation goals within ``radius`` of a goal of s U s_old."""
     if not trainer.region:
         return float("nan")
-    region = trainer.env.goal_of(np.concatenate([trainer.s, trainer.s_old]))
+    c = trainer.curriculum
+    region = trainer.env.goal_of(np.concatenate([c.s, c.s_old]))
     d2 = ((trainer.eval_goals[:, None, :] - region[None, :, :]) ** 2).sum(axis=2)
     return float((d2.min(axis=1) < radius**2).mean())
 

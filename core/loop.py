@@ -11,9 +11,12 @@
      9      s_train, g_train, r, r_avg <- Rollouts(pi_i, s, s_old)
     10      pi_{i+1} <- UpdatePolicy(pi_i, s_train, g_train, r)
 
-(The paper's pseudocode, numbered here: the code cites these line numbers.) The
-``uniform`` variant skips lines 1-2 and 4-8 and draws every start and goal
-uniformly over the feasible states. Every ``eval.period`` iterations (and at
+(The paper's pseudocode, numbered here: the code cites these line numbers.) Lines 1-2
+and 4-8, and line 9's start-goal pairs, are the curriculum's (``core/curriculum.py``:
+``RegionGrowing``, the object a researcher's own trainer uses too); the loop runs lines
+3, 9 and 10 and calls ``update`` at line 4. The ``uniform`` variant (``UniformStarts``)
+skips lines 1-2 and 4-8 and draws every start and goal uniformly over the feasible
+states. Every ``eval.period`` iterations (and at
 the last) the policy is evaluated on fixed uniform start-goal pairs: the real
 objective, since the training reward depends on the curriculum. It is measured twice on
 the same pairs: with actions sampled from the Gaussian policy under a fixed evaluation
@@ -36,6 +39,7 @@ import torch
 
 from regrow.core import records as M
 from regrow.core.config import DEFAULT_VIDEO_EPISODES, TrainConfig
+from regrow.core.curriculum import Curriculum, RegionGrowing, UniformStarts, union_index
 from regrow.core.envs import BatchedEnv, make_env
 from regrow.core.envs.render import render_fps
 from regrow.core.fast.lanes import LaneProcesses
@@ -47,26 +51,15 @@ from regrow.core.play import Episodes, input_dim, policy_input
 from regrow.core.policy import GaussianPolicy, ValueFunction
 from regrow.core.records import EvalVideo, IterationRecord, RegionSnapshot
 from regrow.core.rollouts import collect_rollouts, evaluate_policy
-from regrow.core.sampler import (
-    PairSource,
-    closest_to_band,
-    deepest_mastered,
-    filter_states,
-    most_novel_mastered,
-    resample_states,
-    sample_uniform_pairs,
-    update_variance,
-)
+from regrow.core.sampler import PairSource, sample_uniform_pairs
 from regrow.core.video import record as record_video
 
 CHECKPOINT_FORMAT = 2
-"""2 added the Brownian depths of s and s_old; a format-1 checkpoint loads with depth 0."""
+"""2 added the Brownian depths of s and s_old; a format-1 checkpoint loads with depth 0.
+The curriculum's counters (its episodes, stale outcomes, start ids) joined format 2 as
+optional keys: a checkpoint without them loads them as 0."""
 
-
-def union_index(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Rows of concatenate([a, b]) that form a U b as sets of rows, in first-seen order."""
-    _, first = np.unique(np.concatenate([a, b], axis=0), axis=0, return_index=True)
-    return np.sort(first)
+__all__ = ["CHECKPOINT_FORMAT", "Trainer", "TrainingDiverged", "union_index"]
 
 
 class Stopwatch:
@@ -162,94 +155,31 @@ class Trainer:
         self.horizon = config.rollout.horizon or env.horizon
         """T: the spec's ``rollout.horizon``, or the environment's own."""
         self.iteration = 0
-        self.on_empty_used = False  # whether this iteration's region came from on_empty
         self.env_steps = 0
-        self.sampler_env_steps = 0
-        self.sigma = config.variant.sigma
-        self.r_avg = float("nan")
-        self.region = config.variant.sampler == "region"
-        # Line 1: s_old, s, r <- {s_seed}, {s_seed}, [1]; line 2: s <- ResampleStates(...).
-        self.s_old = seed_state[None].copy()
-        self.s = seed_state[None].copy()
-        # Brownian steps from s_seed on the chain that led to each state (``frontier``).
-        self.depth_old = np.zeros(1, dtype=np.int64)
-        self.depth = np.zeros(1, dtype=np.int64)
-        self._reset_history()
-        self.r_sum[:] = 1.0
-        self.r_count[:] = 1
-        if self.region:
-            self._resample(self.s, self.depth)
+        # Lines 1-2 (and 4-8 at each K-th iteration) are the curriculum's. It shares the
+        # run's generator, drawing exactly what the loop drew when it held the region.
+        v = config.variant
+        self.curriculum: Curriculum = (
+            RegionGrowing(env, sigma=v.sigma, adaptive=v.adaptive, config=config.curriculum,
+                          goal_mode=config.goal_mode, rng=self.rng)
+            if v.sampler == "region" else
+            UniformStarts(env, goal_mode=config.goal_mode, rng=self.rng))
 
-    # -- sampler ---------------------------------------------------------------------
+    @property
+    def region(self) -> bool:
+        """Whether the run grows a region (``variant.sampler = "region"``)."""
+        return isinstance(self.curriculum, RegionGrowing)
 
-    def _reset_history(self) -> None:
-        self.r_sum = np.zeros(len(self.s))
-        self.r_count = np.zeros(len(self.s), dtype=np.int64)
-
-    def r_mean(self) -> np.ndarray:
-        """Average reward of each state of s in r; NaN where no episode finished."""
-        with np.errstate(invalid="ignore", divide="ignore"):
-            return np.where(self.r_count > 0, self.r_sum / np.maximum(self.r_count, 1), np.nan)
-
-    def _resample(self, retained: np.ndarray, depth: np.ndarray) -> None:
-        """s <- ResampleStates(retained, s_old, sigma)."""
-        c = self.config.curriculum
-        self.s, self.depth, steps = resample_states(
-            retained, self.s_old, self.sigma, env=self.env, rng=self.rng,
-            N_new=c.N_new, N_old=c.N_old, brownian_horizon=c.brownian_horizon,
-            n_oversample=c.n_oversample, n_parallel=c.n_parallel,
-            depth=depth, depth_old=self.depth_old)
-        self.sampler_env_steps += steps
-        self._reset_history()
-
-    def _retain(self) -> tuple[np.ndarray, bool]:
-        """FilterStates as indices into s, and whether the ``on_empty`` rule chose them."""
-        c = self.config.curriculum
-        r_mean = self.r_mean()
-        kept = filter_states(r_mean, R_min=c.R_min, R_max=c.R_max,
-                             inclusive=c.inclusive_bounds, keep_unvisited=c.keep_unvisited)
-        if len(kept):
-            return kept, False
-        if c.on_empty == "all":
-            return np.arange(len(self.s)), True
-        if c.on_empty == "frontier":
-            kept = deepest_mastered(r_mean, self.depth, R_max=c.R_max,
-                                    fraction=c.frontier_fraction)
-        elif c.on_empty == "novel":
-            kept = most_novel_mastered(r_mean, self.env.goal_of(self.s),
-                                       self.env.goal_of(self.s_old), R_max=c.R_max,
-                                       fraction=c.frontier_fraction)
-        if len(kept) == 0 and c.on_empty != "s_old":
-            kept = closest_to_band(r_mean, R_min=c.R_min, R_max=c.R_max)
-        return kept, True
-
-    def _update_region(self) -> None:
-        """Lines 5-8 of Algorithm 1."""
-        c = self.config.curriculum
-        if self.config.variant.adaptive:
-            self.sigma = update_variance(
-                self.sigma, self.r_avg, R_pref=c.R_pref, k_sigma=c.k_sigma,
-                delta_sigma_max=c.delta_sigma_max, sigma_min=c.sigma_min, sigma_max=c.sigma_max)
-        kept, by_fallback = self._retain()
-        self.on_empty_used = by_fallback
-        if len(kept) == 0:  # nothing to go on (or on_empty = "s_old"): the pool
-            self._resample(self.s_old, self.depth_old)
-            return
-        retained, depth = self.s[kept], self.depth[kept]
-        if not by_fallback or c.fallback_to_s_old:
-            keep = union_index(self.s_old, retained)
-            self.s_old = np.concatenate([self.s_old, retained])[keep]
-            self.depth_old = np.concatenate([self.depth_old, depth])[keep]
-        self._resample(retained, depth)
+    @property
+    def sampler_env_steps(self) -> int:
+        """The curriculum's Brownian env steps so far, apart from the learner's."""
+        return (self.curriculum.sampler_env_steps
+                if isinstance(self.curriculum, RegionGrowing) else 0)
 
     def pair_source(self) -> PairSource:
         """Where this iteration's learner Rollouts draw their start-goal pairs (as data: it
         may be drawn from on several threads or in lane processes)."""
-        if not self.region:
-            return PairSource(None, None, single_goal=self.single_goal)
-        c = self.config.curriculum
-        return PairSource(self.s, self.s_old, P_new=c.P_new, P_rest=c.P_rest,
-                          single_goal=self.single_goal)
+        return self.curriculum.pair_source()
 
     # -- one iteration -----------------------------------------------------------------
 
@@ -262,10 +192,9 @@ class Trainer:
         clock = Stopwatch()
         sampler_steps_before = self.sampler_env_steps
         resampled = self.region and i % cfg.curriculum.K == 0       # line 4
-        self.on_empty_used = False
         with clock(M.TIME_SAMPLING):
             if resampled:
-                self._update_region()                                  # lines 5-8
+                self.curriculum.update()                               # lines 5-8
         with clock(M.TIME_ROLLOUTS):
             batch, episodes = self.rollouts()                          # line 9
             self._record_rewards(episodes)
@@ -299,18 +228,13 @@ class Trainer:
             dense_reward=r.dense_reward, lanes=self.lanes)
 
     def _record_rewards(self, episodes: Episodes) -> None:
-        """r and r_avg of line 9: each episode's success joins the history of its start."""
-        c = self.config.curriculum
-        if self.region:
-            if c.reward_history == "last_iteration":
-                self._reset_history()
-            from_s = episodes.start_index >= 0
-            np.add.at(self.r_sum, episodes.start_index[from_s], episodes.success[from_s])
-            np.add.at(self.r_count, episodes.start_index[from_s], 1)
-        if c.r_avg_window == "since_resample" and self.region:
-            self.r_avg = float(self.r_sum.sum() / max(self.r_count.sum(), 1))
-        else:
-            self.r_avg = episodes.success_rate
+        """r and r_avg of line 9: each episode's success joins the history of its start
+        (``start_index`` is a row of s, or -1 for a uniform start)."""
+        c = self.curriculum
+        c.begin_iteration()
+        rows = episodes.start_index
+        ids = np.where(rows >= 0, rows + c.first_id, -1) if isinstance(c, RegionGrowing) else rows
+        c.record(ids, episodes.success)
 
     def eval_due(self, i: int) -> bool:
         """Whether iteration i evaluates: every ``eval.period``-th, and the last."""
@@ -332,23 +256,26 @@ class Trainer:
         }
 
     def _sampler_metrics(self, resampled: bool) -> dict[str, float]:
-        if not self.region:
+        c = self.curriculum
+        if not isinstance(c, RegionGrowing):
             return {}
         return {
-            M.SIGMA: float(self.sigma),
-            M.R_AVG: float(self.r_avg),
-            M.N_S: float(len(self.s)),
-            M.N_S_OLD: float(len(self.s_old)),
+            M.SIGMA: float(c.sigma),
+            M.R_AVG: float(c.r_avg),
+            M.N_S: float(len(c.s)),
+            M.N_S_OLD: float(len(c.s_old)),
             M.RESAMPLED: float(resampled),
-            M.ON_EMPTY: float(self.on_empty_used),
+            M.ON_EMPTY: float(resampled and c.on_empty_used),
         }
 
     def _snapshot(self) -> RegionSnapshot | None:
-        if not self.region:
+        c = self.curriculum
+        if not isinstance(c, RegionGrowing):
             return None
-        return RegionSnapshot(states=self.s.astype(np.float32),
-                              goals=self.env.goal_of(self.s).astype(np.float32),
-                              avg_reward=self.r_mean().astype(np.float32))
+        region = c.region()
+        return RegionSnapshot(states=region["states"].astype(np.float32),
+                              goals=region["goals"].astype(np.float32),
+                              avg_reward=region["avg_reward"].astype(np.float32))
 
     def evaluate(self) -> dict[str, float]:
         """Success on the fixed evaluation pairs, sampled actions and mean action (with
@@ -457,15 +384,7 @@ class Trainer:
             "seed": self.seed,
             "iteration": self.iteration,
             "env_steps": self.env_steps,
-            "sampler_env_steps": self.sampler_env_steps,
-            "sigma": float(self.sigma),
-            "r_avg": float(self.r_avg),
-            "s": torch.from_numpy(self.s),
-            "s_old": torch.from_numpy(self.s_old),
-            "depth": torch.from_numpy(self.depth),
-            "depth_old": torch.from_numpy(self.depth_old),
-            "r_sum": torch.from_numpy(self.r_sum),
-            "r_count": torch.from_numpy(self.r_count),
+            **self._curriculum_state(),
             "rng": self.rng.bit_generator.state,
             "action_generator": self.action_generator.get_state(),
             "learner": self.learner.state_dict(),
@@ -475,6 +394,36 @@ class Trainer:
         buf = io.BytesIO()
         torch.save(state, buf)
         return buf.getvalue()
+
+    def _curriculum_state(self) -> dict:
+        """The curriculum's state under the checkpoint's keys of format 2 (arrays as
+        tensors, for ``weights_only`` loading; the counters added since as
+        ``curriculum_*``). A uniform run has no region to store."""
+        c = self.curriculum
+        if not isinstance(c, RegionGrowing):
+            return {"sampler_env_steps": 0, "curriculum_episodes": c.episodes}
+        state = c.state_dict()
+        out = {k: torch.from_numpy(state.pop(k)) for k in (*c.ARRAYS, "window")}
+        del state["rng"], state["kind"]          # the run's generator is stored once
+        return {**out, **{k if k in ("sigma", "r_avg", "sampler_env_steps")
+                          else f"curriculum_{k}": v for k, v in state.items()}}
+
+    def _load_curriculum(self, state: dict) -> None:
+        c = self.curriculum
+        if not isinstance(c, RegionGrowing):
+            c.episodes = int(state.get("curriculum_episodes", 0))
+            return
+        arrays = {k: state[k].numpy() for k in ("s", "s_old", "r_sum", "r_count")}
+        for name, rows in (("depth", "s"), ("depth_old", "s_old")):  # format 1: depth 0
+            arrays[name] = (state[name].numpy() if name in state
+                            else np.zeros(len(arrays[rows]), dtype=np.int64))
+        if "window" in state:
+            arrays["window"] = state["window"].numpy()
+        c.load_state_dict({**arrays, "sigma": state["sigma"], "r_avg": state["r_avg"],
+                           "sampler_env_steps": state["sampler_env_steps"],
+                           "rng": state["rng"],
+                           **{k.removeprefix("curriculum_"): v for k, v in state.items()
+                              if k.startswith("curriculum_")}})
 
     @classmethod
     def from_checkpoint(cls, data: bytes, env: BatchedEnv | None = None) -> Trainer:
@@ -489,16 +438,7 @@ class Trainer:
         trainer = cls(config, state["seed"], env=env)
         trainer.iteration = state["iteration"]
         trainer.env_steps = state["env_steps"]
-        trainer.sampler_env_steps = state["sampler_env_steps"]
-        trainer.sigma = state["sigma"]
-        trainer.r_avg = state["r_avg"]
-        trainer.s = state["s"].numpy()
-        trainer.s_old = state["s_old"].numpy()
-        for name, rows in (("depth", trainer.s), ("depth_old", trainer.s_old)):  # format 1: 0
-            setattr(trainer, name, state[name].numpy() if name in state
-                    else np.zeros(len(rows), dtype=np.int64))
-        trainer.r_sum = state["r_sum"].numpy()
-        trainer.r_count = state["r_count"].numpy()
+        trainer._load_curriculum(state)
         trainer.rng.bit_generator.state = state["rng"]
         trainer.action_generator.set_state(state["action_generator"])
         trainer.learner.load_state_dict(state["learner"])

@@ -11,6 +11,7 @@ from regrow.core.config import (
     TrainConfig,
     Variant,
 )
+from regrow.core.curriculum import RegionGrowing
 from regrow.core.loop import Trainer, union_index
 
 SMALL = dict(
@@ -182,23 +183,25 @@ def test_sampled_and_mean_action_evaluations_differ_for_a_noisy_policy():
     assert scores[M.EVAL_SUCCESS] != scores[M.EVAL_SUCCESS_MEAN_ACTION]
 
 
-def _all_mastered(t: Trainer) -> None:
-    t.r_sum[:] = 4.0
-    t.r_count[:] = 4
+def _all_mastered(t: Trainer) -> RegionGrowing:
+    c = t.curriculum
+    assert isinstance(c, RegionGrowing)
+    c.r_sum[:] = 4.0
+    c.r_count[:] = 4
+    return c
 
 
 @pytest.mark.parametrize("rule", ["closest", "frontier", "novel"])
 def test_when_every_state_is_mastered_the_rules_choose_their_states(rule):
     cfg = small(iterations=1, curriculum=CurriculumConfig(K=3, n_oversample=300, on_empty=rule,
                                                           frontier_fraction=0.1))
-    t = Trainer(cfg, seed=0)
-    _all_mastered(t)
-    kept, by_fallback = t._retain()
+    c = _all_mastered(Trainer(cfg, seed=0))
+    kept, by_fallback = c._retain()
     assert by_fallback
     if rule == "closest":       # all tie at 1.0: the whole of s
-        assert kept.tolist() == list(range(len(t.s)))
+        assert kept.tolist() == list(range(len(c.s)))
     elif rule == "frontier":    # the 10% deepest states
-        assert len(kept) == 20 and t.depth[kept].min() >= np.sort(t.depth)[-20]
+        assert len(kept) == 20 and c.depth[kept].min() >= np.sort(c.depth)[-20]
     else:
         assert len(kept) == 20
 
@@ -207,12 +210,11 @@ def test_when_every_state_is_mastered_the_rules_choose_their_states(rule):
 def test_fallback_states_join_s_old_only_when_asked(into_s_old):
     cfg = small(iterations=1, curriculum=CurriculumConfig(
         K=3, n_oversample=300, on_empty="frontier", fallback_to_s_old=into_s_old))
-    t = Trainer(cfg, seed=0)
-    _all_mastered(t)
-    before = len(t.s_old)
-    t._update_region()
-    assert (len(t.s_old) > before) == into_s_old
-    assert len(t.depth_old) == len(t.s_old) and len(t.depth) == len(t.s)
+    c = _all_mastered(Trainer(cfg, seed=0))
+    before = len(c.s_old)
+    c.update()
+    assert (len(c.s_old) > before) == into_s_old
+    assert len(c.depth_old) == len(c.s_old) and len(c.depth) == len(c.s)
 
 
 def test_a_format_1_checkpoint_with_the_retired_eval_key_still_resumes():
@@ -229,8 +231,9 @@ def test_a_format_1_checkpoint_with_the_retired_eval_key_still_resumes():
     buf = io.BytesIO()
     torch.save(state, buf)
     resumed = Trainer.from_checkpoint(buf.getvalue())
-    assert resumed.iteration == 1 and np.all(resumed.depth == 0)
-    assert len(resumed.depth) == len(resumed.s)
+    c = resumed.curriculum
+    assert resumed.iteration == 1 and isinstance(c, RegionGrowing) and np.all(c.depth == 0)
+    assert len(c.depth) == len(c.s)
     list(resumed)
 
 
