@@ -36,10 +36,22 @@ over the feasible states, nothing to update.
 Both have their own seeded ``np.random.Generator`` (or share the caller's, as ``Trainer``
 does so that a fixed-seed run's records stay those of before this object existed), and
 ``state_dict`` / ``load_state_dict`` restore them exactly. Nothing here imports torch.
+
+**Across processes.** A pickled (or copied) curriculum arrives as a ``Replica``, and a
+forked process's wrapper turns its inherited copy into one (``replica()``, by
+``owner_pid``): the
+region's sampling half (``RegionView``: s, s_old and their goals, already mapped by f_g
+in the main process, so no simulator is pickled) with a generator of its own (the k-th
+replica's seed is the k-th child of the curriculum's seed sequence, so subprocesses draw
+different starts), and a buffer of outcomes instead of r. The main process collects the
+buffers (``drain``) into the one curriculum, updates it, and sends the new region
+(``load_view``): ``core/resets.py`` does both for vector envs, and
+``regrow.curriculum.sb3``'s callback drives it.
 """
 
 from __future__ import annotations
 
+import os
 from typing import Any
 
 import numpy as np
@@ -86,6 +98,95 @@ def _outcomes(start_ids: Any, success: Any) -> tuple[np.ndarray, np.ndarray]:
     return ids, won
 
 
+class RegionView:
+    """The region's sampling half, picklable: s, s_old, f_g of each, the first start id,
+    P_new, P_rest, the single goal and which state components are velocities. ``sample``
+    draws exactly what ``sample_region_pairs`` draws from the same generator state."""
+
+    def __init__(self, s: np.ndarray, s_old: np.ndarray, goals: np.ndarray,
+                 goals_old: np.ndarray, first_id: int, *, P_new: float, P_rest: float,
+                 single_goal: np.ndarray | None, velocity_dims: slice):
+        self.s, self.s_old, self.goals, self.goals_old = s, s_old, goals, goals_old
+        self.first_id, self.P_new, self.P_rest = int(first_id), float(P_new), float(P_rest)
+        self.single_goal, self.velocity_dims = single_goal, velocity_dims
+
+    def sample(self, n: int, rng: np.random.Generator
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        start_index = rng.integers(len(self.s), size=n)
+        starts = self.s[start_index]
+        if self.P_rest > 0.0:
+            rest = rng.random(n) < self.P_rest
+            still = starts.copy()
+            still[:, self.velocity_dims] = 0.0
+            starts = np.where(rest[:, None], still, starts)
+        ids = start_index + self.first_id
+        if self.single_goal is not None:
+            return starts, np.repeat(self.single_goal[None], n, axis=0), ids
+        from_new = rng.random(n) < self.P_new
+        goals = np.where(from_new[:, None], self.goals[rng.integers(len(self.s), size=n)],
+                         self.goals_old[rng.integers(len(self.s_old), size=n)])
+        return starts, goals, ids
+
+
+class Replica:
+    """A curriculum in another process (what a pickled ``RegionGrowing`` or ``UniformStarts``
+    becomes): it samples from the last region it was sent and buffers each outcome for
+    ``drain``. It cannot ``update``: the main process does, and sends the region.
+
+    A uniform curriculum's replica has no view: its starts come from the env's own reset
+    (``sample`` returns None), the distribution regrow's uniform states are defined by."""
+
+    def __init__(self, view: RegionView | None, seed: np.random.SeedSequence):
+        self.view = view
+        self.rng = np.random.default_rng(seed)
+        self._entropy = seed.entropy
+        self._ids: list[np.ndarray] = []
+        self._won: list[np.ndarray] = []
+
+    def reseed(self, seed: int) -> None:
+        """A generator of (the curriculum's entropy, ``seed``): a vector env that seeds its
+        envs (env k with seed + k, as Gymnasium's and SB3's do) gets the same starts in
+        every subprocess on every run."""
+        entropy = self._entropy if isinstance(self._entropy, int) else 0
+        self.rng = np.random.default_rng(np.random.SeedSequence([entropy, int(seed)]))
+
+    @property
+    def first_id(self) -> int:
+        return -1 if self.view is None else self.view.first_id
+
+    def sample(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        return None if self.view is None else self.view.sample(n, self.rng)
+
+    def record(self, start_ids: Any, success: Any) -> None:
+        ids, won = _outcomes(start_ids, success)
+        self._ids.append(ids)
+        self._won.append(won)
+
+    def drain(self) -> tuple[np.ndarray, np.ndarray]:
+        """The outcomes recorded since the last drain, (start ids, successes); then none."""
+        ids = np.concatenate([np.zeros(0, np.int64), *self._ids])
+        won = np.concatenate([np.zeros(0), *self._won])
+        self._ids, self._won = [], []
+        return ids, won
+
+    def load_view(self, view: RegionView | None) -> None:
+        """The main process's region after an update; outcomes buffered before stay."""
+        self.view = view
+
+    def update(self) -> None:
+        raise RuntimeError("a replica of the curriculum (in a subprocess, or a copy) cannot "
+                           "update: the main process's curriculum updates and sends the "
+                           "region (regrow.curriculum.sync_replicas)")
+
+
+def _replica_seed(rng: np.random.Generator) -> np.random.SeedSequence:
+    """The next child of the generator's seed sequence: a replica's stream of its own,
+    drawn without touching the generator's own numbers."""
+    seq = rng.bit_generator.seed_seq
+    assert isinstance(seq, np.random.SeedSequence)
+    return seq.spawn(1)[0]
+
+
 class UniformStarts:
     """The ``uniform`` baseline: starts and goals uniform over the feasible states (or the
     single goal), every start id -1; ``record`` only counts, ``update`` does nothing."""
@@ -96,6 +197,8 @@ class UniformStarts:
         self.single_goal = single_goal_of(env, goal_mode)
         self.rng = _generator(seed, rng)
         self.episodes = 0
+        self.owner_pid = os.getpid()
+        """The process this curriculum lives in; a forked child holds a ``replica()``."""
 
     def sample(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """n (start, goal, start id) triples; every id is -1."""
@@ -116,9 +219,23 @@ class UniformStarts:
     def update(self) -> None:
         return None
 
+    def view(self) -> None:
+        """No region to send to replicas."""
+        return None
+
+    def drain(self) -> tuple[np.ndarray, np.ndarray]:
+        """Nothing: this is the main process's curriculum (``Replica.drain`` buffers)."""
+        return np.zeros(0, np.int64), np.zeros(0)
+
     def stats(self) -> dict[str, float]:
         return {"episodes": float(self.episodes), "sigma": float("nan"), "region_size": 0.0,
                 "sampler_env_steps": 0.0}
+
+    def replica(self) -> Replica:
+        return Replica(None, _replica_seed(self.rng))
+
+    def __reduce__(self) -> tuple:
+        return (Replica, (None, _replica_seed(self.rng)))
 
     def state_dict(self) -> dict[str, Any]:
         return {"kind": "uniform", "episodes": self.episodes, "rng": self.rng.bit_generator.state}
@@ -147,6 +264,8 @@ class RegionGrowing:
             raise ValueError(f"sigma must be positive, not {sigma!r}")
         self.single_goal = single_goal_of(env, goal_mode)
         self.rng = _generator(seed, rng)
+        self.owner_pid = os.getpid()
+        """The process this curriculum lives in; a forked child holds a ``replica()``."""
         self.r_avg = float("nan")
         self.sampler_env_steps = 0
         self.on_empty_used = False
@@ -250,6 +369,26 @@ class RegionGrowing:
         (n, goal_dim), start ids (n,) int64), drawn with the curriculum's generator."""
         starts, goals, rows = self.pair_source()(self.env, n, self.rng)
         return starts, goals, rows + self.first_id
+
+    def view(self) -> RegionView:
+        """The region's sampling half, for replicas in other processes (``load_view``)."""
+        c = self.config
+        return RegionView(self.s, self.s_old, self.env.goal_of(self.s),
+                          self.env.goal_of(self.s_old), self.first_id, P_new=c.P_new,
+                          P_rest=c.P_rest, single_goal=self.single_goal,
+                          velocity_dims=self.env.velocity_dims)
+
+    def drain(self) -> tuple[np.ndarray, np.ndarray]:
+        """Nothing: this is the main process's curriculum (``Replica.drain`` buffers)."""
+        return np.zeros(0, np.int64), np.zeros(0)
+
+    def replica(self) -> Replica:
+        """A ``Replica`` of the current region, with a stream of its own."""
+        return Replica(self.view(), _replica_seed(self.rng))
+
+    def __reduce__(self) -> tuple:
+        """Pickled, the curriculum becomes a ``Replica`` of its current region."""
+        return (Replica, (self.view(), _replica_seed(self.rng)))
 
     def begin_iteration(self) -> None:
         """Open an iteration: r_avg's window starts empty and, with ``reward_history =
