@@ -79,7 +79,8 @@ def run(variant: str, seed: int, iterations: int) -> dict[str, Any]:
 
 def summary(results: list[dict[str, Any]]) -> str:
     lines = ["| variant | final eval success (sampled) | mean action | AUC (sampled) | "
-             "sigma at the end | s_old at the end | wall s per run |", "|---|---|---|---|---|---|---|"]
+             "sigma at the end | s_old at the end | wall s per run |",
+             "|---|---|---|---|---|---|---|"]
     for variant in sorted({r["variant"] for r in results}, reverse=True):
         rs = [r for r in results if r["variant"] == variant]
         final = np.array([r["evaluations"][-1]["success_rate"] for r in rs])
