@@ -21,8 +21,8 @@ SMALL = {"TIMESTEPS = 100_000": "TIMESTEPS = 10_000", "TIMESTEPS = 20_000": "TIM
          "n_pairs=100": "n_pairs=5"}
 
 
-def test_the_doc_has_its_four_blocks():
-    assert len(BLOCKS) == 4
+def test_the_doc_has_its_five_blocks():
+    assert len(BLOCKS) == 5
     assert all(any(k in b for k in SMALL) for b in BLOCKS)
 
 
