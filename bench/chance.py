@@ -9,6 +9,9 @@ whether the goal lies inside the central corridor.
 
     python bench/chance.py Maze [--env-kwargs '{"epsilon": 0.02}'] [--std 0.6 1.0]
     python bench/chance.py Maze-v1                 # another version of the task
+
+``regrow envs --check NAME`` measures the same with the policy's initial std, among the
+task's other checks (``core/task_check.py``, where ``random_success`` and ``wilson`` live).
 """
 
 from __future__ import annotations
@@ -20,32 +23,7 @@ import math
 import numpy as np
 
 from regrow.core.envs import make_env, names
-
-
-def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """The Wilson score interval of a binomial proportion k / n."""
-    if n == 0:
-        return (math.nan, math.nan)
-    p = k / n
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return (centre - half, centre + half)
-
-
-def random_success(env, starts: np.ndarray, goals: np.ndarray, std: float, horizon: int,
-                   rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """(succeeded within ``horizon`` steps, succeeded at the start) per pair."""
-    at_start = env.is_success(starts, goals)
-    done = at_start.copy()
-    states = starts.copy()
-    for _ in range(horizon):
-        live = np.flatnonzero(~done)
-        if not len(live):
-            break
-        actions = rng.normal(0.0, std, size=(len(live), env.action_dim))
-        states[live] = env.step(states[live], actions)
-        done[live] |= env.is_success(states[live], goals[live])
-    return done, at_start
+from regrow.core.task_check import random_success, wilson
 
 
 def main() -> None:

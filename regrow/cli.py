@@ -12,6 +12,7 @@
                                              --regions [VARIANT:SEED]: the paper's Fig. 2)
     regrow presets                    the bundled experiment presets
     regrow envs                       the environments registered here (and broken plugins)
+    regrow envs --check NAME          the paper's assumptions about a task, checked in seconds
 
 Server URL and token come from --server / --token or REGROW_SERVER / REGROW_TOKEN.
 Subcommands import their component lazily: a worker machine needs only the worker's
@@ -22,8 +23,10 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import json
 import os
 import sys
+import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -236,7 +239,10 @@ def cmd_presets(args: argparse.Namespace) -> int:
 
 
 def cmd_envs(args: argparse.Namespace) -> int:
-    """Every environment registered on this machine, built once to read its dimensions."""
+    """Every environment registered on this machine, built once to read its dimensions;
+    with ``--check NAME``, that task's checks (``core/task_check.py``), exit 1 on a FAIL."""
+    if args.check is not None:
+        return _check_env(args)
     from regrow.core.envs import registry
     regs = list(registry.discover().values()) + registry.broken()
     rows, failed = [], []
@@ -252,6 +258,33 @@ def cmd_envs(args: argparse.Namespace) -> int:
     for d in failed:
         print(f"\n{d['name']} ({d['package']}) cannot be used here: {d['error']}")
     return 0
+
+
+def _check_env(args: argparse.Namespace) -> int:
+    from regrow.core.envs import EnvironmentUnavailable, UnknownEnvironment, make_env
+    from regrow.core.task_check import check_task
+    try:
+        kwargs = json.loads(args.kwargs)
+    except json.JSONDecodeError as e:
+        raise CliError(f"--kwargs is not JSON: {e}") from None
+    if not isinstance(kwargs, dict):
+        raise CliError("--kwargs must be a JSON object, e.g. '{\"epsilon\": 0.02}'")
+    try:
+        env = make_env(args.check, **kwargs)
+    except (UnknownEnvironment, EnvironmentUnavailable, TypeError, ValueError) as e:
+        raise CliError(f"cannot build {args.check}: {e}") from None
+    print(f"{args.check} {json.dumps(kwargs) if kwargs else ''}".rstrip() + ":")
+    t0 = time.perf_counter()
+    try:
+        checks = check_task(env, pairs=args.pairs)
+    finally:
+        env.close()
+    for c in checks:
+        print(f"  {c.line()}")
+    failed = sum(c.verdict == "FAIL" for c in checks)
+    print(f"{len(checks)} checks in {time.perf_counter() - t0:.1f} s: "
+          + (f"{failed} failed" if failed else "none failed"))
+    return 1 if failed else 0
 
 
 def cmd_up(args: argparse.Namespace) -> int:
@@ -324,6 +357,11 @@ def parser() -> argparse.ArgumentParser:
     remote(sp)
     sp.set_defaults(func=cmd_report)
     sp = sub.add_parser("envs", help="the environments registered on this machine")
+    sp.add_argument("--check", metavar="NAME", help="check one task's assumptions instead")
+    sp.add_argument("--kwargs", default="{}", help="with --check: the task's keyword "
+                    "arguments, as JSON (a spec's env_kwargs)")
+    sp.add_argument("--pairs", type=int, default=200, help="with --check: uniform pairs "
+                    "the random policy plays")
     sp.set_defaults(func=cmd_envs)
     sp = sub.add_parser("presets", help="list the bundled experiment presets")
     sp.set_defaults(func=cmd_presets)
