@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
+import numpy as np
 from pydantic import (
     BaseModel,
     ConfigDict,
@@ -40,6 +41,7 @@ from regrow.core.config import (
     Variant,
     moved_sections,
 )
+from regrow.core.envs.arguments import KwargsProblem, check_arguments
 from regrow.core.envs.registry import (
     NAME,
     EnvironmentUnavailable,
@@ -62,7 +64,8 @@ VariantName = Annotated[str, Field(min_length=1, max_length=64,
 
 class EnvProblem(ValueError):
     """What ``ExperimentSpec.check_env`` found wrong, and the field it is about as a dotted
-    path (``env``, ``env_kwargs``, ``eval.video_episodes``), for the server's 422."""
+    path (``env``, ``env_kwargs``, ``env_kwargs.epsilon``, ``eval.video_episodes``), for the
+    server's 422."""
 
     def __init__(self, field: str, message: str):
         self.field = field
@@ -72,8 +75,15 @@ class EnvProblem(ValueError):
         """The value the spec gave that field."""
         value: Any = spec
         for part in self.field.split("."):
-            value = getattr(value, part)
+            value = value.get(part) if isinstance(value, dict) else getattr(value, part)
         return value
+
+
+def goal_extent(env: Any, n: int = 200) -> float:
+    """The largest distance between the goals of ``n`` uniform states (a fixed draw): the
+    size of the task's goal space, in f_g's units."""
+    goals = env.goal_of(env.sample_uniform_states(n, np.random.default_rng(0)))
+    return float(np.max(np.linalg.norm(goals[:, None] - goals[None], axis=2)))
 
 
 def _registered_names(schema: dict[str, Any]) -> None:
@@ -175,14 +185,21 @@ class ExperimentSpec(BaseModel):
         return moved_sections(data)
 
     def check_env(self) -> None:
-        """Look the environment up and build it once with ``env_kwargs`` (milliseconds to a
-        second), as a worker will: an unknown name, a broken plugin and values that do not
-        fit the environment (a seed inside a wall, a thread count of 0) fail here, before
-        the experiment is stored. Raises ``EnvProblem`` naming the field to blame."""
+        """Look the environment up, check ``env_kwargs`` against its factory's types and
+        ranges (``core/envs/arguments.py``: a boolean is a boolean), and build it once
+        (milliseconds to a second), as a worker will: an unknown name, a broken plugin, an
+        argument of the wrong type or range, values that do not fit the environment (a seed
+        inside a wall), a success radius as large as the goal space and a video asked of a
+        task that cannot render fail here, before the experiment is stored. Raises
+        ``EnvProblem`` naming the field to blame."""
         try:
             reg = lookup(self.env)
+            check_arguments(reg.factory(), self.env_kwargs)
         except (UnknownEnvironment, EnvironmentUnavailable) as e:
             raise EnvProblem("env", str(e)) from None
+        except KwargsProblem as e:   # the field is the argument (an item of it in the text)
+            raise EnvProblem(f"env_kwargs.{e.key.split('[')[0]}",
+                             f"does not fit {self.env}: {e}") from None
         try:
             env = reg.make(**self.env_kwargs)
         except (TypeError, ValueError) as e:
@@ -191,8 +208,15 @@ class ExperimentSpec(BaseModel):
             raise EnvProblem("env", str(e)) from None
         try:
             renders = env.renders
+            extent = goal_extent(env)
+            epsilon = float(env.epsilon)
         finally:
             env.close()
+        if not epsilon < extent:
+            field = "env_kwargs.epsilon" if "epsilon" in self.env_kwargs else "env"
+            raise EnvProblem(field, f"{self.env}'s success radius epsilon {epsilon:g} is not "
+                             f"smaller than its goal space's extent {extent:.3g}: every "
+                             "goal would be reached from anywhere")
         if self.eval.video_episodes and not renders:   # asked for explicitly: None is the default
             raise EnvProblem("eval.video_episodes",
                              f"{self.env} does not render, so it can have no evaluation "

@@ -262,6 +262,8 @@ def cmd_envs(args: argparse.Namespace) -> int:
 
 def _check_env(args: argparse.Namespace) -> int:
     from regrow.core.envs import EnvironmentUnavailable, UnknownEnvironment, make_env
+    from regrow.core.envs.arguments import KwargsProblem, check_arguments
+    from regrow.core.envs.registry import lookup
     from regrow.core.task_check import check_task
     try:
         kwargs = json.loads(args.kwargs)
@@ -270,8 +272,10 @@ def _check_env(args: argparse.Namespace) -> int:
     if not isinstance(kwargs, dict):
         raise CliError("--kwargs must be a JSON object, e.g. '{\"epsilon\": 0.02}'")
     try:
+        check_arguments(lookup(args.check).factory(), kwargs)
         env = make_env(args.check, **kwargs)
-    except (UnknownEnvironment, EnvironmentUnavailable, TypeError, ValueError) as e:
+    except (UnknownEnvironment, EnvironmentUnavailable, KwargsProblem, TypeError,
+            ValueError) as e:
         raise CliError(f"cannot build {args.check}: {e}") from None
     print(f"{args.check} {json.dumps(kwargs) if kwargs else ''}".rstrip() + ":")
     t0 = time.perf_counter()

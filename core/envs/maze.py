@@ -22,10 +22,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import mujoco
 import numpy as np
 
+from regrow.core.envs.arguments import Finite, Positive, Steps, Threads
 from regrow.core.envs.base import BatchedEnv
 from regrow.core.envs.mj_batch import MjBatch, MjLanes
 from regrow.core.envs.render import TopDown
@@ -192,10 +194,10 @@ class Maze(MjLanes, BatchedEnv):
     camera = TopDown(lookat=(0.0, 0.0, 0.0), distance=1.38)
     goal_height = 0.001
 
-    def __init__(self, *, force_scale: float = 2.0, push_time: float = 0.1,
-                 settle_speed: float = 0.01, settle_spin: float = 0.1,
-                 settle_cap: float = 0.6, settle_chunk: int = 5, epsilon: float = 0.03,
-                 nthread: int | None = None, **params: float):
+    def __init__(self, *, force_scale: Positive = 2.0, push_time: Positive = 0.1,
+                 settle_speed: Positive = 0.01, settle_spin: Positive = 0.1,
+                 settle_cap: Positive = 0.6, settle_chunk: Steps = 5, epsilon: Positive = 0.03,
+                 nthread: Threads = None, **params: Finite):
         """
         Args:
             force_scale: force (N) at |a| = 1, applied at the cube's centre.
@@ -328,5 +330,5 @@ class MazeV1(Maze):
     name = "Maze-v1"
     camera = TopDown(lookat=(0.0, 0.0, 0.0), distance=2.0)
 
-    def __init__(self, *, epsilon: float = 0.01, h_table: float = 1.5, **kwargs):
+    def __init__(self, *, epsilon: Positive = 0.01, h_table: Positive = 1.5, **kwargs: Any):
         super().__init__(epsilon=epsilon, h_table=h_table, **kwargs)

@@ -23,6 +23,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from regrow.core.envs.arguments import Finite, Fraction, Positive
 from regrow.core.envs.base import BatchedEnv
 from regrow.core.envs.render import room_frames
 
@@ -38,14 +39,14 @@ class PointRoom(BatchedEnv):
     def __init__(
         self,
         *,
-        half_size: float = 1.0,
-        dt: float = 0.1,
-        damping: float = 0.2,
-        max_speed: float = 1.0,
-        epsilon: float = 0.1,
-        success_speed: float = 0.2,
-        seed_position: Sequence[float] = (-0.75, -0.75),
-        walls: Sequence[Sequence[float]] = (),
+        half_size: Positive = 1.0,
+        dt: Positive = 0.1,
+        damping: Fraction = 0.2,
+        max_speed: Positive = 1.0,
+        epsilon: Positive = 0.1,
+        success_speed: Positive = 0.2,
+        seed_position: tuple[Finite, Finite] = (-0.75, -0.75),
+        walls: Sequence[tuple[Finite, Finite, Finite, Finite]] = (),
     ):
         """
         Args:

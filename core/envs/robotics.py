@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from regrow.core.envs.arguments import Steps, Threads, forwards_to
 from regrow.core.envs.mujoco_task import Goal, MujocoTask
 
 SUCCESS_RADIUS = 0.45
@@ -86,7 +87,7 @@ class MazeCells:
 
 
 def point_maze(maze: str, *, seed_cell: tuple[int, int] | None = None,
-               horizon: int | None = None, nthread: int | None = None,
+               horizon: Steps | None = None, nthread: Threads = None,
                warmstart: bool = True) -> MujocoTask:
     """PointMaze_``maze`` (UMaze, Medium, Large) through the generic MuJoCo task.
 
@@ -110,7 +111,7 @@ def point_maze(maze: str, *, seed_cell: tuple[int, int] | None = None,
 
 
 def ant_maze(maze: str, *, seed_cell: tuple[int, int] | None = None,
-             horizon: int | None = None, nthread: int | None = None,
+             horizon: Steps | None = None, nthread: Threads = None,
              warmstart: bool = True) -> MujocoTask:
     """AntMaze_``maze`` (UMaze) through the generic MuJoCo task, warm start in the state
     unless ``warmstart=False`` (as ``point_maze``; the Ant's many contacts make the cold
@@ -137,17 +138,21 @@ def ant_maze(maze: str, *, seed_cell: tuple[int, int] | None = None,
         horizon=horizon or steps, walls=cells.walls, nthread=nthread, warmstart=warmstart)
 
 
+@forwards_to(point_maze, "maze")
 def point_maze_umaze(**kwargs: Any) -> MujocoTask:
     return point_maze("UMaze", **kwargs)
 
 
+@forwards_to(point_maze, "maze")
 def point_maze_medium(**kwargs: Any) -> MujocoTask:
     return point_maze("Medium", **kwargs)
 
 
+@forwards_to(point_maze, "maze")
 def point_maze_large(**kwargs: Any) -> MujocoTask:
     return point_maze("Large", **kwargs)
 
 
+@forwards_to(ant_maze, "maze")
 def ant_maze_umaze(**kwargs: Any) -> MujocoTask:
     return ant_maze("UMaze", **kwargs)

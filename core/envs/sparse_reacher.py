@@ -38,6 +38,7 @@ import gymnasium
 import mujoco
 import numpy as np
 
+from regrow.core.envs.arguments import Finite, Positive, Steps, Threads
 from regrow.core.envs.base import BatchedEnv
 from regrow.core.envs.mj_batch import MjBatch, MjLanes
 from regrow.core.envs.render import TopDown
@@ -105,9 +106,9 @@ class SparseReacher(MjLanes, BatchedEnv):
     camera = TopDown(lookat=(0.0, 0.0, 0.0), distance=0.55)
     goal_height = 0.011
 
-    def __init__(self, *, frame_skip: int = 2, epsilon: float = 0.02,
-                 success_speed: float = 0.2, seed_angles: tuple[float, float] = (0.0, 0.0),
-                 nthread: int | None = None):
+    def __init__(self, *, frame_skip: Steps = 2, epsilon: Positive = 0.02,
+                 success_speed: Positive = 0.2, seed_angles: tuple[Finite, Finite] = (0.0, 0.0),
+                 nthread: Threads = None):
         """
         Args:
             frame_skip: MuJoCo steps per environment step (dt = 0.01 s each).
