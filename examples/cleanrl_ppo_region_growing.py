@@ -9,8 +9,9 @@ Copy it and change what you like. ``--uniform`` trains the uniform baseline inst
     python examples/cleanrl_ppo_region_growing.py --env PointRoom --iterations 40
 
 Needs regrow (``pip install 'regrow[worker]'``: NumPy, Gymnasium, MuJoCo and torch).
-Gymnasium 1.x vector envs step with ``autoreset_mode=NEXT_STEP``: the step after an
-episode's end is its reset, whose reward and done are not training data (``next_done``).
+Gymnasium 1.x vector envs step with ``autoreset_mode=NEXT_STEP`` by default: the step after
+an episode's end is its reset, whose reward and done are not training data (``next_done``);
+``--autoreset-mode SameStep`` resets within the step that ends the episode instead.
 """
 
 from __future__ import annotations
@@ -56,6 +57,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--sigma", default="adaptive", help="'adaptive' or a constant sigma")
     p.add_argument("--eval-every", type=int, default=10, help="iterations between evaluations")
     p.add_argument("--eval-pairs", type=int, default=100)
+    p.add_argument("--autoreset-mode", default="NextStep", choices=["NextStep", "SameStep"],
+                   help="the vector env's autoreset mode (Gymnasium 1.x)")
     return p.parse_args(argv)
 
 
@@ -102,11 +105,13 @@ def main(argv: list[str] | None = None) -> list[dict]:
     env_id = f"regrow/{args.env}-v0"
 
     def make() -> gym.Env:
-        env = gym.make(env_id)
+        env = gym.wrappers.RecordEpisodeStatistics(gym.make(env_id))
         env = RegionGrowingResets(env, curriculum)                          # regrow
         return gym.wrappers.FlattenObservation(env)
 
-    envs = gym.vector.SyncVectorEnv([make for _ in range(args.num_envs)])
+    same_step = args.autoreset_mode == "SameStep"
+    envs = gym.vector.SyncVectorEnv([make for _ in range(args.num_envs)],
+                                    autoreset_mode=gym.vector.AutoresetMode(args.autoreset_mode))
     obs_dim = int(np.prod(envs.single_observation_space.shape))
     act_dim = int(np.prod(envs.single_action_space.shape))
     agent = Agent(obs_dim, act_dim)
@@ -137,8 +142,9 @@ def main(argv: list[str] | None = None) -> list[dict]:
         curriculum.begin_iteration()                                        # regrow
         for t in range(T):
             obs_buf[t], done_buf[t] = next_obs, next_done
-            # NEXT_STEP: the step after a done only resets the env (its action is ignored)
-            valid_buf[t] = 1.0 - next_done
+            # NEXT_STEP: the step after a done only resets the env (its action is ignored);
+            # SAME_STEP: the env reset within the done step, so every step is data
+            valid_buf[t] = 1.0 if same_step else 1.0 - next_done
             with torch.no_grad():
                 action, logp, _, value = agent.act(next_obs)
             act_buf[t], logp_buf[t], val_buf[t] = action, logp, value.flatten()
@@ -176,6 +182,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
                 nn.utils.clip_grad_norm_(agent.parameters(), args.max_grad_norm)
                 optimizer.step()
         row = {"iteration": iteration, "env_steps": iteration * n * T,
+               "episodes_finished": float(sum(envs.get_attr("episode_count"))),
                **{f"curriculum/{k}": v for k, v in curriculum.stats().items()}}
         if iteration % args.eval_every == 0 or iteration == args.iterations:        # regrow
             row["eval/success_rate"] = float(evaluate(eval_env, policy, starts, goals,

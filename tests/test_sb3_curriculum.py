@@ -82,15 +82,16 @@ def test_sb3_ppo_trains_on_the_curriculum_and_reports_every_episode_once(kind, t
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("kind", ["dummy", "subproc"])
-def test_sb3_sac_with_her_trains_on_the_curriculum_and_reports_every_episode_once(kind):
+@pytest.mark.parametrize("kind, her", [("dummy", True), ("subproc", True), ("dummy", False)])
+def test_sb3_sac_trains_on_the_curriculum_and_reports_every_episode_once(kind, her):
     c = RegionGrowing(PointRoom(), sigma=0.5, config=CFG, seed=0)
-    env = vec(kind, c, goal_env=True)
+    env = vec(kind, c, goal_env=her)
     checks = watched(c)
     callback = RegionGrowingCallback(c, steps_per_iteration=60)
-    model = SAC("MultiInputPolicy", env, replay_buffer_class=HerReplayBuffer,
-                replay_buffer_kwargs={"n_sampled_goal": 2}, learning_starts=40,
-                batch_size=32, seed=0, policy_kwargs={"net_arch": [16]})
+    buffer = ({"replay_buffer_class": HerReplayBuffer,
+               "replay_buffer_kwargs": {"n_sampled_goal": 2}} if her else {})
+    model = SAC("MultiInputPolicy" if her else "MlpPolicy", env, learning_starts=40,
+                batch_size=32, seed=0, policy_kwargs={"net_arch": [16]}, **buffer)
     model.learn(400, callback=callback)
     assert callback.iteration == 400 // 60
     assert_exactly_once(c, env, checks)
@@ -113,3 +114,13 @@ def test_the_callback_evaluates_on_a_regrow_run_s_pairs():
     for e in callback.evaluations:
         assert 0.0 <= e["success_rate"] <= 1.0 and 0.0 <= e["success_rate_mean_action"] <= 1.0
     assert np.isfinite(c.stats()["sigma"])
+
+
+def test_regrow_curriculum_imports_without_torch():
+    import subprocess
+    import sys
+    code = ("import sys, regrow.curriculum; "
+            "bad = [m for m in ('torch', 'stable_baselines3', 'syllabus') if m in sys.modules]; "
+            "print(bad); sys.exit(1 if bad else 0)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
