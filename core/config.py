@@ -321,7 +321,11 @@ def moved_sections(data: Any) -> Any:
     return out
 
 
-LearnerKind = Literal["trpo", "ppo"]
+LearnerKind = Annotated[str, Field(min_length=1, max_length=64,
+                                    pattern=r"^[A-Za-z][A-Za-z0-9_.\-]{0,63}$")]
+"""A registered trainer's name (``core/trainers.py``; ``regrow trainers`` lists them):
+``trpo`` and ``ppo`` are regrow's own. Which names exist is the registry's to say (the
+spec checks it); a config only holds a name, never an import path."""
 
 
 @dataclass(frozen=True, config=CONFIG)
@@ -419,7 +423,11 @@ class TrainConfig:
     variant: Variant = field(default_factory=Variant)
     curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
     learner: LearnerKind = "trpo"
-    """UpdatePolicy's algorithm: ``trpo`` (the paper's) or ``ppo`` (``core/ppo.py``)."""
+    """The trainer: ``trpo`` (the paper's UpdatePolicy), ``ppo`` (``core/ppo.py``), or any
+    registered one (``core/trainers.py``: SB3's ``sb3_ppo``, ``sb3_sac_her``, ...)."""
+    trainer: dict[str, Any] = field(default_factory=dict)
+    """A registered trainer's own settings, as its settings model validated them (empty for
+    ``trpo`` and ``ppo``, whose settings are the sections above)."""
     policy: PolicyConfig = field(default_factory=PolicyConfig)
     value: ValueConfig = field(default_factory=ValueConfig)
     trpo: TRPOConfig = field(default_factory=TRPOConfig)

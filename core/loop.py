@@ -425,6 +425,15 @@ class Trainer:
                            **{k.removeprefix("curriculum_"): v for k, v in state.items()
                               if k.startswith("curriculum_")}})
 
+    @staticmethod
+    def check_checkpoint(data: bytes) -> int:
+        """The iteration a checkpoint was written after, read as ``from_checkpoint`` reads
+        it (``weights_only``), without building a trainer (``core/preflight.py``)."""
+        state = torch.load(io.BytesIO(data), weights_only=True)
+        if state.get("format") not in (1, CHECKPOINT_FORMAT):
+            raise ValueError(f"unsupported checkpoint format {state.get('format')!r}")
+        return int(state["iteration"])
+
     @classmethod
     def from_checkpoint(cls, data: bytes, env: BatchedEnv | None = None) -> Trainer:
         """Restore a Trainer from ``checkpoint()`` bytes.

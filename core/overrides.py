@@ -67,6 +67,7 @@ class Overrides(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     learner: LearnerKind | None = None
+    """Another registered trainer for this variant (``ExperimentSpec.check_trainer``)."""
     curriculum: CurriculumOverride | None = None  # type: ignore[valid-type]
     policy: PolicyOverride | None = None  # type: ignore[valid-type]
     value: ValueOverride | None = None  # type: ignore[valid-type]

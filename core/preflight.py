@@ -25,14 +25,13 @@ from __future__ import annotations
 import io
 
 import numpy as np
-import torch
 
 from regrow.core import records as M
 from regrow.core.envs.base import BatchedEnv
-from regrow.core.loop import Trainer
 from regrow.core.mcap_log import RunLogWriter, load_run
 from regrow.core.play import policy_input
 from regrow.core.records import IterationRecord, RegionSnapshot
+from regrow.core.trainers import RunTrainer
 
 PROBE_STATES = 8
 """Uniform states the step is tried on, besides the seed state."""
@@ -74,7 +73,7 @@ def check_step(env: BatchedEnv, relative_goal: bool = False) -> None:
                 policy_input(env, nxt, goals, relative_goal), (n, width))
 
 
-def check_render(trainer: Trainer) -> None:
+def check_render(trainer: RunTrainer) -> None:
     """One frame of the seed state, at the video's size, if the run will make a video."""
     env = trainer.env
     if not (trainer.video_episodes and env.renders):
@@ -92,18 +91,19 @@ def check_render(trainer: Trainer) -> None:
                               f"{np.asarray(frame).shape}, not (1, {size}, {size}, 3)")
 
 
-def check_checkpoint(trainer: Trainer) -> None:
-    """The checkpoint serialises, and loads as a resume loads it."""
+def check_checkpoint(trainer: RunTrainer) -> None:
+    """The checkpoint serialises, and reads back as a resume reads it (the trainer's own
+    ``check_checkpoint``: regrow's ``torch.load`` with ``weights_only``)."""
     try:
-        state = torch.load(io.BytesIO(trainer.checkpoint()), weights_only=True)
+        iteration = type(trainer).check_checkpoint(trainer.checkpoint())
     except Exception as e:
         raise PreflightFailed(f"the run's checkpoint cannot be written and read back "
                               f"({type(e).__name__}: {e})") from e
-    if state.get("iteration") != trainer.iteration:
+    if iteration != trainer.iteration:
         raise PreflightFailed("the run's checkpoint does not read back as written")
 
 
-def check_log(trainer: Trainer) -> None:
+def check_log(trainer: RunTrainer) -> None:
     """An MCAP log of the run's config and one synthetic iteration (every metric the run
     reports is JSON; a region snapshot of the task's sizes), written and read back."""
     env = trainer.env
@@ -127,7 +127,7 @@ def check_log(trainer: Trainer) -> None:
         raise PreflightFailed("the run's MCAP log does not read back as written")
 
 
-def preflight(trainer: Trainer) -> None:
+def preflight(trainer: RunTrainer) -> None:
     """Every check above, in order; raises ``PreflightFailed`` at the first failure, its
     message prefixed with the iteration the run was about to start."""
     try:

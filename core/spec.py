@@ -50,6 +50,8 @@ from regrow.core.envs.registry import (
     names,
 )
 from regrow.core.overrides import SECTIONS, SHARED, Overrides
+from regrow.core.trainers import TrainerUnavailable, UnknownTrainer, check_settings
+from regrow.core.trainers import names as trainer_names
 
 __all__ = ["MAX_ITERATIONS", "ExperimentSpec", "VariantSpec"]
 
@@ -84,6 +86,10 @@ def goal_extent(env: Any, n: int = 200) -> float:
     size of the task's goal space, in f_g's units."""
     goals = env.goal_of(env.sample_uniform_states(n, np.random.default_rng(0)))
     return float(np.max(np.linalg.norm(goals[:, None] - goals[None], axis=2)))
+
+
+def _registered_trainers(schema: dict[str, Any]) -> None:
+    schema["enum"] = list[JsonValue](trainer_names())
 
 
 def _registered_names(schema: dict[str, Any]) -> None:
@@ -167,8 +173,13 @@ class ExperimentSpec(BaseModel):
     # their rules between fields). Declared before ``variants``: the variants' sigmas are
     # checked against the curriculum's limits.
     curriculum: CurriculumConfig = Field(default_factory=CurriculumConfig)
-    learner: LearnerKind = Field(default="trpo", description="UpdatePolicy's algorithm: "
-                                 "'trpo' (the paper's) or 'ppo'")
+    learner: LearnerKind = Field(
+        default="trpo", description="the trainer: 'trpo' (the paper's UpdatePolicy), 'ppo', "
+        "or a registered one (`regrow trainers` lists them); never an import path",
+        json_schema_extra=_registered_trainers)
+    trainer: dict[str, JsonValue] = Field(
+        default_factory=dict, description="a registered trainer's own settings, validated by "
+        "its settings model (empty for trpo and ppo)")
     policy: PolicyConfig = Field(default_factory=PolicyConfig)
     value: ValueConfig = Field(default_factory=ValueConfig)
     trpo: TRPOConfig = Field(default_factory=TRPOConfig)
@@ -223,6 +234,34 @@ class ExperimentSpec(BaseModel):
                              "video: leave video_episodes out (its runs then skip the video "
                              "and say so) or set it to 0")
 
+    @field_validator("learner")
+    @classmethod
+    def _registered_learner(cls, name: str) -> str:
+        if name not in trainer_names():
+            raise ValueError(str(UnknownTrainer(name, trainer_names())))
+        return name
+
+    def check_trainer(self) -> None:
+        """Each trainer the spec names (the experiment's and its variants') is registered,
+        and the ``trainer`` section fits the experiment's trainer's settings model (its
+        info module is loaded: pydantic, never the trainer itself). Raises ``EnvProblem``
+        naming the field (``learner``, ``variants``, ``trainer.<field>``)."""
+        for v in self.variants:
+            name = v.overrides.learner
+            if name is not None and name not in trainer_names():
+                raise EnvProblem("variants", f"variant {v.name!r}: overrides.learner: "
+                                 f"{UnknownTrainer(name, trainer_names())}")
+        for name in sorted({v.overrides.learner or self.learner for v in self.variants}):
+            try:
+                check_settings(name, dict(self.trainer))
+            except TrainerUnavailable as e:
+                raise EnvProblem("learner", str(e)) from None
+            except ValidationError as e:
+                first = e.errors()[0]
+                where = ".".join(str(x) for x in first["loc"])
+                raise EnvProblem(f"trainer.{where}" if where else "trainer",
+                                 f"{name}: {first['msg']}") from None
+
     @field_validator("seeds")
     @classmethod
     def _unique_seeds(cls, seeds: list[int]) -> list[int]:
@@ -262,6 +301,7 @@ class ExperimentSpec(BaseModel):
             iterations=self.iterations,
             variant=v.to_variant(sections["curriculum"]),
             learner=v.overrides.learner or self.learner,
+            trainer=dict(self.trainer),
             eval=self.eval,
             **sections,
         )

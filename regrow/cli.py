@@ -13,6 +13,7 @@
     regrow presets                    the bundled experiment presets
     regrow envs                       the environments registered here (and broken plugins)
     regrow envs --check NAME          the paper's assumptions about a task, checked in seconds
+    regrow trainers                   the trainers a spec's "learner" may name
 
 Server URL and token come from --server / --token or REGROW_SERVER / REGROW_TOKEN.
 Subcommands import their component lazily: a worker machine needs only the worker's
@@ -260,6 +261,26 @@ def cmd_envs(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_trainers(args: argparse.Namespace) -> int:
+    """Every trainer registered here, with what one iteration is and its settings (the
+    ``trainer`` section its settings model takes); the info modules only are loaded."""
+    from regrow.core import trainers
+    rows, failed = [], []
+    for name in trainers.names():
+        reg = trainers.lookup(name)
+        try:
+            info = reg.info()
+        except trainers.TrainerUnavailable as e:
+            failed.append(str(e))
+            continue
+        fields = ", ".join(info.settings.model_fields) or "-"
+        rows.append([name, reg.package, info.steps_per_iteration, fields])
+    print(format_table(["name", "from", "an iteration is", "trainer settings"], rows))
+    for message in failed:
+        print(f"\n{message}")
+    return 0
+
+
 def _check_env(args: argparse.Namespace) -> int:
     from regrow.core.envs import EnvironmentUnavailable, UnknownEnvironment, make_env
     from regrow.core.envs.arguments import KwargsProblem, check_arguments
@@ -367,6 +388,8 @@ def parser() -> argparse.ArgumentParser:
     sp.add_argument("--pairs", type=int, default=200, help="with --check: uniform pairs "
                     "the random policy plays")
     sp.set_defaults(func=cmd_envs)
+    sp = sub.add_parser("trainers", help="the trainers registered on this machine")
+    sp.set_defaults(func=cmd_trainers)
     sp = sub.add_parser("presets", help="list the bundled experiment presets")
     sp.set_defaults(func=cmd_presets)
     sp = sub.add_parser("up", help="server + local workers + an experiment, with progress")

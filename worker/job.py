@@ -1,4 +1,6 @@
-"""One claimed run, trained to its end (or to a stop) with core's Trainer.
+"""One claimed run, trained to its end (or to a stop) by the trainer its spec names
+(``core/trainers.py``: regrow's own ``Trainer`` for ``trpo`` and ``ppo``, a package's for
+any other registered name).
 
 The training loop is the core iterator; around it the job:
 
@@ -39,9 +41,9 @@ from pathlib import Path
 
 from regrow.core import records as M
 from regrow.core.envs import EnvironmentUnavailable, UnknownEnvironment
-from regrow.core.loop import Trainer
 from regrow.core.preflight import PreflightFailed, preflight
 from regrow.core.records import IterationRecord
+from regrow.core.trainers import RunTrainer, TrainerMissing, load_trainer
 from regrow.core.wire import ClaimOut
 from regrow.worker.client import GaveUp, LeaseLost, ServerClient, ServerError
 from regrow.worker.log_part import LogPart
@@ -99,9 +101,12 @@ class Job:
         self.checkpointed = -1
         """The iteration of the last checkpoint this attempt stored."""
 
-    def _trainer(self) -> Trainer:
+    def _trainer(self) -> RunTrainer:
         try:
             return self._new_trainer()
+        except TrainerMissing as e:
+            raise EnvironmentMissing(f"worker {self.worker_name} on {socket.gethostname()}: "
+                                     f"{e}; then retry the run") from None
         except (UnknownEnvironment, EnvironmentUnavailable) as e:
             raise EnvironmentMissing(
                 f"worker {self.worker_name} on {socket.gethostname()} cannot build "
@@ -109,16 +114,17 @@ class Job:
                 f"on the workers (`regrow envs` lists what a machine has), then retry the "
                 f"run.") from None
 
-    def _new_trainer(self) -> Trainer:
+    def _new_trainer(self) -> RunTrainer:
+        config = self.spec.train_config(self.run.variant)
+        cls = load_trainer(config.learner)
         ckpt = self.claim.checkpoint
         if ckpt is not None:
             blob = self.client.get_checkpoint(self.run_id, ckpt.sha256)
-            trainer = Trainer.from_checkpoint(blob)
+            trainer: RunTrainer = cls.from_checkpoint(blob)
             log.info("%s attempt %d resumes after iteration %d", self.name, self.attempt,
                      trainer.iteration)
             return trainer
-        config = self.spec.train_config(self.run.variant)
-        return Trainer(config, seed=self.run.seed)
+        return cls(config, seed=self.run.seed)
 
     def execute(self) -> Outcome:
         lost = threading.Event()
@@ -146,7 +152,7 @@ class Job:
         with contextlib.closing(self._trainer()) as trainer:
             return self._iterate(trainer, beat, lost, sender)
 
-    def _iterate(self, trainer: Trainer, beat: Heartbeat, lost: threading.Event,
+    def _iterate(self, trainer: RunTrainer, beat: Heartbeat, lost: threading.Event,
                  sender: Sender) -> Outcome:
         preflight(trainer)   # what would fail at the end fails now, before an iteration
         self.part = self._new_part(trainer)
@@ -240,7 +246,7 @@ class Job:
 
     # ---- steps -------------------------------------------------------------------------
 
-    def _keep(self, trainer: Trainer, sender: Sender) -> None:
+    def _keep(self, trainer: RunTrainer, sender: Sender) -> None:
         """The user cancelled: store what this attempt did (its records, its log part, a
         checkpoint of the last finished iteration), which the server still takes from the
         attempt that held the run, so the run's log keeps it and a retry resumes there."""
@@ -271,7 +277,7 @@ class Job:
         log.warning("%s: lease lost; leaving the run to its new holder", self.name)
         return Outcome.LOST
 
-    def _new_part(self, trainer: Trainer) -> LogPart:
+    def _new_part(self, trainer: RunTrainer) -> LogPart:
         return LogPart(self.options.log_dir, self.run_id, self.attempt, trainer.iteration + 1,
                        trainer, run_info={"run_id": self.run_id, "attempt": self.attempt,
                                           "experiment": self.spec.name,
@@ -289,7 +295,7 @@ class Job:
             self.client.put_log_part(self.run_id, self.attempt, part.first, data)
         part.path.unlink(missing_ok=True)
 
-    def _checkpoint(self, trainer: Trainer, sender: Sender) -> None:
+    def _checkpoint(self, trainer: RunTrainer, sender: Sender) -> None:
         """Records first, then the log part, then the checkpoint: a checkpoint never runs
         ahead of the records and log it resumes after."""
         sender.drain()
@@ -313,7 +319,7 @@ class Job:
             log.warning("%s: the server refused the video of iteration %d: %s", self.name,
                         record.iteration, e)
 
-    def _log(self, record: IterationRecord, trainer: Trainer) -> None:
+    def _log(self, record: IterationRecord, trainer: RunTrainer) -> None:
         m = record.metrics
         parts = [f"{self.name} iter {record.iteration}/{trainer.config.iterations}",
                  f"success {m[M.SUCCESS_RATE]:.2f}", f"return {m[M.EPISODE_RETURN]:.3f}"]

@@ -5,16 +5,16 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from regrow.core.loop import Trainer
 from regrow.core.mcap_log import RunLogWriter
 from regrow.core.records import IterationRecord
+from regrow.core.trainers import RunTrainer
 
 
 class LogPart:
     """Iterations first..last of one attempt's log, finished on ``finish``."""
 
     def __init__(self, directory: Path, run_id: int, attempt: int, first: int,
-                 trainer: Trainer, run_info: dict):
+                 trainer: RunTrainer, run_info: dict):
         directory.mkdir(parents=True, exist_ok=True)
         self.first = first
         self.path = directory / f"run{run_id}-a{attempt}-i{first}.mcap"

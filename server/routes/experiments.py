@@ -34,6 +34,7 @@ DEFAULT_CURVES = [M.SUCCESS_RATE, M.EVAL_SUCCESS, M.EVAL_SUCCESS_MEAN_ACTION, M.
              dependencies=[Writer])
 def create_experiment(spec: ExperimentSpec, state: State) -> ExperimentDetail:
     try:  # the one environment build of an experiment's life on the server
+        spec.check_trainer()
         spec.check_env()
     except EnvProblem as e:
         raise RequestValidationError([{"loc": ("body", *e.field.split(".")),

@@ -57,6 +57,20 @@ from api_helpers import spec
         ({"policy": {"activation": "elu"}}, ["body", "policy", "activation"], "'tanh' or 'relu'"),
         ({"trpo": {"hidden": [8]}, "policy": {"hidden": [8]}}, ["body"], "give it once"),
         ({"iterations": True}, ["body", "iterations"], "integer"),
+        # trainers by registered name (core/trainers.py), their settings by their models
+        ({"learner": "sb3_dqn"}, ["body", "learner"],
+         "unknown trainer 'sb3_dqn'; registered here: ppo, sb3_ppo, sb3_sac_her, trpo"),
+        ({"learner": "my_pkg.mod:Trainer"}, ["body", "learner"], "pattern"),
+        ({"learner": "sb3_ppo", "trainer": {"n_steps": 0}}, ["body", "trainer", "n_steps"],
+         "sb3_ppo: Input should be greater than or equal to 1"),
+        ({"learner": "sb3_ppo", "trainer": {"n_stepz": 10}}, ["body", "trainer", "n_stepz"],
+         "Extra inputs"),
+        ({"learner": "sb3_ppo", "trainer": {"n_steps": 10, "n_envs": 1, "batch_size": 64}},
+         ["body", "trainer"], "larger than a rollout"),
+        ({"trainer": {"n_steps": 10}}, ["body", "trainer", "n_steps"], "trpo: Extra inputs"),
+        ({"variants": [{"name": "a", "sigma": "adaptive",
+                        "overrides": {"learner": "nope"}}]}, ["body", "variants"],
+         "unknown trainer 'nope'"),
     ],
 )
 def test_invalid_spec_gets_a_field_level_422(client, patch, loc, words):
@@ -177,3 +191,28 @@ def test_a_spec_cannot_make_the_server_import_a_module(client, plugin, env):
     assert r.json()["detail"][0]["loc"] == ["body", "env"]
     assert "regrow_side_effect" not in sys.modules
     assert not (plugin / "IMPORTED").exists()
+
+
+def test_checking_a_trainer_imports_neither_torch_nor_the_trainer():
+    """A spec naming an SB3 trainer, good and bad, is checked by the settings model in
+    regrow.sb3's info module alone."""
+    import subprocess
+    import sys
+    code = """
+import sys
+from regrow.core.spec import EnvProblem, ExperimentSpec
+base = {"name": "x", "env": "PointRoom", "iterations": 2, "learner": "sb3_sac_her",
+        "variants": [{"name": "u", "sampler": "uniform"}]}
+ExperimentSpec.model_validate({**base, "trainer": {"batch_size": 64}}).check_trainer()
+try:
+    ExperimentSpec.model_validate({**base, "trainer": {"tau": 2}}).check_trainer()
+except EnvProblem as e:
+    assert e.field == "trainer.tau", e.field
+else:
+    raise SystemExit("a bad setting passed")
+heavy = [m for m in ("torch", "stable_baselines3", "regrow.sb3.trainer") if m in sys.modules]
+assert not heavy, heavy
+print("ok")
+"""
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0 and r.stdout.strip() == "ok", r.stdout + r.stderr

@@ -464,3 +464,15 @@ def test_submit_with_a_sweep_expands_and_submits_and_refuses_a_bad_one(tmp_path)
         assert r.returncode == 1 and "variants.2.overrides.curriculum.R_pref" in r.stderr
         assert "Traceback" not in r.stderr
         assert httpx.get(f"{server.url}/api/v1/experiments").json()["total"] == 1  # none stored
+
+
+def test_trainers_lists_every_registered_trainer_with_its_iteration_and_settings(capsys):
+    from regrow.cli import main as cli_main
+    with pytest.raises(SystemExit) as done:
+        cli_main(["trainers"])
+    assert done.value.code == 0
+    out = capsys.readouterr().out
+    lines = {line.split()[0]: line for line in out.splitlines()[2:] if line.strip()}
+    assert set(lines) == {"ppo", "sb3_ppo", "sb3_sac_her", "trpo"}
+    assert "trainer.n_steps x trainer.n_envs" in lines["sb3_ppo"] and "n_epochs" in lines["sb3_ppo"]
+    assert "the spec's rollout.batch_size" in lines["trpo"]
