@@ -36,8 +36,8 @@ LS_ACCEPTED = "trpo/ls_accepted"
 LS_BACKTRACKS = "trpo/ls_backtracks"
 ENTROPY = "trpo/entropy"
 VALUE_LOSS = "value/loss"
-"""The value fit's mean squared error over its last pass, whichever the learner (runs of
-before 2026-12-19 logged it as ``trpo/value_loss`` or ``ppo/value_loss``)."""
+"""The value fit's mean squared error over its last pass, whichever the learner (older
+runs logged it as ``trpo/value_loss`` or ``ppo/value_loss``)."""
 POLICY_STD = "policy/std"
 """The Gaussian policy's std after the update, mean over action dimensions: how much
 its exploration noise has shrunk (or grown) from ``policy.init_log_std``."""

@@ -124,7 +124,7 @@ class VariantSpec(BaseModel):
         default=None, description="adaptive only: the initial sigma (default sigma_min)")
     overrides: Overrides = Field(
         default_factory=Overrides,
-        description="this variant's own learner and curriculum, trpo, ppo and rollout "
+        description="this variant's own learner and " + ", ".join(SECTIONS) + " "
                     "settings, merged over the experiment's; eval, env, env_kwargs and "
                     "goal_mode stay shared")
 
@@ -332,7 +332,7 @@ def _variant_problem(v: VariantSpec, base: dict[str, Any]) -> str | None:
 
 
 def merged_sections(variant: VariantSpec, base: dict[str, Any]) -> dict[str, Any]:
-    """The experiment's sections (``SECTIONS``: curriculum, trpo, ppo, rollout) with
-    ``variant``'s overrides over them; raises pydantic's ValidationError for a merged
-    config that breaks a rule between fields."""
+    """The experiment's sections (``SECTIONS``, ``core/overrides.py``: every section a
+    variant may override) with ``variant``'s overrides over them; raises pydantic's
+    ValidationError for a merged config that breaks a rule between fields."""
     return {k: variant.overrides.merged(k, cfg) for k, cfg in base.items()}

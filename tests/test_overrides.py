@@ -91,3 +91,19 @@ def test_a_spec_stored_before_overrides_reads_with_none():
     assert s.variants[0].overrides.stated() == {}
     again = ExperimentSpec.model_validate(s.model_dump(mode="json"))
     assert again == s
+
+
+def test_the_sections_are_written_once():
+    """``SECTIONS`` is the one list of overridable sections: the configs, the spec, the
+    overrides and the presets' pinned sections all have exactly those (issue 48's five
+    places, kept equal here)."""
+    from dataclasses import fields
+
+    from regrow.core.config import TrainConfig
+    from regrow.core.overrides import SECTIONS, Overrides
+    from regrow.core.presets import PINNED
+    from regrow.core.spec import ExperimentSpec
+    assert set(Overrides.model_fields) == {"learner", *SECTIONS}
+    assert set(SECTIONS) <= {f.name for f in fields(TrainConfig)}
+    assert set(SECTIONS) <= set(ExperimentSpec.model_fields)
+    assert set(PINNED) == {*SECTIONS, "eval"}

@@ -9,5 +9,5 @@
 - ``lanes.py``: rollout groups stepped in processes of their own; ``threads.py``: one
   BLAS thread per process; ``mj_clock.py``: MuJoCo's profiling timer made cheap.
 
-``trpo.implementation`` chooses the learner (``core/learner.py``); "fast" is the default.
+``trpo.implementation`` chooses the learner (``core/learners.py``); "fast" is the default.
 """

@@ -14,20 +14,14 @@ from typing import Any
 
 from pydantic import TypeAdapter
 
-from regrow.core.config import (
-    CurriculumConfig,
-    EvalConfig,
-    PolicyConfig,
-    RolloutConfig,
-    TRPOConfig,
-    ValueConfig,
-)
+from regrow.core.config import EvalConfig
+from regrow.core.overrides import SECTIONS
 from regrow.core.spec import ExperimentSpec
 
 HERE = Path(__file__).parent
-PINNED = {"curriculum": CurriculumConfig, "policy": PolicyConfig, "value": ValueConfig,
-          "trpo": TRPOConfig, "rollout": RolloutConfig, "eval": EvalConfig}
-"""The sections of a spec whose every field a preset states."""
+PINNED: dict[str, type] = {**SECTIONS, "eval": EvalConfig}
+"""The sections of a spec whose every field a preset states: every overridable section
+(``core/overrides.py``'s ``SECTIONS``, derived so the two cannot drift) and ``eval``."""
 
 
 def pinned(data: dict[str, Any]) -> dict[str, Any]:
