@@ -56,8 +56,10 @@ from typing import Any
 
 import numpy as np
 
+from regrow.core import records as M
 from regrow.core.config import CurriculumConfig
 from regrow.core.envs.base import BatchedEnv
+from regrow.core.records import RegionSnapshot
 from regrow.core.sampler import (
     PairSource,
     closest_to_band,
@@ -434,6 +436,21 @@ class RegionGrowing:
         """The region as arrays: s, f_g of each state and its average outcome in r."""
         return {"states": self.s, "goals": self.env.goal_of(self.s),
                 "avg_reward": self.r_mean()}
+
+    def snapshot(self) -> RegionSnapshot:
+        """The region as an iteration record's snapshot (float32, for the page's viewer)."""
+        r = self.region()
+        return RegionSnapshot(states=r["states"].astype(np.float32),
+                              goals=r["goals"].astype(np.float32),
+                              avg_reward=r["avg_reward"].astype(np.float32))
+
+    def metrics(self, resampled: bool) -> dict[str, float]:
+        """The ``sampler/*`` metrics of an iteration record; ``resampled``: whether this
+        iteration began with ``update``."""
+        return {M.SIGMA: float(self.sigma), M.R_AVG: float(self.r_avg),
+                M.N_S: float(len(self.s)), M.N_S_OLD: float(len(self.s_old)),
+                M.RESAMPLED: float(resampled),
+                M.ON_EMPTY: float(resampled and self.on_empty_used)}
 
     ARRAYS = ("s", "s_old", "depth", "depth_old", "r_sum", "r_count")
 

@@ -257,25 +257,11 @@ class Trainer:
 
     def _sampler_metrics(self, resampled: bool) -> dict[str, float]:
         c = self.curriculum
-        if not isinstance(c, RegionGrowing):
-            return {}
-        return {
-            M.SIGMA: float(c.sigma),
-            M.R_AVG: float(c.r_avg),
-            M.N_S: float(len(c.s)),
-            M.N_S_OLD: float(len(c.s_old)),
-            M.RESAMPLED: float(resampled),
-            M.ON_EMPTY: float(resampled and c.on_empty_used),
-        }
+        return c.metrics(resampled) if isinstance(c, RegionGrowing) else {}
 
     def _snapshot(self) -> RegionSnapshot | None:
         c = self.curriculum
-        if not isinstance(c, RegionGrowing):
-            return None
-        region = c.region()
-        return RegionSnapshot(states=region["states"].astype(np.float32),
-                              goals=region["goals"].astype(np.float32),
-                              avg_reward=region["avg_reward"].astype(np.float32))
+        return c.snapshot() if isinstance(c, RegionGrowing) else None
 
     def evaluate(self) -> dict[str, float]:
         """Success on the fixed evaluation pairs, sampled actions and mean action (with

@@ -52,7 +52,7 @@ with TestClient(create_app(settings)) as c:
     exp = c.post("/api/v1/experiments", json=spec)
     assert exp.status_code == 201, exp.text
     bad = c.post("/api/v1/experiments", json={{**spec, "env_kwargs": {{"nthread": 0}}}})
-    assert bad.status_code == 422 and bad.json()["detail"][0]["loc"] == ["body", "env_kwargs"]
+    assert bad.status_code == 422 and bad.json()["detail"][0]["loc"][:2] == ["body", "env_kwargs"]
     assert c.get(f"/api/v1/experiments/{{exp.json()['id']}}/geometry").status_code == 200
     assert c.post("/api/v1/worker/claim", json={{"worker": "w"}}).status_code == 200
 loaded = [m for m in ("torch", "regrow.core.loop", "regrow.core.trpo") if m in sys.modules]

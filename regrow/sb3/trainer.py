@@ -184,20 +184,11 @@ class SB3Trainer:
 
     def _sampler_metrics(self, resampled: bool) -> dict[str, float]:
         c = self.curriculum
-        if not isinstance(c, RegionGrowing):
-            return {}
-        return {M.SIGMA: float(c.sigma), M.R_AVG: float(c.r_avg), M.N_S: float(len(c.s)),
-                M.N_S_OLD: float(len(c.s_old)), M.RESAMPLED: float(resampled),
-                M.ON_EMPTY: float(resampled and c.on_empty_used)}
+        return c.metrics(resampled) if isinstance(c, RegionGrowing) else {}
 
     def _snapshot(self) -> RegionSnapshot | None:
         c = self.curriculum
-        if not isinstance(c, RegionGrowing):
-            return None
-        r = c.region()
-        return RegionSnapshot(states=r["states"].astype(np.float32),
-                              goals=r["goals"].astype(np.float32),
-                              avg_reward=r["avg_reward"].astype(np.float32))
+        return c.snapshot() if isinstance(c, RegionGrowing) else None
 
     def evaluate(self) -> dict[str, float]:
         """The fixed pairs, sampled actions (a fixed seed, the training's torch generator
