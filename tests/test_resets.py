@@ -180,3 +180,16 @@ def test_gymnasium_robotics_mazes_follow_the_state_protocol_under_maze_starts(na
     assert truncated or terminated
     assert c.stats()["episodes"] == 1 and env.reported == 1
     task.close()
+
+
+def test_a_regrow_env_starts_where_the_curriculum_says_even_touching_a_wall():
+    """A region's Brownian state may press into a wall deeper than is_feasible's tolerance
+    (a state the simulation reached); reset takes any finite state of the task's size."""
+    import regrow  # noqa: F401
+    env = gym.make("regrow/PointRoom-v0")
+    inside = np.array([1.0005, 0.0, 0.0, 0.0])       # just past the room's edge
+    assert not PointRoom().is_feasible(inside[None])[0]
+    obs, _ = env.reset(options={"start": inside, "goal": np.zeros(2)})
+    np.testing.assert_array_equal(obs["observation"], inside)
+    with pytest.raises(ValueError, match="4 finite numbers"):
+        env.reset(options={"start": np.array([np.nan, 0, 0, 0]), "goal": np.zeros(2)})

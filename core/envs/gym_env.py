@@ -24,7 +24,9 @@ as hindsight-relabelling libraries (SB3's HerReplayBuffer) call it with empty di
 Reward, as in the paper and in the training loop: ``1{success} - step_penalty``; the
 episode terminates on success. ``info`` carries every reward term (``reward_success``,
 ``reward_time_penalty``), ``is_success`` and ``is_still``. ``reset(options={"start":
-state, "goal": goal})`` sets both (``goal``: a position, f_g's length); without options
+state, "goal": goal})`` sets both (``start``: any finite state of the task's size, as a
+curriculum's Brownian states are, which may touch a wall more than a uniform state may;
+``goal``: a position, f_g's length); without options
 the start is a uniform feasible state and the goal uniform (or the seed's).
 ``render_mode="rgb_array"``: ``render()`` gives the scene from above, the goal as a green
 disc of the success radius (``core/envs/render.py``; MuJoCo renders with EGL on a machine
@@ -97,8 +99,10 @@ class RegrowGoalEnv(gym.Env):
         b = self.batched
         if "start" in options:
             start = np.asarray(options["start"], dtype=np.float64).reshape(-1)
-            if start.shape != (b.state_dim,) or not b.is_feasible(start[None])[0]:
-                raise ValueError(f"start must be a feasible state of {b.state_dim} numbers")
+            # any state the simulation can reach: a curriculum's Brownian states may touch a
+            # wall deeper than a feasible uniform state may (is_feasible's tolerance)
+            if start.shape != (b.state_dim,) or not np.all(np.isfinite(start)):
+                raise ValueError(f"start must be a state of {b.state_dim} finite numbers")
             self.state = start.copy()
         else:
             self.state = b.sample_uniform_states(1, self.np_random)[0]

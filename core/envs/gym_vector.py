@@ -121,8 +121,8 @@ class RegrowGoalVectorEnv(VectorEnv):
         b = self.batched
         if "start" in options:
             start = np.asarray(options["start"], dtype=np.float64).reshape(n, b.state_dim)
-            if not b.is_feasible(start).all():
-                raise ValueError(f"every start must be a feasible state of {b.state_dim} numbers")
+            if not np.all(np.isfinite(start)):    # any reachable state (gym_env.py)
+                raise ValueError(f"every start must be a state of {b.state_dim} finite numbers")
             self.states = start.copy()
         if "goal" in options:
             self.goals = np.asarray(options["goal"], dtype=np.float64).reshape(n, b.goal_dim)
