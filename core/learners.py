@@ -26,6 +26,9 @@ def make_learner(policy: GaussianPolicy, value: ValueFunction, *, learner: Learn
     minibatches, ``rows_rng`` the Fisher rows; ``threads`` > 1 lets the fast TRPO fit the
     value network in a process of its own."""
     vcfg = value_config or ValueConfig()
+    if learner not in ("trpo", "ppo"):   # another registered trainer runs on its own class
+        raise ValueError(f"regrow's Trainer runs the learners 'trpo' and 'ppo', not "
+                         f"{learner!r} (core/trainers.py: load_trainer)")
     if learner == "ppo":
         return PPO(policy, value, ppo or PPOConfig(), vcfg, generator, rows_rng=rows_rng)
     cfg = trpo or TRPOConfig()

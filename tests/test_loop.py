@@ -260,3 +260,9 @@ def test_region_growing_beats_uniform_sampling_on_the_demo_puck(implementation):
         final[name] = last.metrics[M.EVAL_SUCCESS]
     assert final["adaptive"] >= final["uniform"] + 0.2, final
     assert final["adaptive"] >= 0.5, final
+
+
+def test_regrow_s_trainer_refuses_a_learner_it_does_not_run():
+    from regrow.core.config import TrainConfig
+    with pytest.raises(ValueError, match="runs the learners 'trpo' and 'ppo', not 'sb3_ppo'"):
+        Trainer(TrainConfig(env="PointRoom", iterations=1, learner="sb3_ppo"), seed=0)
