@@ -1,7 +1,7 @@
 """regrow.curriculum: the curriculum of Algorithm 1 as one object (core/curriculum.py).
 
 The Trainer runs on it and yields, bit for bit, the records it yielded when it held the
-region itself (tests/data/records-2026-12-22.json, captured with 0b7567c); each method is
+region itself (tests/data/records-0b7567c.json, captured with 0b7567c); each method is
 checked against a hand-computed case."""
 
 import json
@@ -32,11 +32,11 @@ def load_fixture_module():
 FIXTURE = load_fixture_module()
 
 
-@pytest.mark.parametrize("name", list(json.loads((DATA / "records-2026-12-22.json")
+@pytest.mark.parametrize("name", list(json.loads((DATA / "records-0b7567c.json")
                                                  .read_text())))
 def test_the_trainer_on_the_curriculum_yields_the_records_of_before_bit_for_bit(name):
     use_one_thread()
-    want = json.loads((DATA / "records-2026-12-22.json").read_text())[name]
+    want = json.loads((DATA / "records-0b7567c.json").read_text())[name]
     if name == "adaptive, last_iteration, novel":
         cfg = FIXTURE.config(FIXTURE.Variant.adaptive_sigma(), reward_history="last_iteration",
                              r_avg_window="since_resample", on_empty="novel")

@@ -1,4 +1,4 @@
-"""Writes records-2026-12-22.json with the code of 0b7567c (the region's state inside
+"""Writes records-0b7567c.json with the code of 0b7567c (the region's state inside
 ``Trainer``, before ``regrow.curriculum.RegionGrowing``): the records of three small
 PointRoom runs, one per variant (uniform, a constant sigma, adaptive sigma), every metric
 but the timings as ``float.hex`` and every region snapshot as the SHA-256 of its bytes.
@@ -66,4 +66,4 @@ if __name__ == "__main__":
     runs["adaptive, last_iteration, novel"] = records(
         config(Variant.adaptive_sigma(), reward_history="last_iteration",
                r_avg_window="since_resample", on_empty="novel"), seed=4)
-    (HERE / "records-2026-12-22.json").write_text(json.dumps(runs, indent=1) + "\n")
+    (HERE / "records-0b7567c.json").write_text(json.dumps(runs, indent=1) + "\n")
