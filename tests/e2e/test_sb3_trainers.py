@@ -9,10 +9,9 @@ import io
 import signal
 import time
 from contextlib import redirect_stdout
-from pathlib import Path
 
 import pytest
-from browser import CHROMIUM, FLAGS
+from browser import browser_page
 from conftest import Api, log_of
 
 from regrow.cli import main as cli
@@ -72,18 +71,11 @@ def test_sb3_runs_go_through_the_queue_the_log_the_report_and_the_page(server_fa
         cli(["status", str(exps[0]["id"]), "--server", server.url])
     assert "SB3_PPO" in out.getvalue() and "succeeded" in out.getvalue()
 
-    if not Path(CHROMIUM).exists():
-        pytest.skip(f"{CHROMIUM} is not installed (apt-get install chromium)")
-    sync_api = pytest.importorskip("playwright.sync_api")
-    with sync_api.sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS, headless=True)
-        page = browser.new_page()
-        page.goto(f"{server.url}/#/experiments/{exps[1]['id']}")
+    with browser_page(f"{server.url}/#/experiments/{exps[1]['id']}") as page:
         page.locator("#runs tbody tr", has_text="succeeded").first.wait_for(timeout=15000)
         page.wait_for_function("window.regrow && window.regrow.region !== null",
                                timeout=15000)
         assert "SB3_SAC_HER" in page.locator("#summary").inner_text()
-        browser.close()
 
 
 def test_an_sb3_run_survives_kill_9_with_every_iteration_stored_once(server_factory,

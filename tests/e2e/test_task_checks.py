@@ -17,7 +17,7 @@ from contextlib import redirect_stdout
 from pathlib import Path
 
 import pytest
-from browser import CHROMIUM, FLAGS
+from browser import browser_page
 from conftest import SMALL, Api, log_of, spec
 from live_server import REPO
 
@@ -82,14 +82,7 @@ def test_a_task_that_cannot_render_trains_and_a_nan_task_fails_at_once(server_fa
     assert "Traceback" not in failed["error"]
     assert "before iteration 1: Blowup's step" in status_of(server.url, blowup["id"])
 
-    if not Path(CHROMIUM).exists():
-        pytest.skip(f"{CHROMIUM} is not installed (apt-get install chromium)")
-    sync_api = pytest.importorskip("playwright.sync_api")
-    with sync_api.sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS, headless=True)
-        page = browser.new_page()
-        page.goto(f"{server.url}/#/experiments/{glide['id']}")
+    with browser_page(f"{server.url}/#/experiments/{glide['id']}") as page:
         label = page.locator("#video-label", has_text="does not render")
         label.wait_for(timeout=15000)
         assert "Glide does not render" in label.inner_text()
-        browser.close()
