@@ -72,21 +72,8 @@ def test_a_pip_installed_task_runs_from_the_cli_over_http_and_on_workers(venv):
     line = next(x for x in listing.splitlines() if x.startswith("PlanarArm"))
     assert "regrow-arm-task 0.1.0" in line and " 0.03 " in f" {' '.join(line.split())} "
 
-    port = free_port()
-    url = f"http://127.0.0.1:{port}"
-    server_env = {**env, "REGROW_PORT": str(port), "REGROW_HOST": "127.0.0.1",
-                  "REGROW_DATABASE_URL": f"sqlite:///{venv}/regrow.db",
-                  "REGROW_DATA_DIR": str(venv / "data")}
-    server = subprocess.Popen([bin_ / "regrow", "serve"], cwd=venv, env=server_env,
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    server, url = serve(venv, env)
     try:
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline:
-            try:
-                if httpx.get(f"{url}/api/v1/health", timeout=1).status_code == 200:
-                    break
-            except httpx.HTTPError:
-                time.sleep(0.2)
         spec = {"name": "my arm", "env": "PlanarArm", "iterations": 3, "seeds": [0],
                 "rollout": {"batch_size": 600, "n_envs": 20},
                 "curriculum": {"K": 2, "n_oversample": 200},
