@@ -5,8 +5,8 @@ import json
 from pathlib import Path
 
 import pytest
+from kernels import run_pinned
 
-from regrow.core.loop import Trainer
 from regrow.core.presets import load_spec
 from regrow.core.spec import ExperimentSpec
 
@@ -28,14 +28,29 @@ def test_a_checkpoint_of_the_earlier_format_resumes_as_its_own_run_went_on():
     """tests/data/make_checkpoint_fixture.py wrote it with the code of 9b497fc, and the two
     records its run then yielded: today's code resumes it and yields the same ones (the
     value loss under its name of then, ``trpo/value_loss``)."""
-    trainer = Trainer.from_checkpoint((DATA / "checkpoint-2026-12-18.pt").read_bytes())
-    assert trainer.iteration == 3 and trainer.config.policy.hidden == (16,)
-    assert trainer.config.value.epochs == 2 and trainer.learner.policy.input_norm is not None
+    got = run_pinned(CONTINUE)   # the kernels the fixture was captured with
+    assert got["resumed"] == [3, [16], 2, True]
     want = json.loads((DATA / "checkpoint-2026-12-18-continued.json").read_text())
-    for expected in want:
-        it, steps, metrics, _ = trainer.step().deterministic_part()
+    assert len(got["records"]) == len(want)
+    for (it, steps, metrics), expected in zip(got["records"], want, strict=True):
         assert (it, steps) == (expected["iteration"], expected["env_steps"])
         renamed = {("trpo/value_loss" if k == "value/loss" else k): v for k, v in metrics.items()}
         assert renamed.keys() == expected["metrics"].keys()
         for k, v in expected["metrics"].items():
             assert renamed[k] == pytest.approx(v, rel=1e-9, abs=1e-12), (it, k)
+
+
+CONTINUE = """
+import json
+from pathlib import Path
+from regrow.core.loop import Trainer
+t = Trainer.from_checkpoint(Path("tests/data/checkpoint-2026-12-18.pt").read_bytes())
+resumed = [t.iteration, list(t.config.policy.hidden), t.config.value.epochs,
+           t.learner.policy.input_norm is not None]
+n = len(json.loads(Path("tests/data/checkpoint-2026-12-18-continued.json").read_text()))
+records = []
+for _ in range(n):
+    it, steps, metrics, *_ = t.step().deterministic_part()
+    records.append([it, steps, metrics])
+print(json.dumps({"resumed": resumed, "records": records}))
+"""

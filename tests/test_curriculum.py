@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from kernels import run_pinned
 
 from regrow.core.config import CurriculumConfig
 from regrow.core.curriculum import RegionGrowing, UniformStarts
@@ -32,17 +33,27 @@ def load_fixture_module():
 FIXTURE = load_fixture_module()
 
 
+FIXTURE_RUN = """
+import json, runpy, sys
+m = runpy.run_path("tests/data/make_records_fixture.py")
+m["use_one_thread"]()
+name = sys.argv[1]
+if name == "adaptive, last_iteration, novel":
+    cfg = m["config"](m["Variant"].adaptive_sigma(), reward_history="last_iteration",
+                      r_avg_window="since_resample", on_empty="novel")
+    out = m["records"](cfg, seed=4)
+else:
+    out = m["records"](m["config"](m["VARIANTS"][name]), seed=3)
+print(json.dumps(out))
+"""
+
+
 @pytest.mark.parametrize("name", list(json.loads((DATA / "records-0b7567c.json")
                                                  .read_text())))
 def test_the_trainer_on_the_curriculum_yields_the_records_of_before_bit_for_bit(name):
-    use_one_thread()
+    """Under the kernels the fixture was captured with (tests/kernels.py)."""
     want = json.loads((DATA / "records-0b7567c.json").read_text())[name]
-    if name == "adaptive, last_iteration, novel":
-        cfg = FIXTURE.config(FIXTURE.Variant.adaptive_sigma(), reward_history="last_iteration",
-                             r_avg_window="since_resample", on_empty="novel")
-        got = FIXTURE.records(cfg, seed=4)
-    else:
-        got = FIXTURE.records(FIXTURE.config(FIXTURE.VARIANTS[name]), seed=3)
+    got = run_pinned(f"import sys; sys.argv[1:] = [{name!r}]\n" + FIXTURE_RUN)
     assert got == want
 
 
