@@ -49,7 +49,7 @@ from regrow.core.learner import Batch
 from regrow.core.learners import make_learner
 from regrow.core.play import Episodes, input_dim, policy_input
 from regrow.core.policy import GaussianPolicy, ValueFunction
-from regrow.core.records import EvalVideo, IterationRecord, RegionSnapshot
+from regrow.core.records import EvalOutcomes, EvalVideo, IterationRecord, RegionSnapshot
 from regrow.core.rollouts import collect_rollouts, evaluate_policy
 from regrow.core.sampler import PairSource, sample_uniform_pairs
 from regrow.core.video import record as record_video
@@ -202,7 +202,8 @@ class Trainer:
             update_stats = self.learner.update_policy(batch)           # line 10
             self._check_finite(i, update_stats)
         with clock(M.TIME_EVAL):
-            evaluation = self.evaluate() if self.eval_due(i) else {}
+            outcomes = self.evaluate_pairs() if self.eval_due(i) else None
+            evaluation = self.evaluation_metrics(outcomes) if outcomes is not None else {}
         video_due, renders = self.video_due(i), self.env.renders
         with clock(M.TIME_VIDEO):
             video = self.video(i) if video_due and renders else None
@@ -214,7 +215,7 @@ class Trainer:
         if video_due and not renders:   # an optional artifact: the run goes on without it
             metrics[M.VIDEO_SKIPPED] = 1.0
         return IterationRecord(iteration=i, env_steps=self.env_steps, metrics=metrics,
-                               snapshot=self._snapshot(), video=video)
+                               snapshot=self._snapshot(), video=video, evaluation=outcomes)
 
     def rollouts(self) -> tuple[Batch, Episodes]:
         """Rollouts(pi_i, s, s_old): the learner's batch and its finished episodes."""
@@ -267,6 +268,24 @@ class Trainer:
         """Success on the fixed evaluation pairs, sampled actions and mean action (with
         lane processes, the two kinds side by side: the same outcomes); for a Maze also
         the sampled actions' success split by whether the goal is in the corridor."""
+        return self.evaluation_metrics(self.evaluate_pairs())
+
+    def evaluation_metrics(self, outcomes: EvalOutcomes) -> dict[str, float]:
+        """The rates of one evaluation: ``EvalOutcomes.metrics`` and, for a task with a
+        central corridor (the Maze), the sampled actions' success split by the goal's side."""
+        out = outcomes.metrics()
+        if hasattr(self.env, "in_corridor"):
+            inside = self.env.in_corridor(self.eval_goals)
+            sampled = outcomes.reached
+            out[M.EVAL_SUCCESS_CORRIDOR] = (float(sampled[inside].mean()) if inside.any()
+                                            else float("nan"))
+            out[M.EVAL_SUCCESS_OUTSIDE] = (float(sampled[~inside].mean()) if (~inside).any()
+                                           else float("nan"))
+        return out
+
+    def evaluate_pairs(self) -> EvalOutcomes:
+        """Each fixed pair's outcome: sampled actions and the mean action, both in one
+        batch (with lane processes, side by side: the same outcomes)."""
         n = len(self.eval_starts)
         starts, goals = (np.concatenate([self.eval_starts] * 2),
                          np.concatenate([self.eval_goals] * 2))
@@ -282,16 +301,8 @@ class Trainer:
                 deterministic=mean_action,
                 generator=torch.Generator().manual_seed(self.eval_action_seed),
                 relative_goal=relative)
-        out = {M.EVAL_SUCCESS: float(reached[:n].mean()),
-               M.EVAL_SUCCESS_MEAN_ACTION: float(reached[n:].mean())}
-        if hasattr(self.env, "in_corridor"):
-            inside = self.env.in_corridor(self.eval_goals)
-            sampled = reached[:n]
-            out[M.EVAL_SUCCESS_CORRIDOR] = (float(sampled[inside].mean()) if inside.any()
-                                            else float("nan"))
-            out[M.EVAL_SUCCESS_OUTSIDE] = (float(sampled[~inside].mean()) if (~inside).any()
-                                           else float("nan"))
-        return out
+        return EvalOutcomes.on(self.env, self.eval_starts, self.eval_goals,
+                               reached[:n], reached[n:])
 
     @property
     def video_episodes(self) -> int:

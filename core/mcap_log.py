@@ -8,7 +8,9 @@ Topics, each with its own schema:
 | ``/config``  | once, log time 0   | run identity, seed, the full TrainConfig              |
 | ``/metrics`` | every iteration    | ``iteration``, ``env_steps`` and every metric         |
 | ``/eval``    | every evaluation   | ``iteration``, ``success_rate`` (sampled actions),    |
-|            |                    | ``success_rate_mean_action`` (absent in older logs)   |
+|            |                    | ``success_rate_mean_action`` (absent in older logs);  |
+|            |                    | pair by pair ``starts`` (f_g), ``goals``, ``reached``, |
+|            |                    | ``reached_mean_action`` (absent in older logs)        |
 | ``/region``  | every snapshot     | ``iteration``, region states, goals, average rewards  |
 | ``/eval/video`` | every evaluation video | one ``foxglove.CompressedImage`` per frame (JPEG) |
 
@@ -44,7 +46,7 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from regrow.core import records as M
-from regrow.core.records import EvalVideo, IterationRecord, RegionSnapshot
+from regrow.core.records import EvalOutcomes, EvalVideo, IterationRecord, RegionSnapshot
 
 ITERATION_NS = 1_000_000_000
 """Log time of iteration i is i * ITERATION_NS nanoseconds."""
@@ -72,8 +74,14 @@ SCHEMAS: dict[str, dict[str, Any]] = {
     EVAL: {
         "title": "regrow.Eval",
         "type": "object",
-        "properties": {"iteration": {"type": "integer"}, "success_rate": {"type": "number"},
-                       "success_rate_mean_action": {"type": "number"}},
+        "properties": {
+            "iteration": {"type": "integer"}, "success_rate": {"type": "number"},
+            "success_rate_mean_action": {"type": "number"},
+            "starts": {"type": "array", "items": {"type": "array", "items": {"type": "number"}}},
+            "goals": {"type": "array", "items": {"type": "array", "items": {"type": "number"}}},
+            "reached": {"type": "array", "items": {"type": "boolean"}},
+            "reached_mean_action": {"type": "array", "items": {"type": "boolean"}},
+        },
     },
     REGION: {
         "title": "regrow.Region",
@@ -171,9 +179,14 @@ class RunLogWriter:
             "iteration": record.iteration, "env_steps": record.env_steps,
             **nest_metrics(metrics)})
         if M.EVAL_SUCCESS in metrics:
-            evaluation = {"iteration": record.iteration, "success_rate": metrics[M.EVAL_SUCCESS]}
+            evaluation: dict[str, Any] = {"iteration": record.iteration,
+                                          "success_rate": metrics[M.EVAL_SUCCESS]}
             if M.EVAL_SUCCESS_MEAN_ACTION in metrics:
                 evaluation["success_rate_mean_action"] = metrics[M.EVAL_SUCCESS_MEAN_ACTION]
+            if (ev := record.evaluation) is not None:
+                evaluation.update(starts=_rows(ev.starts), goals=_rows(ev.goals),
+                                  reached=ev.reached.tolist(),
+                                  reached_mean_action=ev.reached_mean_action.tolist())
             self._add(EVAL, record.iteration, evaluation)
         if record.snapshot is not None:
             snap = record.snapshot
@@ -348,6 +361,8 @@ class RunLog:
     """Region snapshots by iteration."""
     videos: dict[int, list[bytes]] = field(default_factory=dict)
     """Evaluation videos by iteration: each frame's JPEG bytes, in order."""
+    evaluations: dict[int, EvalOutcomes] = field(default_factory=dict)
+    """Each evaluation pair by pair, by iteration (none in logs older than per-pair outcomes)."""
     complete: bool = True
     """False when the file has no footer: the run was still being written, or the file
     was cut short (a killed writer, a truncated download). It then holds the whole
@@ -373,6 +388,7 @@ def load_run(path: str | Path | IO[bytes]) -> RunLog:
     rows: dict[int, tuple[int, dict[str, float]]] = {}
     snapshots: dict[int, RegionSnapshot] = {}
     videos: dict[int, list[bytes]] = {}
+    evaluations: dict[int, EvalOutcomes] = {}
     status = ReadStatus()
     for msg in read_messages(path, status):
         if msg.topic == CONFIG:
@@ -389,6 +405,14 @@ def load_run(path: str | Path | IO[bytes]) -> RunLog:
                 goals=np.array(body["goals"], dtype=np.float32),
                 avg_reward=M.none_to_nan(body["avg_reward"]).astype(np.float32),
             )
+        elif msg.topic == EVAL:
+            body = msg.decode()
+            if "reached" in body:
+                evaluations[int(body["iteration"])] = EvalOutcomes(
+                    starts=np.array(body["starts"], dtype=np.float32),
+                    goals=np.array(body["goals"], dtype=np.float32),
+                    reached=np.array(body["reached"], dtype=bool),
+                    reached_mean_action=np.array(body["reached_mean_action"], dtype=bool))
         elif msg.topic == VIDEO:
             videos.setdefault(msg.iteration, []).append(base64.b64decode(msg.decode()["data"]))
     iterations = np.array(sorted(rows), dtype=np.int64)
@@ -397,4 +421,5 @@ def load_run(path: str | Path | IO[bytes]) -> RunLog:
                for name in names}
     env_steps = np.array([rows[i][0] for i in iterations.tolist()], dtype=np.int64)
     return RunLog(config=config, iterations=iterations, env_steps=env_steps, metrics=metrics,
-                  snapshots=snapshots, videos=videos, complete=status.complete)
+                  snapshots=snapshots, videos=videos, evaluations=evaluations,
+                  complete=status.complete)

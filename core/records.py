@@ -126,6 +126,98 @@ class RegionSnapshot:
         )
 
 
+def outcome_nbytes(n: int) -> int:
+    """Size of an evaluation's per-pair outcomes: two bit arrays of n pairs, each padded to
+    whole bytes (sampled actions, then the mean action)."""
+    return 2 * ((n + 7) // 8)
+
+
+@dataclass(frozen=True)
+class EvalOutcomes:
+    """One evaluation on the run's fixed pairs, pair by pair: where the policy fails.
+
+    The pairs are fixed per run (``EvalConfig.n_pairs``, drawn once from the evaluation
+    seed), so what changes between evaluations is two bits a pair; the pairs' positions
+    travel and are stored once per run, the bits per evaluation (``outcome_bytes``: 26
+    bytes for 100 pairs). ``reached.mean()`` is ``eval/success_rate``.
+    """
+
+    starts: np.ndarray
+    """f_g of each pair's start: where it lies in goal space, float32 (n, goal_dim)."""
+    goals: np.ndarray
+    """Each pair's goal, float32 (n, goal_dim)."""
+    reached: np.ndarray
+    """bool (n,): the Gaussian policy with sampled actions reached the goal."""
+    reached_mean_action: np.ndarray
+    """bool (n,): its mean action did."""
+
+    def __post_init__(self) -> None:
+        n = len(self.reached)
+        if (self.starts.shape != self.goals.shape or len(self.starts) != n
+                or self.reached_mean_action.shape != (n,)):
+            raise ValueError(f"evaluation outcomes of mismatched shapes: starts "
+                             f"{self.starts.shape}, goals {self.goals.shape}, reached "
+                             f"{self.reached.shape}, mean action "
+                             f"{self.reached_mean_action.shape}")
+
+    @classmethod
+    def on(cls, env: object, starts: np.ndarray, goals: np.ndarray, reached: np.ndarray,
+           reached_mean_action: np.ndarray) -> EvalOutcomes:
+        """The outcomes of pairs (start states, goals) on a task: the starts placed at
+        their f_g (``env.goal_of``, a ``BatchedEnv``'s)."""
+        return cls(starts=np.asarray(env.goal_of(starts), dtype=np.float32),  # type: ignore[attr-defined]
+                   goals=np.asarray(goals, dtype=np.float32),
+                   reached=np.asarray(reached, dtype=bool),
+                   reached_mean_action=np.asarray(reached_mean_action, dtype=bool))
+
+    @property
+    def n(self) -> int:
+        return len(self.reached)
+
+    @property
+    def goal_dim(self) -> int:
+        return int(self.goals.shape[1])
+
+    def pairs_bytes(self) -> bytes:
+        """float32 little-endian: the starts' positions, then the goals, each row-major."""
+        return b"".join(np.ascontiguousarray(a, dtype="<f4").tobytes()
+                        for a in (self.starts, self.goals))
+
+    def outcome_bytes(self) -> bytes:
+        """``np.packbits`` of ``reached``, then of ``reached_mean_action``."""
+        return (np.packbits(self.reached.astype(bool)).tobytes()
+                + np.packbits(self.reached_mean_action.astype(bool)).tobytes())
+
+    @classmethod
+    def from_bytes(cls, pairs: bytes, outcomes: bytes, n: int, goal_dim: int
+                   ) -> EvalOutcomes:
+        if len(pairs) != 8 * n * goal_dim:
+            raise ValueError(f"{n} evaluation pairs of goal_dim {goal_dim} need "
+                             f"{8 * n * goal_dim} bytes, got {len(pairs)}")
+        if len(outcomes) != outcome_nbytes(n):
+            raise ValueError(f"outcomes of {n} pairs need {outcome_nbytes(n)} bytes, "
+                             f"got {len(outcomes)}")
+        flat = np.frombuffer(pairs, dtype="<f4").astype(np.float32).reshape(2, n, goal_dim)
+        bits = np.frombuffer(outcomes, dtype=np.uint8)
+        half = len(bits) // 2
+        return cls(starts=flat[0], goals=flat[1],
+                   reached=np.unpackbits(bits[:half], count=n).astype(bool),
+                   reached_mean_action=np.unpackbits(bits[half:], count=n).astype(bool))
+
+    def metrics(self) -> dict[str, float]:
+        """The headline rates: ``eval/success_rate`` and its mean-action twin."""
+        return {EVAL_SUCCESS: float(self.reached.mean()),
+                EVAL_SUCCESS_MEAN_ACTION: float(self.reached_mean_action.mean())}
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, EvalOutcomes):
+            return NotImplemented
+        return all(np.array_equal(a, b) for a, b in (
+            (self.starts, other.starts), (self.goals, other.goals),
+            (self.reached, other.reached),
+            (self.reached_mean_action, other.reached_mean_action)))
+
+
 @dataclass(frozen=True)
 class EvalVideo:
     iteration: int
@@ -173,8 +265,10 @@ class IterationRecord:
     """The evaluation video (``EvalVideo``) on the iterations that
     render one, else None. Rendered pixels depend on the machine's OpenGL: not part of
     ``deterministic_part``."""
+    evaluation: EvalOutcomes | None = None
+    """Each fixed pair's outcome on evaluation iterations (``EvalOutcomes``), else None."""
 
     def deterministic_part(self) -> tuple:
-        """Everything but timings: equal for equal (config, seed, machine)."""
+        """Everything but timings and pixels: equal for equal (config, seed, machine)."""
         metrics = {k: v for k, v in self.metrics.items() if k not in TIMING_METRICS}
-        return (self.iteration, self.env_steps, metrics, self.snapshot)
+        return (self.iteration, self.env_steps, metrics, self.snapshot, self.evaluation)

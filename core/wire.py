@@ -168,12 +168,26 @@ class SnapshotIn(Strict):
                       max_length=50_000_000)
 
 
+class EvaluationIn(Strict):
+    """One evaluation pair by pair (``EvalOutcomes``): the run's fixed pairs, which every
+    evaluation record carries and the server stores once, and this evaluation's bits."""
+
+    n: int = Field(ge=1, le=100_000)
+    goal_dim: int = Field(ge=1, le=64)
+    pairs: str = Field(description="base64 of float32 LE f_g of the starts | goals, each "
+                                   "(n, goal_dim) row-major", max_length=70_000_000)
+    outcomes: str = Field(description="base64 of np.packbits(reached with sampled actions) "
+                                      "| np.packbits(reached with the mean action)",
+                          max_length=100_000)
+
+
 class IterationIn(Strict):
     iteration: IterationNo
     env_steps: int = Field(ge=0, le=2**62)
     metrics: dict[MetricName, Annotated[float, Field(allow_inf_nan=False)] | None] = Field(
         default_factory=dict, max_length=256)
     snapshot: SnapshotIn | None = None
+    evaluation: EvaluationIn | None = None
 
 
 class IterationBatch(Strict):
@@ -221,6 +235,27 @@ class SnapshotOut(BaseModel):
     goals: list[list[float]] = Field(description="column-major: goals[d] is dimension d")
     avg_reward: list[float | None]
     states: list[list[float]] | None = Field(default=None, description="column-major")
+
+
+class EvaluationOut(BaseModel):
+    """One evaluation of a run, pair by pair, column-major for plotting as the region is."""
+
+    run_id: int
+    iteration: int
+    n: int
+    goal_dim: int
+    starts: list[list[float]] = Field(description="f_g of each pair's start, column-major: "
+                                                  "starts[d] is dimension d")
+    goals: list[list[float]] = Field(description="each pair's goal, column-major")
+    reached: list[bool] = Field(description="the policy with sampled actions reached the goal")
+    reached_mean_action: list[bool] = Field(description="its mean action did")
+    success_rate: float = Field(description="mean of ``reached``: eval/success_rate")
+    success_rate_mean_action: float
+
+
+class EvaluationList(BaseModel):
+    run_id: int
+    iterations: list[int]
 
 
 class SnapshotList(BaseModel):

@@ -200,6 +200,11 @@ def cmd_report(args: argparse.Namespace) -> int:
     if frames is not None:
         from regrow import regions
         written += regions.write_regions(out, frames)
+        drawn = regions.write_failures(out, frames)
+        if not drawn:
+            print("no run of that seed has a per-pair evaluation (logged before per-pair "
+                  "outcomes existed): no failures.png", file=sys.stderr)
+        written += drawn
     print(f"{len(runs)} runs of {len(variants)} variants ({', '.join(variants)}): "
           f"{len(written)} files in {out}")
     return 0
@@ -375,7 +380,8 @@ def parser() -> argparse.ArgumentParser:
                     help="the summary's 'env steps to reach' level (default %(default)s)")
     sp.add_argument("--regions", nargs="?", const="adaptive:0", metavar="VARIANT:SEED",
                     help="also draw that run's region at 4 iterations, the paper's Fig. 2 "
-                         "(regions.png/.svg; default adaptive:0)")
+                         "(regions.png/.svg; default adaptive:0), and where each variant of "
+                         "that seed fails at its last evaluation (failures.png/.svg)")
     sp.add_argument("--region-iterations", metavar="I,J,...",
                     help="the iterations --regions draws (default: the first and last "
                          "snapshots and two between)")

@@ -120,3 +120,27 @@ class Artifact(Base):
     size: Mapped[int] = mapped_column(BigInteger)
     sha256: Mapped[str] = mapped_column(String(64))
     created_at: Mapped[float] = mapped_column(Float)
+
+
+class EvalPairsRow(Base):
+    """A run's fixed evaluation pairs, stored once: float32 little-endian f_g of the
+    starts | goals, each (n, goal_dim) row-major (``EvalOutcomes.pairs_bytes``)."""
+
+    __tablename__ = "eval_pairs"
+
+    run_id: Mapped[int] = mapped_column(ForeignKey("runs.id"), primary_key=True)
+    n: Mapped[int] = mapped_column(Integer)
+    goal_dim: Mapped[int] = mapped_column(Integer)
+    data: Mapped[bytes] = mapped_column(LargeBinary)
+
+
+class EvalOutcomeRow(Base):
+    """One evaluation's outcome on each of the run's pairs: two bit arrays, sampled actions
+    then the mean action (``EvalOutcomes.outcome_bytes``; 26 bytes for 100 pairs)."""
+
+    __tablename__ = "eval_outcomes"
+
+    run_id: Mapped[int] = mapped_column(ForeignKey("runs.id"), primary_key=True)
+    iteration: Mapped[int] = mapped_column(Integer, primary_key=True)
+    n: Mapped[int] = mapped_column(Integer)
+    data: Mapped[bytes] = mapped_column(LargeBinary)

@@ -12,7 +12,7 @@ from sqlalchemy import func, select
 from sqlalchemy.dialects import postgresql, sqlite
 from sqlalchemy.orm import Session
 
-from regrow.core.records import snapshot_nbytes
+from regrow.core.records import EvalOutcomes, outcome_nbytes, snapshot_nbytes
 from regrow.core.spec import ExperimentSpec
 from regrow.core.wire import (
     ExperimentDetail,
@@ -26,6 +26,8 @@ from regrow.server import queue
 from regrow.server.errors import BadRequest, NotFound
 from regrow.server.models import (
     Artifact,
+    EvalOutcomeRow,
+    EvalPairsRow,
     Experiment,
     IterationRow,
     MetricRow,
@@ -165,6 +167,17 @@ def _upsert(session: Session, model: type, rows: list[dict], keys: list[str]) ->
     session.execute(stmt.on_conflict_do_update(index_elements=keys, set_=updates), rows)
 
 
+def _decoded(text: str, what: str, iteration: int, expected: int) -> bytes:
+    try:
+        data = base64.b64decode(text, validate=True)
+    except (binascii.Error, ValueError):
+        raise BadRequest(f"iteration {iteration}: {what} is not base64") from None
+    if len(data) != expected:
+        raise BadRequest(f"iteration {iteration}: {what} needs {expected} bytes, "
+                         f"got {len(data)}")
+    return data
+
+
 def store_iterations(session: Session, *, run: Run, attempt: int, iterations_limit: int,
                      records: list[IterationIn], now: float) -> int:
     """Upsert iteration records keyed by (run, iteration): a repeated post is harmless,
@@ -172,6 +185,8 @@ def store_iterations(session: Session, *, run: Run, attempt: int, iterations_lim
     its: list[dict] = []
     metrics: list[dict] = []
     snaps: list[dict] = []
+    pairs: list[dict] = [{}]  # the run's fixed pairs, which every evaluation carries
+    outcomes: list[dict] = []
     seen: set[int] = set()
     for rec in records:
         if rec.iteration > iterations_limit:
@@ -187,20 +202,23 @@ def store_iterations(session: Session, *, run: Run, attempt: int, iterations_lim
                        if value is not None)
         if rec.snapshot is not None:
             s = rec.snapshot
-            try:
-                data = base64.b64decode(s.data, validate=True)
-            except (binascii.Error, ValueError):
-                raise BadRequest(f"iteration {rec.iteration}: snapshot data is not base64"
-                                 ) from None
-            expected = snapshot_nbytes(s.n, s.state_dim, s.goal_dim)
-            if len(data) != expected:
-                raise BadRequest(f"iteration {rec.iteration}: snapshot of {s.n} states needs "
-                                 f"{expected} bytes, got {len(data)}")
+            data = _decoded(s.data, f"snapshot of {s.n} states", rec.iteration,
+                            snapshot_nbytes(s.n, s.state_dim, s.goal_dim))
             snaps.append({"run_id": run.id, "iteration": rec.iteration, "n": s.n,
                           "state_dim": s.state_dim, "goal_dim": s.goal_dim, "data": data})
+        if rec.evaluation is not None:
+            e = rec.evaluation
+            pairs[0] = {"run_id": run.id, "n": e.n, "goal_dim": e.goal_dim,
+                        "data": _decoded(e.pairs, f"evaluation pairs ({e.n})", rec.iteration,
+                                         8 * e.n * e.goal_dim)}
+            outcomes.append({"run_id": run.id, "iteration": rec.iteration, "n": e.n,
+                             "data": _decoded(e.outcomes, f"outcomes of {e.n} pairs",
+                                              rec.iteration, outcome_nbytes(e.n))})
     _upsert(session, IterationRow, its, ["run_id", "iteration"])
     _upsert(session, MetricRow, metrics, ["run_id", "name", "iteration"])
     _upsert(session, SnapshotRow, snaps, ["run_id", "iteration"])
+    _upsert(session, EvalPairsRow, [p for p in pairs if p], ["run_id"])
+    _upsert(session, EvalOutcomeRow, outcomes, ["run_id", "iteration"])
     run.iteration = max(run.iteration, max(seen))
     return len(its)
 
@@ -246,6 +264,31 @@ def snapshot_at(session: Session, run_id: int, iteration: int) -> SnapshotRow | 
         stmt = stmt.where(SnapshotRow.iteration <= iteration)
     return session.execute(stmt.order_by(SnapshotRow.iteration.desc()).limit(1)
                            ).scalar_one_or_none()
+
+
+def evaluation_iterations(session: Session, run_id: int) -> list[int]:
+    return list(session.execute(select(EvalOutcomeRow.iteration)
+                                .where(EvalOutcomeRow.run_id == run_id)
+                                .order_by(EvalOutcomeRow.iteration)).scalars().all())
+
+
+def evaluation_at(session: Session, run_id: int, iteration: int) -> tuple[int, EvalOutcomes]:
+    """The latest evaluation at or before ``iteration`` (0: the latest of all), pair by
+    pair, as (its iteration, its outcomes)."""
+    stmt = select(EvalOutcomeRow).where(EvalOutcomeRow.run_id == run_id)
+    if iteration > 0:
+        stmt = stmt.where(EvalOutcomeRow.iteration <= iteration)
+    row = session.execute(stmt.order_by(EvalOutcomeRow.iteration.desc()).limit(1)
+                          ).scalar_one_or_none()
+    pairs = session.get(EvalPairsRow, run_id)
+    if row is None or pairs is None:
+        raise NotFound(f"run {run_id} has no per-pair evaluation at or before {iteration}"
+                       if iteration > 0 else f"run {run_id} has no per-pair evaluation yet")
+    if pairs.n != row.n:
+        raise NotFound(f"run {run_id}: the evaluation at {row.iteration} has {row.n} pairs, "
+                       f"the stored pairs {pairs.n}")
+    return row.iteration, EvalOutcomes.from_bytes(pairs.data, row.data, pairs.n,
+                                                  pairs.goal_dim)
 
 
 def log_parts(session: Session, run_id: int) -> list[Artifact]:

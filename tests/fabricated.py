@@ -15,19 +15,24 @@ from regrow.core.envs import make_env
 from regrow.core.envs.render import render_fps
 from regrow.core.mcap_log import RunLogWriter
 from regrow.core.policy import GaussianPolicy
-from regrow.core.records import EvalVideo, IterationRecord, RegionSnapshot
+from regrow.core.records import EvalOutcomes, EvalVideo, IterationRecord, RegionSnapshot
 from regrow.core.spec import ExperimentSpec
 from regrow.core.video import record
 from regrow.worker.client import iteration_in
 
 ITERATIONS = 30
+EVAL_PAIRS = 50
 
 
 def fabricated_records(rng: np.random.Generator, k: int, region: bool, n_its: int
                        ) -> list[IterationRecord]:
     """Job k's records: success rising with noise, sigma for region variants, an
-    evaluation every 5 iterations, and a region growing outward."""
+    evaluation every 5 iterations (pair by pair: 50 fixed pairs, those whose goal lies right
+    of the wall reached less often), and a region growing outward."""
     records = []
+    pairs_rng = np.random.default_rng(100 + k)   # its own stream: the other draws unchanged
+    starts, goals = (pairs_rng.uniform(-1, 1, size=(EVAL_PAIRS, 2)).astype(np.float32)
+                     for _ in range(2))
     for i in range(1, n_its + 1):
         success = float(np.clip(i / ITERATIONS + rng.normal(0, 0.1), 0, 1))
         metrics = {"train/success_rate": success, "train/episode_return": float(i / ITERATIONS)}
@@ -37,6 +42,12 @@ def fabricated_records(rng: np.random.Generator, k: int, region: bool, n_its: in
             metrics["eval/success_rate"] = float(min(1.0, i / ITERATIONS + rng.uniform(0, .1)))
             if region:  # the uniform runs stand for runs logged before this metric
                 metrics["eval/success_rate_mean_action"] = float(i / ITERATIONS / 2)
+        evaluation = None
+        if i % 5 == 0 and k != 1:     # job 1 stands for runs logged before per-pair outcomes
+            p = (i / ITERATIONS) * np.where(goals[:, 0] > 0.1, 0.3, 1.0)
+            evaluation = EvalOutcomes(starts=starts, goals=goals,
+                                      reached=pairs_rng.uniform(size=EVAL_PAIRS) < p,
+                                      reached_mean_action=pairs_rng.uniform(size=EVAL_PAIRS) < p)
         snap = None
         if region:
             n = 40
@@ -45,7 +56,7 @@ def fabricated_records(rng: np.random.Generator, k: int, region: bool, n_its: in
             avg = rng.uniform(size=n).astype(np.float32)
             snap = RegionSnapshot(states=states, goals=states[:, :2].copy(), avg_reward=avg)
         records.append(IterationRecord(iteration=i, env_steps=1000 * i + 10 * k,
-                                       metrics=metrics, snapshot=snap))
+                                       metrics=metrics, snapshot=snap, evaluation=evaluation))
     return records
 
 

@@ -7,6 +7,7 @@ from regrow.core import records as M
 from regrow.core.config import (
     CurriculumConfig,
     EvalConfig,
+    PolicyConfig,
     RolloutConfig,
     TrainConfig,
     Variant,
@@ -266,3 +267,25 @@ def test_regrow_s_trainer_refuses_a_learner_it_does_not_run():
     from regrow.core.config import TrainConfig
     with pytest.raises(ValueError, match="runs the learners 'trpo' and 'ppo', not 'sb3_ppo'"):
         Trainer(TrainConfig(env="PointRoom", iterations=1, learner="sb3_ppo"), seed=0)
+
+
+def test_an_evaluation_reports_each_pair_and_its_rates_are_their_means():
+    """The record of an evaluation iteration carries each fixed pair's outcome; its rates are
+    their means, its starts sit at f_g of the fixed start states, and two evaluations of one
+    policy give the same outcomes (the fixed action seed)."""
+    from regrow.core.records import EvalOutcomes
+    cfg = TrainConfig(iterations=2, rollout=RolloutConfig(batch_size=400, n_envs=20, horizon=20),
+                      eval=EvalConfig(period=2, n_pairs=16, video_episodes=0),
+                      policy=PolicyConfig(hidden=(8,)))
+    with Trainer(cfg, seed=2) as t:
+        first, second = t.step(), t.step()
+        assert first.evaluation is None
+        ev = second.evaluation
+        assert ev.n == 16 and ev.reached.dtype == bool
+        assert second.metrics[M.EVAL_SUCCESS] == ev.reached.mean()
+        assert second.metrics[M.EVAL_SUCCESS_MEAN_ACTION] == ev.reached_mean_action.mean()
+        np.testing.assert_array_equal(ev.starts, t.env.goal_of(t.eval_starts).astype(np.float32))
+        np.testing.assert_array_equal(ev.goals, t.eval_goals.astype(np.float32))
+        assert t.evaluate_pairs() == ev
+    again = EvalOutcomes.from_bytes(ev.pairs_bytes(), ev.outcome_bytes(), ev.n, ev.goal_dim)
+    assert again == ev

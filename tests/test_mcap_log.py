@@ -124,14 +124,42 @@ def test_both_evaluations_are_logged_and_an_older_log_with_one_still_loads(recor
     data = write(cfg, recs)
     evals = [json.loads(m.data) for _, ch, m in make_reader(io.BytesIO(data)).iter_messages()
              if ch.topic == "/eval"]
-    assert evals == [{"iteration": 6, "success_rate": recs[-1].metrics[M.EVAL_SUCCESS],
-                      "success_rate_mean_action":
-                          recs[-1].metrics[M.EVAL_SUCCESS_MEAN_ACTION]}]
-    # A log written before the mean-action evaluation existed: one eval metric only.
-    old = [dataclasses.replace(r, metrics={k: v for k, v in r.metrics.items()
-                                           if k != M.EVAL_SUCCESS_MEAN_ACTION}) for r in recs]
+    rates = {k: evals[0].pop(k) for k in ("iteration", "success_rate",
+                                          "success_rate_mean_action")}
+    assert rates == {"iteration": 6, "success_rate": recs[-1].metrics[M.EVAL_SUCCESS],
+                     "success_rate_mean_action": recs[-1].metrics[M.EVAL_SUCCESS_MEAN_ACTION]}
+    assert sorted(evals[0]) == ["goals", "reached", "reached_mean_action", "starts"]
+    # pair by pair, as the run evaluated them, and their mean is the headline
+    ev = load_run(io.BytesIO(data)).evaluations
+    assert list(ev) == [6] and ev[6] == recs[-1].evaluation
+    assert ev[6].reached.mean() == recs[-1].metrics[M.EVAL_SUCCESS]
+    assert ev[6].n == cfg.eval.n_pairs and ev[6].starts.shape == (cfg.eval.n_pairs, 2)
+    # A log written before the mean-action evaluation and the pairs existed.
+    old = [dataclasses.replace(r, evaluation=None,
+                               metrics={k: v for k, v in r.metrics.items()
+                                        if k != M.EVAL_SUCCESS_MEAN_ACTION}) for r in recs]
     run = load_run(io.BytesIO(write(cfg, old)))
+    assert run.evaluations == {}
     assert run.metric(M.EVAL_SUCCESS)[0].tolist() == [6]
     with pytest.raises(KeyError, match="no metric 'eval/success_rate_mean_action'.*"
                                        "eval/success_rate"):
         run.metric(M.EVAL_SUCCESS_MEAN_ACTION)
+
+
+def test_outcome_bytes_pack_two_bits_a_pair_by_hand():
+    """11 pairs: reached 1,0,1,1,0,0,0,0 | 1,1,1 packs to 0b10110000, 0b11100000; the mean
+    action's 0,...,0,1 (the last) to 0, 0b00100000."""
+    from regrow.core.records import EvalOutcomes, outcome_nbytes
+    reached = np.array([1, 0, 1, 1, 0, 0, 0, 0, 1, 1, 1], dtype=bool)
+    mean = np.zeros(11, dtype=bool)
+    mean[-1] = True
+    xy = np.arange(22, dtype=np.float32).reshape(11, 2)
+    ev = EvalOutcomes(starts=xy, goals=-xy, reached=reached, reached_mean_action=mean)
+    assert ev.outcome_bytes() == bytes([0b10110000, 0b11100000, 0, 0b00100000])
+    assert outcome_nbytes(11) == 4 and len(ev.pairs_bytes()) == 4 * 11 * 2 * 2
+    back = EvalOutcomes.from_bytes(ev.pairs_bytes(), ev.outcome_bytes(), 11, 2)
+    assert back == ev and back.metrics()["eval/success_rate"] == 6 / 11
+    with pytest.raises(ValueError, match="need 4 bytes, got 3"):
+        EvalOutcomes.from_bytes(ev.pairs_bytes(), b"\0\0\0", 11, 2)
+    with pytest.raises(ValueError, match="mismatched shapes"):
+        EvalOutcomes(starts=xy, goals=-xy, reached=reached[:5], reached_mean_action=mean)

@@ -40,6 +40,11 @@ def test_the_records_are_a_regrow_run_s(cls, learner, trainer, per_iteration):
                 M.STEPS_PER_SECOND} <= set(r.metrics)
         assert r.snapshot is not None and len(r.snapshot.states) == 200
         assert (M.EVAL_SUCCESS in r.metrics) == (r.iteration % 2 == 0)
+        # each fixed pair's outcome, whose mean is the headline (the page's failure map)
+        assert (r.evaluation is not None) == (M.EVAL_SUCCESS in r.metrics)
+        if r.evaluation is not None:
+            assert r.metrics[M.EVAL_SUCCESS] == r.evaluation.reached.mean()
+            assert r.evaluation.n == t.config.eval.n_pairs
     assert [r.metrics[M.RESAMPLED] for r in recs] == [0.0, 1.0, 0.0, 1.0]     # K = 2
     assert recs[-1].metrics[M.SAMPLER_ENV_STEPS] > recs[0].metrics[M.SAMPLER_ENV_STEPS]
 

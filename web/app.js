@@ -25,7 +25,7 @@ const METRICS = [
 ];
 
 // State the browser tests read.
-const regrow = (window.regrow = { charts: {}, chartData: {}, region: null, view: null,
+const regrow = (window.regrow = { charts: {}, chartData: {}, region: null, failures: null, view: null,
                                   refreshes: 0 });
 
 const $ = (sel, root = document) => root.querySelector(sel);
@@ -416,13 +416,13 @@ async function showSnapshot() {
   drawRegion(snap);
 }
 
-function drawRegion(snap) {
-  const canvas = $("#region-canvas");
+// The task's geometry (bounds, walls, circles) on a canvas, fitted to it and to the points
+// (xs, ys) to be drawn; returns the transform, and a function that draws the landmarks last.
+function drawScene(canvas, xs, ys) {
   const ctx = canvas.getContext("2d");
   const W = canvas.width, H = canvas.height;
   ctx.clearRect(0, 0, W, H);
   const geo = view.geometry ?? { bounds: null, walls: [], circles: [], points: [] };
-  const xs = snap ? snap.goals[0] : [], ys = snap ? snap.goals[1] : [];
   let bounds = geo.bounds;
   for (const c of geo.circles) bounds = boundsOf([c.x - c.r, c.x + c.r], [c.y - c.r, c.y + c.r], bounds, 0);
   bounds = boundsOf(xs, ys, bounds, 0.04);
@@ -437,6 +437,26 @@ function drawRegion(snap) {
   ctx.strokeStyle = "#9aa3ad"; ctx.setLineDash([4, 4]); ctx.lineWidth = 1;
   for (const c of geo.circles) { ctx.beginPath(); ctx.arc(t.x(c.x), t.y(c.y), c.r * t.scale, 0, 2 * Math.PI); ctx.stroke(); }
   ctx.setLineDash([]);
+  const landmarks = () => {
+    for (const p of geo.points) {
+      ctx.fillStyle = "#111"; ctx.beginPath();
+      ctx.moveTo(t.x(p.x), t.y(p.y) - 7); ctx.lineTo(t.x(p.x) + 6, t.y(p.y) + 5); ctx.lineTo(t.x(p.x) - 6, t.y(p.y) + 5);
+      ctx.fill();
+      // the label on a white box, so the points under it do not hide it
+      ctx.font = "12px sans-serif";
+      const w = ctx.measureText(p.label).width;
+      ctx.fillStyle = "rgba(255,255,255,0.85)";
+      ctx.fillRect(t.x(p.x) + 7, t.y(p.y) - 8, w + 4, 15);
+      ctx.fillStyle = "#111";
+      ctx.fillText(p.label, t.x(p.x) + 9, t.y(p.y) + 4);
+    }
+  };
+  return { ctx, t, landmarks };
+}
+
+function drawRegion(snap) {
+  const xs = snap ? snap.goals[0] : [], ys = snap ? snap.goals[1] : [];
+  const { ctx, t, landmarks } = drawScene($("#region-canvas"), xs, ys);
   if (snap) {
     for (let i = 0; i < xs.length; i++) {
       ctx.beginPath();
@@ -446,18 +466,69 @@ function drawRegion(snap) {
       ctx.fill(); ctx.stroke();
     }
   }
-  for (const p of geo.points) {
-    ctx.fillStyle = "#111"; ctx.beginPath();
-    ctx.moveTo(t.x(p.x), t.y(p.y) - 7); ctx.lineTo(t.x(p.x) + 6, t.y(p.y) + 5); ctx.lineTo(t.x(p.x) - 6, t.y(p.y) + 5);
-    ctx.fill();
-    // the label on a white box, so the region's points under it do not hide it
-    ctx.font = "12px sans-serif";
-    const w = ctx.measureText(p.label).width;
-    ctx.fillStyle = "rgba(255,255,255,0.85)";
-    ctx.fillRect(t.x(p.x) + 7, t.y(p.y) - 8, w + 4, 15);
-    ctx.fillStyle = "#111";
-    ctx.fillText(p.label, t.x(p.x) + 9, t.y(p.y) + 4);
+  landmarks();
+}
+
+// Where the policy fails ------------------------------------------------------------
+// Each fixed evaluation pair at its start (f_g of the start state) or at its goal, green
+// where the policy reached the goal and red where it did not, over the task's geometry:
+// for every run (uniform ones too), at any evaluation iteration (/runs/{id}/evaluations).
+
+const REACHED = "#1a9850", FAILED = "#d73027";
+
+async function updateFailures(runs) {
+  const f = view.failures;
+  const started = runs.filter((run) => run.iteration > 0);
+  const select = $("#fail-run");
+  const options = started.map((run) => `${run.id}`);
+  if (select.dataset.options !== options.join(",")) {
+    select.replaceChildren(...started.map((run) => el("option", { value: run.id }, `${run.variant} · seed ${run.seed}`)));
+    select.dataset.options = options.join(",");
+    if (f.runId && options.includes(String(f.runId))) select.value = f.runId;
   }
+  f.runId = started.length ? Number(select.value || started[0].id) : null;
+  const list = f.runId ? await api(`/runs/${f.runId}/evaluations`) : { iterations: [] };
+  const slider = $("#fail-slider");
+  const atEnd = slider.dataset.count === undefined || Number(slider.value) >= Number(slider.max);
+  f.iterations = list.iterations;
+  slider.max = Math.max(0, list.iterations.length - 1);
+  slider.dataset.count = list.iterations.length;
+  if (atEnd || f.followRun !== f.runId) slider.value = slider.max;
+  f.followRun = f.runId;
+  if (!list.iterations.length) {
+    drawScene($("#fail-canvas"), [], []).landmarks();
+    regrow.failures = null;
+    $("#fail-label").textContent = "No per-pair evaluation yet: each run evaluates every eval.period iterations.";
+    return;
+  }
+  await showFailures();
+}
+
+async function showFailures() {
+  const f = view.failures;
+  const iteration = f.iterations[Number($("#fail-slider").value)];
+  if (iteration === undefined) return;
+  const key = `${f.runId}:${iteration}`;
+  f.cache ??= new Map();
+  let ev = f.cache.get(key);
+  if (!ev) { ev = await api(`/runs/${f.runId}/evaluations/${iteration}`); f.cache.set(key, ev); }
+  const at = $("#fail-at").value, mean = $("#fail-action").value === "mean";
+  const pos = at === "goal" ? ev.goals : ev.starts;
+  const reached = mean ? ev.reached_mean_action : ev.reached;
+  const { ctx, t, landmarks } = drawScene($("#fail-canvas"), pos[0], pos[1]);
+  for (let i = 0; i < ev.n; i++) {
+    ctx.beginPath();
+    ctx.fillStyle = reached[i] ? REACHED : FAILED;
+    ctx.strokeStyle = "rgba(0,0,0,0.45)";
+    ctx.arc(t.x(pos[0][i]), t.y(pos[1][i]), 4.5, 0, 2 * Math.PI);
+    ctx.fill(); ctx.stroke();
+  }
+  landmarks();
+  const won = reached.filter(Boolean).length;
+  regrow.failures = { runId: f.runId, iteration: ev.iteration, at, action: mean ? "mean" : "sampled",
+                      points: { x: pos[0], y: pos[1], reached } };
+  $("#fail-label").textContent = `iteration ${ev.iteration} · ${won} of ${ev.n} pairs reached ` +
+    `(${percent(won / ev.n)}), ${mean ? "mean action" : "sampled actions"} · drawn at each pair's ${at}`;
 }
 
 // Runs table ----------------------------------------------------------------------
@@ -491,11 +562,12 @@ async function showExperiment(id) {
   if (!view || view.id !== id) {
     const detail = await api(`/experiments/${id}`);
     view = { id, detail, xKey: "iteration", hidden: new Set(), charts: {}, region: { runId: null, iterations: [] },
+             failures: { runId: null, iterations: [] },
              smoothing: 0, curves: null, perSeed: false, seeds: null, seedCache: new Map(),
              // a row whose spec the server cannot read has spec null and spec_error set
              regionVariants: new Set((detail.spec?.variants ?? []).filter((v) => v.sampler === "region").map((v) => v.name)),
              geometry: await api(`/experiments/${id}/geometry`).catch(() => null) };
-    regrow.charts = {}; regrow.chartData = {}; regrow.region = null;
+    regrow.charts = {}; regrow.chartData = {}; regrow.region = null; regrow.failures = null;
     main.replaceChildren(
       el("p", {}, el("a", { href: "#/" }, "← experiments")),
       el("h1", {}, detail.name),
@@ -512,6 +584,20 @@ async function showExperiment(id) {
             el("input", { type: "range", id: "region-slider", min: 0, max: 0, value: 0, step: 1, oninput: () => showSnapshot() }),
             el("div", { id: "region-label", class: "muted" }),
             el("div", {}, el("div", { class: "colorbar" }), el("div", { class: "muted" }, "average reward as a start state: 0 (blue) → 1 (red); grey: no finished episode"))),
+         el("div", { class: "side failures" },
+            el("h3", {}, "Where the policy fails"),
+            el("canvas", { id: "fail-canvas", width: 340, height: 340 }),
+            el("label", {}, "run ", el("select", { id: "fail-run", onchange: () => { view.failures.followRun = null; refresh(); } })),
+            el("input", { type: "range", id: "fail-slider", min: 0, max: 0, value: 0, step: 1, oninput: () => showFailures() }),
+            el("div", {},
+               el("label", {}, "at each pair's ", el("select", { id: "fail-at", onchange: () => showFailures() },
+                  el("option", { value: "start" }, "start"), el("option", { value: "goal" }, "goal"))),
+               " ",
+               el("label", {}, el("select", { id: "fail-action", onchange: () => showFailures() },
+                  el("option", { value: "sampled" }, "sampled actions"), el("option", { value: "mean" }, "mean action")))),
+            el("div", { id: "fail-label", class: "muted" }),
+            el("div", { class: "muted" }, el("span", { class: "dot reached" }), " reached ",
+               el("span", { class: "dot failed" }), " not reached: the evaluation's fixed uniform pairs")),
          el("div", { class: "video" },
             el("h3", {}, "Evaluation video"),
             el("label", {}, "run ", el("select", { id: "video-run", onchange: () => refresh() })),
@@ -539,6 +625,7 @@ async function showExperiment(id) {
   updateCharts(curves);
   renderRuns(runs);
   await updateRegion(runs);
+  await updateFailures(runs);
   await updateVideo();
 }
 
@@ -614,7 +701,7 @@ async function showCompare() {
   if (!view || view.id !== "compare" || view.key !== key) {
     view = { id: "compare", key, detail: { variants: labels }, xKey: "iteration", hidden: new Set(),
              charts: {}, smoothing: 0, curves: null, perSeed: false };
-    regrow.charts = {}; regrow.chartData = {}; regrow.region = null;
+    regrow.charts = {}; regrow.chartData = {}; regrow.region = null; regrow.failures = null;
     const picked = new Set(labels);
     const toggle = (exp, variant, on) => {
       const rest = picks.filter((p) => compareLabel(p.exp, p.variant) !== compareLabel(exp, variant));

@@ -20,6 +20,7 @@ from regrow.core.wire import (
     AttemptIn,
     ClaimIn,
     ClaimOut,
+    EvaluationIn,
     FailIn,
     HeartbeatIn,
     HeartbeatOut,
@@ -51,15 +52,20 @@ class GaveUp(Exception):
 
 
 def iteration_in(record: IterationRecord) -> IterationIn:
-    """An iteration record as the API takes it (the snapshot as base64 float32); a metric
+    """An iteration record as the API takes it (the snapshot as base64 float32, an
+    evaluation's pairs likewise and its outcomes as base64 bits); a metric
     name the server would refuse fails here, in the worker, with the name."""
     metrics = {k: finite_or_none(v) for k, v in record.metrics.items()}
     snap = record.snapshot
     snapshot = None if snap is None else SnapshotIn(
         n=int(snap.states.shape[0]), state_dim=int(snap.states.shape[1]),
         goal_dim=int(snap.goals.shape[1]), data=base64.b64encode(snap.to_bytes()).decode())
+    ev = record.evaluation
+    evaluation = None if ev is None else EvaluationIn(
+        n=ev.n, goal_dim=ev.goal_dim, pairs=base64.b64encode(ev.pairs_bytes()).decode(),
+        outcomes=base64.b64encode(ev.outcome_bytes()).decode())
     return IterationIn(iteration=record.iteration, env_steps=record.env_steps,
-                       metrics=metrics, snapshot=snapshot)
+                       metrics=metrics, snapshot=snapshot, evaluation=evaluation)
 
 
 class ServerClient(ApiClient):

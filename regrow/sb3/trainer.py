@@ -48,7 +48,7 @@ from regrow.core.curriculum import RegionGrowing, UniformStarts
 from regrow.core.envs import make_env
 from regrow.core.envs.gym_env import RegrowGoalEnv
 from regrow.core.loop import Stopwatch
-from regrow.core.records import IterationRecord, RegionSnapshot
+from regrow.core.records import EvalOutcomes, IterationRecord, RegionSnapshot
 from regrow.core.resets import RegionGrowingResets, step_success
 from regrow.core.sampler import sample_uniform_pairs
 from regrow.sb3 import PPOSettings, SACHERSettings
@@ -163,15 +163,16 @@ class SB3Trainer:
                              progress_bar=False)
         n_train = self.model.num_timesteps - before
         with clock(M.TIME_EVAL):
-            evaluation = self.evaluate() if i % cfg.eval.period == 0 or i == cfg.iterations \
-                else {}
+            outcomes = (self.evaluate_pairs() if i % cfg.eval.period == 0
+                        or i == cfg.iterations else None)
+            evaluation = outcomes.metrics() if outcomes is not None else {}
         self.iteration = i
         self.env_steps += n_train
         metrics = {**evaluation, **self._train_metrics(n_train),
                    **self._sampler_metrics(resampled),
                    **clock.metrics(n_train + self.sampler_env_steps - sampler_before)}
         return IterationRecord(iteration=i, env_steps=self.env_steps, metrics=metrics,
-                               snapshot=self._snapshot())
+                               snapshot=self._snapshot(), evaluation=outcomes)
 
     def _train_metrics(self, n_train: int) -> dict[str, float]:
         won, ret, length = (np.array(x, dtype=np.float64) for x in zip(*self.episodes,
@@ -191,14 +192,18 @@ class SB3Trainer:
         return c.snapshot() if isinstance(c, RegionGrowing) else None
 
     def evaluate(self) -> dict[str, float]:
-        """The fixed pairs, sampled actions (a fixed seed, the training's torch generator
-        untouched) and the mean action, batched on the task."""
-        out = {}
-        for key, deterministic in ((M.EVAL_SUCCESS, False), (M.EVAL_SUCCESS_MEAN_ACTION, True)):
+        """``eval/success_rate`` and its mean-action twin on the fixed pairs."""
+        return self.evaluate_pairs().metrics()
+
+    def evaluate_pairs(self) -> EvalOutcomes:
+        """Each fixed pair's outcome: sampled actions (a fixed seed, the training's torch
+        generator untouched) and the mean action, batched on the task."""
+        reached = []
+        for deterministic in (False, True):
             with torch.random.fork_rng(devices=[]):
                 torch.manual_seed(self.eval_action_seed)
-                out[key] = float(self._play(deterministic).mean())
-        return out
+                reached.append(self._play(deterministic))
+        return EvalOutcomes.on(self.env, self.eval_starts, self.eval_goals, *reached)
 
     def _play(self, deterministic: bool) -> np.ndarray:
         env, goals = self.env, self.eval_goals

@@ -16,6 +16,8 @@ from fastapi.responses import FileResponse
 from regrow.core.mcap_log import merge_segments
 from regrow.core.records import RegionSnapshot, finite_or_none
 from regrow.core.wire import (
+    EvaluationList,
+    EvaluationOut,
     MetricName,
     RunMetricsOut,
     RunOut,
@@ -94,6 +96,32 @@ def get_snapshot(run_id: RunId, iteration: Annotated[int, Path(ge=0, le=10**9)],
         goal_dim=row.goal_dim, goals=_columns(snap.goals),
         avg_reward=[finite_or_none(round(float(x), 6)) for x in snap.avg_reward],
         states=_columns(snap.states) if states else None)
+
+
+@router.get("/{run_id}/evaluations", response_model=EvaluationList)
+def list_evaluations(run_id: RunId, state: State) -> EvaluationList:
+    """The iterations at which the run stored a per-pair evaluation."""
+    with state.db.read() as s:
+        queue.get_run(s, run_id)
+        return EvaluationList(run_id=run_id, iterations=store.evaluation_iterations(s, run_id))
+
+
+@router.get("/{run_id}/evaluations/{iteration}", response_model=EvaluationOut)
+def get_evaluation(run_id: RunId, iteration: Annotated[int, Path(ge=0, le=10**9)],
+                   state: State) -> EvaluationOut:
+    """Where the policy fails: each fixed evaluation pair's start (at f_g) and goal, column-
+    major as a snapshot's goals, and whether the policy reached it (sampled actions, and the
+    mean action). ``iteration=0`` or one without an evaluation gives the latest at or
+    before it."""
+    with state.db.read() as s:
+        queue.get_run(s, run_id)
+        at, ev = store.evaluation_at(s, run_id, iteration)
+    return EvaluationOut(
+        run_id=run_id, iteration=at, n=ev.n, goal_dim=ev.goal_dim,
+        starts=_columns(ev.starts), goals=_columns(ev.goals),
+        reached=ev.reached.tolist(), reached_mean_action=ev.reached_mean_action.tolist(),
+        success_rate=float(ev.reached.mean()),
+        success_rate_mean_action=float(ev.reached_mean_action.mean()))
 
 
 @router.get("/{run_id}/videos", response_model=VideoList)

@@ -8,6 +8,7 @@ import os
 import subprocess
 import sys
 
+import httpx
 import numpy as np
 import pytest
 from fabricated import ITERATIONS, fabricate
@@ -184,6 +185,22 @@ def test_report_regions_draws_the_run_s_snapshots_from_the_api_and_from_logs(see
     for i in (1, 5, 10, 14):   # adaptive seed 0 stopped at 14 (fabricated)
         assert f"iteration {i} (40 states)" in text
     assert "adaptive, seed 0" in text and "average reward" in text
+    # where each variant of seed 0 fails, on the same pairs, at its last evaluation; the
+    # runs fabricated with per-pair outcomes are drawn (sigma 0.5 seed 0, job 1, has none)
+    fails = (tmp_path / "api" / "failures.svg").read_text()
+    assert (tmp_path / "api" / "failures.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    runs = httpx.get(f"{server.url}/api/v1/experiments/{exp}/runs").json()
+    drawn = 0
+    for run in (r for r in runs if r["seed"] == 0):
+        listed = httpx.get(f"{server.url}/api/v1/runs/{run['id']}/evaluations").json()
+        if not listed["iterations"]:
+            assert f"{run['variant']}: " not in fails
+            continue
+        ev = httpx.get(f"{server.url}/api/v1/runs/{run['id']}/evaluations/0").json()
+        assert (f"{run['variant']}: {sum(ev['reached'])} of {ev['n']} reached" in fails
+                and f"(iteration {ev['iteration']})" in fails)
+        drawn += 1
+    assert drawn == 2 and "where the policy fails" in fails
     assert run_cli("logs", "pull", str(exp), "--server", server.url, "--out",
                    str(tmp_path / "logs")).returncode == 0
     r = run_cli("report", "--logs", str(tmp_path / "logs"), "--out", str(tmp_path / "logs_out"),
@@ -191,6 +208,9 @@ def test_report_regions_draws_the_run_s_snapshots_from_the_api_and_from_logs(see
     assert r.returncode == 0, r.stderr
     text = (tmp_path / "logs_out" / "regions.svg").read_text()
     assert "sigma 0.5, seed 1" in text and "iteration" in text
+    # from the logs' /eval topic, the same map as from the API
+    from_logs = (tmp_path / "logs_out" / "failures.svg").read_text()
+    assert "where the policy fails" in from_logs and " reached" in from_logs
 
 
 def test_report_regions_fails_clearly(seeded, tmp_path):

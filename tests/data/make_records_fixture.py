@@ -39,7 +39,7 @@ def records(cfg: TrainConfig, seed: int) -> list[dict]:
     out = []
     with _closing(Trainer(cfg, seed=seed)) as t:
         for rec in t:
-            it, steps, metrics, snap = rec.deterministic_part()
+            it, steps, metrics, snap, _ = rec.deterministic_part()
             out.append({"iteration": it, "env_steps": steps,
                         "metrics": {k: float(v).hex() for k, v in sorted(metrics.items())},
                         "snapshot": None if snap is None

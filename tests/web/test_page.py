@@ -373,3 +373,45 @@ def test_each_variants_own_settings_and_the_learner_are_shown(page, seeded):
     assert settings == ("Variant settings beyond the experiment's: adaptive R_pref 0.5: "
                         "learner=trpo, curriculum.R_pref=0.5")
     assert " PPO " in page.inner_text("#summary")
+
+
+def test_where_the_policy_fails_colours_each_evaluation_pair_over_the_geometry(
+        page, seeded, output_dir):
+    """Every run's fixed evaluation pairs, at their starts or goals, green where reached:
+    the points are the API's, the slider moves through the evaluations, the start/goal and
+    action switches redraw, and a run logged without per-pair outcomes says so."""
+    server, data = seeded
+    open_experiment(page, server, data["experiment"]["id"])
+    page.wait_for_function("window.regrow.failures !== null")
+    shown = page.evaluate("window.regrow.failures")
+    run_id = shown["runId"]
+    listed = httpx.get(f"{server.url}/api/v1/runs/{run_id}/evaluations").json()["iterations"]
+    assert listed == [5, 10, 15, 20, 25, 30][:len(listed)] and shown["iteration"] == listed[-1]
+    ev = httpx.get(f"{server.url}/api/v1/runs/{run_id}/evaluations/{listed[-1]}").json()
+    assert shown["at"] == "start" and shown["action"] == "sampled"
+    assert shown["points"]["x"] == pytest.approx(ev["starts"][0])
+    assert shown["points"]["reached"] == ev["reached"]
+    assert f"{sum(ev['reached'])} of {ev['n']} pairs reached" in page.inner_text("#fail-label")
+    # uniform runs too: every started run is offered, not only the region variants'
+    options = page.locator("#fail-run option")
+    runs = httpx.get(f"{server.url}/api/v1/experiments/{data['experiment']['id']}/runs").json()
+    assert options.count() == sum(r["iteration"] > 0 for r in runs)
+    png = page.locator("#fail-canvas").screenshot()
+    page.select_option("#fail-at", value="goal")
+    page.wait_for_function("window.regrow.failures.at === 'goal'")
+    at_goal = page.evaluate("window.regrow.failures")
+    assert at_goal["points"]["y"] == pytest.approx(ev["goals"][1])
+    page.select_option("#fail-action", value="mean")
+    page.wait_for_function("window.regrow.failures.action === 'mean'")
+    assert page.evaluate("window.regrow.failures.points.reached") == ev["reached_mean_action"]
+    assert page.locator("#fail-canvas").screenshot() != png
+    page.locator("#fail-slider").fill("0")
+    page.wait_for_function(f"window.regrow.failures.iteration === {listed[0]}")
+    first = httpx.get(f"{server.url}/api/v1/runs/{run_id}/evaluations/{listed[0]}").json()
+    assert page.evaluate("window.regrow.failures.points.reached") == first["reached_mean_action"]
+    page.locator(".failures").screenshot(path=str(output_dir / "page-failures.png"))
+    # the run fabricated as logged before per-pair outcomes
+    job1 = data["jobs"][1]["run"]["id"]
+    page.select_option("#fail-run", value=str(job1))
+    page.wait_for_function("window.regrow.failures === null")
+    assert "No per-pair evaluation yet" in page.inner_text("#fail-label")
