@@ -18,8 +18,19 @@ REPO = Path(__file__).resolve().parent.parent
 PG_URL = os.environ.get("REGROW_TEST_PG_URL", "postgresql+psycopg://postgres@127.0.0.1:5432/test")
 
 
+PG_REQUIRED = os.environ.get("REGROW_TEST_PG_REQUIRED", "") not in ("", "0")
+"""``REGROW_TEST_PG_REQUIRED=1`` (``.ci/run`` sets it): the PostgreSQL tests fail, not skip,
+when the database is not there."""
+
+
+class PostgresMissing(RuntimeError):
+    """The test PostgreSQL is unreachable where REGROW_TEST_PG_REQUIRED says it must be."""
+
+
 def pg_unreachable() -> str | None:
-    """Why the test PostgreSQL cannot be used, or None when it can."""
+    """Why the test PostgreSQL cannot be used, or None when it can; where it is required
+    (``PG_REQUIRED``), its absence raises ``PostgresMissing`` instead, so every test that
+    asked fails (at collection, for a module that asks at import)."""
     from sqlalchemy import create_engine, text
     try:
         engine = create_engine(PG_URL, connect_args={"connect_timeout": 3})
@@ -28,7 +39,10 @@ def pg_unreachable() -> str | None:
         engine.dispose()
         return None
     except Exception as e:  # no server, no driver, refused login
-        return f"PostgreSQL at {PG_URL} is not reachable: {type(e).__name__}: {e}"[:300]
+        reason = f"PostgreSQL at {PG_URL} is not reachable: {type(e).__name__}: {e}"[:300]
+    if PG_REQUIRED:
+        raise PostgresMissing(f"{reason} (REGROW_TEST_PG_REQUIRED=1: it must be)")
+    return reason
 
 
 @contextmanager

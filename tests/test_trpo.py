@@ -148,9 +148,8 @@ def test_trpo_step_respects_the_kl_bound_and_improves_the_surrogate(learner_clas
     assert stats["trpo/ls_accepted"] == 1.0
     assert kl <= cfg.max_kl
     assert kl == pytest.approx(stats["trpo/kl"], rel=1e-4)
-    # The full step is scaled to the bound: accepted without backtracking, its KL is near delta.
-    if stats["trpo/ls_backtracks"] == 0:
-        assert kl > 0.5 * cfg.max_kl
+    # The full step's scaling to the bound: tests/test_trpo_outside.py, on a case asserted
+    # not to backtrack.
     assert after > before
     assert after - before == pytest.approx(stats["trpo/surrogate_gain"], rel=1e-4)
     assert stats["value/loss"] > 0.0

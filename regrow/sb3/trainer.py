@@ -242,7 +242,8 @@ class SB3Trainer:
     @staticmethod
     def check_checkpoint(data: bytes) -> int:
         """The iteration a checkpoint was written after (``core/preflight.py``)."""
-        state = pickle.loads(data)  # noqa: S301  SB3's own formats are pickles (the module)
+        # SB3's own formats are pickles (the module's docstring says what that trusts)
+        state = pickle.loads(data)  # noqa: S301
         if state.get("format") != FORMAT:
             raise ValueError(f"not a {FORMAT} checkpoint")
         return int(state["iteration"])
