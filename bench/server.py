@@ -12,7 +12,10 @@ A real server process (uvicorn, loopback) is started per database. Measured:
 - the reference, in the same run: GET /api/v1/health latency (the HTTP floor).
 
 Targets (issue 4): >= 1,000 records/s on SQLite with 8 clients, claim p99 <= 50 ms,
-curves <= 200 ms, and no "database is locked" error. At many clients (issue 33: 64 and
+curves <= 200 ms, and no "database is locked" error. Then the cost of a record (issue 49):
+4 clients post 1,200 records one per request, and the server's CPU over that phase per
+record is at most 3 ms, printed beside the database's own insert of the same rows (the
+physical floor, ``insert_reference``). At many clients (issue 33: 64 and
 128 workers on PostgreSQL) the targets are no 5xx and no exhausted connection pool
 (SQLAlchemy's "QueuePool limit ... reached" in the server's log); the experiment then has
 enough seeds that every client holds a run.
@@ -133,6 +136,101 @@ def ingest(base: str, clients: int, iterations: int, errors: list[str]) -> tuple
     return posted[0], seconds
 
 
+COST_RECORDS = 1200
+"""Records posted one per request in the cost phase (4 clients x 300)."""
+COST_TARGET_MS = 3.0
+"""Issue 49: at most 3 ms of server CPU per record, posted one at a time with a 200-state
+snapshot, on SQLite and on PostgreSQL."""
+
+
+def record_cost(server: LiveServer, clients: int = 4, total: int = COST_RECORDS) -> dict:
+    """The server's CPU per record at a load it keeps up with: ``clients`` threads each post
+    ``total / clients`` records one per request (as a Maze-paced worker's sender does), with
+    a 200-state snapshot and 12 metrics; the server processes' user + system CPU over the
+    phase, divided by the records stored."""
+    base = f"{server.url}/api/v1"
+    per = total // clients
+    spec = {"name": "bench cost", "env": "PointRoom", "iterations": per, "seeds": [0],
+            "variants": VARIANTS[:clients]}
+    httpx.post(f"{base}/experiments", json=spec, timeout=30).raise_for_status()
+    body = records(np.random.default_rng(1), per)
+    errors: list[str] = []
+    jobs = []
+    with httpx.Client(timeout=60) as c:
+        for k in range(clients):
+            jobs.append(c.post(f"{base}/worker/claim", json={"worker": f"cost{k}"}).json())
+
+    def client(k: int) -> None:
+        rid, attempt = jobs[k]["run"]["id"], jobs[k]["attempt"]
+        with httpx.Client(timeout=60) as c:
+            for rec in body:
+                r = c.post(f"{base}/runs/{rid}/iterations",
+                           json={"attempt": attempt, "records": [rec]})
+                if r.status_code != 200:
+                    errors.append(f"{r.status_code} {r.text[:200]}")
+                    return
+
+    cpu0 = cpu_seconds(server.proc.pid)
+    wall = in_parallel(clients, client)
+    cpu = cpu_seconds(server.proc.pid) - cpu0
+    return {"records": per * clients, "cpu_s": cpu, "wall": wall,
+            "cpu_ms": 1000 * cpu / (per * clients), "errors": errors}
+
+
+def insert_reference(url: str, total: int = COST_RECORDS) -> float:
+    """The database's own cost of the same rows: each record's iteration row, its 12 metric
+    rows and its snapshot's bytes inserted by SQLAlchemy Core in a transaction of its own
+    (one record a transaction, as the server commits a post), no HTTP, no JSON, no checks.
+    Milliseconds a record, wall time of this process and the database together."""
+    from sqlalchemy import create_engine, insert
+
+    from regrow.server.db import Database
+    from regrow.server.migrate import upgrade
+    from regrow.server.models import Experiment, IterationRow, MetricRow, Run, SnapshotRow
+    db = Database.connect(url)
+    upgrade(db.write_engine)
+    engine = db.write_engine if url.startswith("sqlite") else create_engine(url)
+    body = records(np.random.default_rng(2), total)
+    with engine.begin() as c:
+        exp = c.execute(insert(Experiment).values(
+            name="ref", env="PointRoom", goal_mode="multi", iterations=total, spec="{}",
+            created_at=0.0)).inserted_primary_key[0]
+        run = c.execute(insert(Run).values(
+            experiment_id=exp, variant="ref", seed=0, state="running", attempt=1, released=0,
+            iteration=0, created_at=0.0)).inserted_primary_key[0]
+    t = time.perf_counter()
+    for rec in body:
+        snap = base64.b64decode(rec["snapshot"]["data"])
+        with engine.begin() as c:
+            c.execute(insert(IterationRow), [{"run_id": run, "iteration": rec["iteration"],
+                                              "attempt": 1, "env_steps": rec["env_steps"],
+                                              "created_at": 0.0}])
+            c.execute(insert(MetricRow), [{"run_id": run, "name": n, "iteration": rec["iteration"],
+                                           "value": v} for n, v in rec["metrics"].items()])
+            c.execute(insert(SnapshotRow), [{"run_id": run, "iteration": rec["iteration"],
+                                             "n": 200, "state_dim": 4, "goal_dim": 2,
+                                             "data": snap}])
+    ms = 1000 * (time.perf_counter() - t) / total
+    engine.dispose()
+    db.dispose()
+    return ms
+
+
+def cost_report(name: str, cost: dict, reference_ms: float) -> bool:
+    ok = cost["cpu_ms"] <= COST_TARGET_MS and not cost["errors"]
+    print(f"  cost: {cost['records']} records posted one per request (200-state snapshot, "
+          f"12 metrics) in {cost['wall']:.1f} s; server CPU {cost['cpu_s']:.2f} s = "
+          f"{cost['cpu_ms']:.2f} ms a record")
+    print(f"  reference: {name}'s own insert of the same rows, a transaction a record: "
+          f"{reference_ms:.2f} ms a record; server CPU / reference = "
+          f"{cost['cpu_ms'] / reference_ms:.2f}")
+    print(f"  {'meets' if ok else 'MISSES'}: server CPU per record {cost['cpu_ms']:.2f} ms "
+          f"(target <= {COST_TARGET_MS:g} ms)"
+          + (f"; {len(cost['errors'])} errors, first: {cost['errors'][0]}"
+             if cost["errors"] else ""))
+    return ok
+
+
 def timed_ms(c: httpx.Client, url: str, errors: list[str]) -> float:
     t = time.perf_counter()
     r = c.get(url)
@@ -209,7 +307,7 @@ def report(name: str, res: dict) -> bool:
     print(f"  errors: {len(res['errors'])} ({res['server_errors']} 5xx), 'database is locked' "
           f"in the log: {res['locked']}, pool exhausted: {res['pool_exhausted']}"
           + (f"; first: {res['errors'][0]}" if res["errors"] else ""))
-    print(f"  {'meets' if ok else 'MISSES'} the targets")
+    print(f"  {'meets' if ok else 'MISSES'}: ingest, claim and curves targets")
     return ok
 
 
@@ -314,8 +412,11 @@ def main() -> None:
         return
     print(f"{args.clients} concurrent clients, {args.iterations} iterations a run")
     if not args.postgres_only:
-        with tempfile.TemporaryDirectory() as d, LiveServer(Path(d)) as server:
-            report("sqlite", bench(server, args.clients, args.iterations))
+        with tempfile.TemporaryDirectory() as d:
+            with LiveServer(Path(d)) as server:
+                report("sqlite", bench(server, args.clients, args.iterations))
+                cost = record_cost(server)
+            cost_report("sqlite", cost, insert_reference(f"sqlite:///{d}/reference.db"))
     if args.no_postgres:
         return
     reason = pg_unreachable()
@@ -325,6 +426,10 @@ def main() -> None:
     with (pg_schema_url("regrow_bench") as url, tempfile.TemporaryDirectory() as d,
           LiveServer(Path(d), database_url=url) as server):
         report("postgresql", bench(server, args.clients, args.iterations))
+        cost = record_cost(server)
+    with pg_schema_url("regrow_ref") as url:
+        cost_report("postgresql", cost, insert_reference(url))
+
 
 if __name__ == "__main__":
     main()
