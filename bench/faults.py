@@ -17,7 +17,9 @@ The set-up: PostgreSQL behind a TCP proxy (tests/fault_proxy.py), ``regrow serve
 Printed: when each fault was made and what the runs' attempts were after, the time to the
 end, and the check. Exit status 0 when every run succeeded with every iteration once.
 
-    python bench/faults.py [--iterations 40] [--lease 8] [--cut 5]
+    python bench/faults.py [--iterations 40] [--lease 8] [--cut 5] [--database sqlite]
+
+On SQLite (``--database sqlite``) the same, but for fault 4: a file has no link to cut.
 """
 
 from __future__ import annotations
@@ -148,8 +150,11 @@ def check(http: httpx.Client, exp: int, iterations: int) -> list[str]:
 
 
 def drive(args: argparse.Namespace, tmp: Path, db_url: str) -> int:
-    pg = FaultProxy(5432, http=False)
-    url = db_url.replace("@127.0.0.1:5432/", f"@127.0.0.1:{pg.port}/")
+    """``db_url`` PostgreSQL (behind a TCP proxy, so its link can be cut) or SQLite (a file:
+    there is no link, and fault 4 is skipped, said so)."""
+    pg = FaultProxy(5432, http=False) if db_url.startswith("postgresql") else None
+    url = db_url if pg is None else db_url.replace("@127.0.0.1:5432/",
+                                                   f"@127.0.0.1:{pg.port}/")
     server = LiveServer(tmp / "server", database_url=url, env={
         "REGROW_SERVER_WORKERS": "2", "REGROW_LEASE_SECONDS": str(args.lease)}).start()
     fleet = Fleet(server.port, tmp)
@@ -177,11 +182,14 @@ def drive(args: argparse.Namespace, tmp: Path, db_url: str) -> int:
         os.kill(victim, signal.SIGKILL)
         say(f"3. kill -9 of server process {victim}; {attempts(http, exp)}")
         progressed(http, exp, 3 * total // 8)
-        pg.cut(args.cut)
-        say(f"4. the server's PostgreSQL connections cut for {args.cut:g} s")
-        time.sleep(args.cut)
+        if pg is not None:
+            pg.cut(args.cut)
+            say(f"4. the server's PostgreSQL connections cut for {args.cut:g} s")
+            time.sleep(args.cut)
+        else:
+            say("4. (SQLite is a file beside the server: no link to cut)")
         progressed(http, exp, 4 * total // 8)
-        say(f"   after the cut: {attempts(http, exp)}")
+        say(f"   after fault 4: {attempts(http, exp)}")
         fleet.procs[2].send_signal(signal.SIGTERM)
         status = fleet.procs[2].wait(timeout=120)
         fleet.start(2)
@@ -204,7 +212,8 @@ def drive(args: argparse.Namespace, tmp: Path, db_url: str) -> int:
     finally:
         fleet.close()
         server.stop()
-        pg.close()
+        if pg is not None:
+            pg.close()
 
 
 def main() -> int:
@@ -214,7 +223,13 @@ def main() -> int:
     p.add_argument("--cut", type=float, default=5.0)
     p.add_argument("--keep", type=Path, default=None,
                    help="a folder to keep the server's and workers' logs in")
+    p.add_argument("--database", choices=["postgresql", "sqlite"], default="postgresql")
     args = p.parse_args()
+    if args.database == "sqlite":
+        with tempfile.TemporaryDirectory() as d:
+            tmp = args.keep or Path(d)
+            tmp.mkdir(parents=True, exist_ok=True)
+            return drive(args, tmp, f"sqlite:///{tmp}/regrow.db")
     reason = pg_unreachable()
     if reason:
         raise SystemExit(f"the fault driver needs PostgreSQL: {reason}")

@@ -31,6 +31,7 @@ CPU time per record (its processes' user + system time over the phase), from whi
 process's capacity in workers follows: one record a second per worker.
 
     python bench/server.py [--clients 8] [--iterations 500] [--no-postgres | --postgres-only]
+                           [--cost-only]
     python bench/server.py --clients 1000 [--seconds 60] [--server-procs 1 2]
 """
 
@@ -396,6 +397,8 @@ def main() -> None:
                         help="the simulated workers' phase, past 128 clients")
     parser.add_argument("--server-procs", type=int, nargs="+", default=[1, 2])
     parser.add_argument("--client-procs", type=int, default=4)
+    parser.add_argument("--cost-only", action="store_true",
+                        help="only the cost of a record (and its reference), on each database")
     parser.add_argument("--fleet", action="store_true",
                         help="simulated workers whatever the count (they are past 128)")
     args = parser.parse_args()
@@ -414,7 +417,8 @@ def main() -> None:
     if not args.postgres_only:
         with tempfile.TemporaryDirectory() as d:
             with LiveServer(Path(d)) as server:
-                report("sqlite", bench(server, args.clients, args.iterations))
+                if not args.cost_only:
+                    report("sqlite", bench(server, args.clients, args.iterations))
                 cost = record_cost(server)
             cost_report("sqlite", cost, insert_reference(f"sqlite:///{d}/reference.db"))
     if args.no_postgres:
@@ -425,7 +429,8 @@ def main() -> None:
         return
     with (pg_schema_url("regrow_bench") as url, tempfile.TemporaryDirectory() as d,
           LiveServer(Path(d), database_url=url) as server):
-        report("postgresql", bench(server, args.clients, args.iterations))
+        if not args.cost_only:
+            report("postgresql", bench(server, args.clients, args.iterations))
         cost = record_cost(server)
     with pg_schema_url("regrow_ref") as url:
         cost_report("postgresql", cost, insert_reference(url))

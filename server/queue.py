@@ -19,8 +19,9 @@ attempt still holds the run.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
-from sqlalchemy import CursorResult, and_, delete, func, or_, select, update
+from sqlalchemy import CursorResult, and_, case, delete, func, or_, select, update
 from sqlalchemy.orm import Session
 
 from regrow.core.wire import ACTIVE_STATES, RunState
@@ -108,6 +109,35 @@ def fence(session: Session, run_id: int, attempt: int, *, allow_cancelled: bool 
             f"attempt {attempt} of run {run_id} no longer holds it "
             f"(run is {run.state}, attempt {run.attempt})")
     return run
+
+
+@dataclass(frozen=True)
+class Advanced:
+    """What ``advance`` leaves of the run: enough for the ingest's answer."""
+
+    experiment_id: int
+    state: str
+    iteration: int
+
+
+def advance(session: Session, run_id: int, attempt: int, iteration: int) -> Advanced:
+    """``fence`` (cancelled allowed) and ``runs.iteration = max(runs.iteration, iteration)``
+    in one statement, with no ORM object: ``UPDATE ... WHERE id, attempt, state ...
+    RETURNING``, which locks the row for the transaction as ``fence``'s SELECT FOR UPDATE
+    does. The ingest's path (``POST /runs/{id}/iterations``); no row: 404 or 409 as
+    ``fence`` answers."""
+    table = Run.__table__
+    stmt = (update(table)
+            .where(table.c.id == run_id, table.c.attempt == attempt,
+                   table.c.state.in_([RunState.RUNNING, RunState.CANCELLED]))
+            .values(iteration=case((table.c.iteration < iteration, iteration),
+                                   else_=table.c.iteration))
+            .returning(table.c.experiment_id, table.c.state, table.c.iteration))
+    row = session.execute(stmt).one_or_none()
+    if row is None:
+        fence(session, run_id, attempt, allow_cancelled=True)   # the 404 or the 409
+        raise Conflict(f"attempt {attempt} of run {run_id} no longer holds it")
+    return Advanced(int(row[0]), str(row[1]), int(row[2]))
 
 
 def heartbeat(session: Session, run_id: int, attempt: int, *, now: float,

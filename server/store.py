@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import base64
 import binascii
+import functools
+from typing import Any
 
 from sqlalchemy import func, select
 from sqlalchemy.dialects import postgresql, sqlite
@@ -157,14 +159,26 @@ def list_runs(session: Session, exp: Experiment) -> list[RunOut]:
                       log_parts=parts.get(r.id, 0)) for r in runs]
 
 
+@functools.cache
+def _upsert_statement(dialect: str, model: type, columns: tuple[str, ...],
+                      keys: tuple[str, ...]) -> Any:
+    """INSERT ... ON CONFLICT (keys) DO UPDATE SET the other columns, built once per table
+    and dialect: building ``excluded`` (an alias of the table, its column proxies and their
+    event hooks) cost a twentieth of a post's CPU when done per post."""
+    insert = postgresql.insert if dialect == "postgresql" else sqlite.insert
+    stmt = insert(model.__table__)
+    updates = {c: stmt.excluded[c] for c in columns if c not in keys}
+    return stmt.on_conflict_do_update(index_elements=list(keys), set_=updates)
+
+
 def _upsert(session: Session, model: type, rows: list[dict], keys: list[str]) -> None:
+    """Upsert ``rows`` (dicts of the same columns) into ``model``'s table, in Core (an
+    executemany, no ORM bulk layer: a fifth of a post's CPU went there)."""
     if not rows:
         return
-    dialect = session.get_bind().dialect.name
-    insert = postgresql.insert if dialect == "postgresql" else sqlite.insert
-    stmt = insert(model)
-    updates = {c: stmt.excluded[c] for c in rows[0] if c not in keys}
-    session.execute(stmt.on_conflict_do_update(index_elements=keys, set_=updates), rows)
+    stmt = _upsert_statement(session.get_bind().dialect.name, model, tuple(rows[0]),
+                             tuple(keys))
+    session.connection().execute(stmt, rows)
 
 
 def _decoded(text: str, what: str, iteration: int, expected: int) -> bytes:
@@ -178,10 +192,11 @@ def _decoded(text: str, what: str, iteration: int, expected: int) -> bytes:
     return data
 
 
-def store_iterations(session: Session, *, run: Run, attempt: int, iterations_limit: int,
+def store_iterations(session: Session, *, run_id: int, attempt: int, iterations_limit: int,
                      records: list[IterationIn], now: float) -> int:
     """Upsert iteration records keyed by (run, iteration): a repeated post is harmless,
-    and a resumed attempt's records replace those it recomputes."""
+    and a resumed attempt's records replace those it recomputes. The run's own row (its
+    highest iteration) is the caller's: ``queue.advance``."""
     its: list[dict] = []
     metrics: list[dict] = []
     snaps: list[dict] = []
@@ -195,23 +210,23 @@ def store_iterations(session: Session, *, run: Run, attempt: int, iterations_lim
         if rec.iteration in seen:
             raise BadRequest(f"iteration {rec.iteration} appears twice in one batch")
         seen.add(rec.iteration)
-        its.append({"run_id": run.id, "iteration": rec.iteration, "attempt": attempt,
+        its.append({"run_id": run_id, "iteration": rec.iteration, "attempt": attempt,
                     "env_steps": rec.env_steps, "created_at": now})
-        metrics.extend({"run_id": run.id, "name": name, "iteration": rec.iteration,
+        metrics.extend({"run_id": run_id, "name": name, "iteration": rec.iteration,
                         "value": value} for name, value in rec.metrics.items()
                        if value is not None)
         if rec.snapshot is not None:
             s = rec.snapshot
             data = _decoded(s.data, f"snapshot of {s.n} states", rec.iteration,
                             snapshot_nbytes(s.n, s.state_dim, s.goal_dim))
-            snaps.append({"run_id": run.id, "iteration": rec.iteration, "n": s.n,
+            snaps.append({"run_id": run_id, "iteration": rec.iteration, "n": s.n,
                           "state_dim": s.state_dim, "goal_dim": s.goal_dim, "data": data})
         if rec.evaluation is not None:
             e = rec.evaluation
-            pairs[0] = {"run_id": run.id, "n": e.n, "goal_dim": e.goal_dim,
+            pairs[0] = {"run_id": run_id, "n": e.n, "goal_dim": e.goal_dim,
                         "data": _decoded(e.pairs, f"evaluation pairs ({e.n})", rec.iteration,
                                          8 * e.n * e.goal_dim)}
-            outcomes.append({"run_id": run.id, "iteration": rec.iteration, "n": e.n,
+            outcomes.append({"run_id": run_id, "iteration": rec.iteration, "n": e.n,
                              "data": _decoded(e.outcomes, f"outcomes of {e.n} pairs",
                                               rec.iteration, outcome_nbytes(e.n))})
     _upsert(session, IterationRow, its, ["run_id", "iteration"])
@@ -219,7 +234,6 @@ def store_iterations(session: Session, *, run: Run, attempt: int, iterations_lim
     _upsert(session, SnapshotRow, snaps, ["run_id", "iteration"])
     _upsert(session, EvalPairsRow, [p for p in pairs if p], ["run_id"])
     _upsert(session, EvalOutcomeRow, outcomes, ["run_id", "iteration"])
-    run.iteration = max(run.iteration, max(seen))
     return len(its)
 
 

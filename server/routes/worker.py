@@ -92,10 +92,11 @@ def heartbeat(run_id: RunId, body: HeartbeatIn, state: State) -> HeartbeatOut:
 @router.post("/runs/{run_id}/iterations", response_model=IngestOut, dependencies=[Writer])
 def post_iterations(run_id: RunId, body: IterationBatch, state: State) -> IngestOut:
     with state.db.write() as s:
-        run = queue.fence(s, run_id, body.attempt, allow_cancelled=True)
+        run = queue.advance(s, run_id, body.attempt, max(r.iteration for r in body.records))
         limit = state.iterations(s, run.experiment_id)
-        n = store.store_iterations(s, run=run, attempt=body.attempt, iterations_limit=limit,
-                                   records=body.records, now=time.time())
+        n = store.store_iterations(s, run_id=run_id, attempt=body.attempt,
+                                   iterations_limit=limit, records=body.records,
+                                   now=time.time())
         return IngestOut(stored=n, iteration=run.iteration,
                          cancel=run.state == RunState.CANCELLED)
 
