@@ -225,11 +225,11 @@ def cost_report(name: str, cost: dict, reference_ms: float) -> bool:
     print(f"  reference: {name}'s own insert of the same rows, a transaction a record: "
           f"{reference_ms:.2f} ms a record; server CPU / reference = "
           f"{cost['cpu_ms'] / reference_ms:.2f}")
-    print(f"  {'meets' if ok else 'MISSES'}: server CPU per record {cost['cpu_ms']:.2f} ms "
-          f"(target <= {COST_TARGET_MS:g} ms)"
-          + (f"; {len(cost['errors'])} errors, first: {cost['errors'][0]}"
-             if cost["errors"] else ""))
-    return ok
+    return verdict(ok, f"server CPU per record {cost['cpu_ms']:.2f} ms (target <= "
+                       f"{COST_TARGET_MS:g} ms; {cost['cpu_ms'] / reference_ms:.1f}x the "
+                       "database's own insert)"
+                   + (f"; {len(cost['errors'])} errors, first: {cost['errors'][0]}"
+                      if cost["errors"] else ""))
 
 
 def timed_ms(c: httpx.Client, url: str, errors: list[str]) -> float:
@@ -289,26 +289,37 @@ def bench(server: LiveServer, clients: int, iterations: int) -> dict:
         "health_ms": statistics.median(health_ms), "errors": errors, "locked": locked}
 
 
+def verdict(ok: bool, what: str) -> bool:
+    """One target's line: ``meets: ...`` or ``MISSES: ...``."""
+    print(f"  {'meets' if ok else 'MISSES'}: {what}")
+    return ok
+
+
 def report(name: str, res: dict) -> bool:
-    if res["clients"] > 8:  # many workers: nothing refused, no pool exhausted
-        ok = not res["errors"] and not res["pool_exhausted"] and not res["locked"]
-    else:
-        ok = (res["claim_p99"] <= 50 and res["curves_ms"] <= 200 and not res["errors"]
-              and not res["locked"] and (name != "sqlite" or res["records_per_s"] >= 1000))
     print(f"{name}, {res['clients']} clients, {res['runs']} runs:")
     print(f"  ingest: {res['records']} records with 200-state snapshots in "
-          f"{res['ingest_s']:.1f} s = {res['records_per_s']:,.0f} records/s (target >= 1,000)")
+          f"{res['ingest_s']:.1f} s = {res['records_per_s']:,.0f} records/s")
     print(f"  claim latency over {res['claims']} claims: p50 {res['claim_p50']:.1f} ms, "
-          f"p99 {res['claim_p99']:.1f} ms (target p99 <= 50 ms)")
+          f"p99 {res['claim_p99']:.1f} ms")
     print(f"  curves, {res['runs']} runs x 500 iterations, 3 metrics: "
-          f"median {res['curves_ms']:.1f} ms (target <= 200 ms)")
+          f"median {res['curves_ms']:.1f} ms")
     print(f"  reference GET /health: median {res['health_ms']:.2f} ms; "
           f"curves / health = {res['curves_ms'] / res['health_ms']:.1f}, "
           f"claim p50 / health = {res['claim_p50'] / res['health_ms']:.1f}")
     print(f"  errors: {len(res['errors'])} ({res['server_errors']} 5xx), 'database is locked' "
           f"in the log: {res['locked']}, pool exhausted: {res['pool_exhausted']}"
           + (f"; first: {res['errors'][0]}" if res["errors"] else ""))
-    print(f"  {'meets' if ok else 'MISSES'}: ingest, claim and curves targets")
+    sound = not res["errors"] and not res["locked"] and not res["pool_exhausted"]
+    ok = verdict(sound, "no error, no 'database is locked', no exhausted pool")
+    if res["clients"] > 8:  # many workers: only that nothing is refused
+        return ok
+    if name == "sqlite":
+        ok &= verdict(res["records_per_s"] >= 1000,
+                      f"ingest {res['records_per_s']:,.0f} records/s (target >= 1,000)")
+    ok &= verdict(res["claim_p99"] <= 50, f"claim p99 {res['claim_p99']:.1f} ms (target <= 50 "
+                  f"ms; {res['claim_p99'] / res['health_ms']:.1f}x the health reference)")
+    ok &= verdict(res["curves_ms"] <= 200, f"curves {res['curves_ms']:.1f} ms (target <= 200 "
+                  f"ms; {res['curves_ms'] / res['health_ms']:.1f}x the health reference)")
     return ok
 
 
@@ -385,6 +396,9 @@ def fleet_report(procs: int, res: dict) -> None:
     print(f"  server CPU: {res['cpu_s']:.1f} s = {res['cpu_ms_per_record']:.2f} ms per record: "
           f"one core stores about {per_core:,.0f} records/s, so about {per_core:,.0f} workers "
           "posting a record a second per server process on a core of its own")
+    verdict(not res["five_xx"] and not res["pool_timeouts"] and not res["lost_leases"]
+            and not res["claimed_twice"],
+            "nothing refused or lost: no 5xx, no pool timeout, no lease lost by a live worker")
 
 
 def main() -> None:
