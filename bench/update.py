@@ -7,7 +7,8 @@ before its update. That update is then repeated ``--repeats`` times from the sam
 each repeat the same arithmetic. The parts are timed by wrapping the functions the update
 calls (nothing of the algorithm is copied here):
 
-- the forward pass at theta_old (``MlpPasses``) and the surrogate's gradient;
+- the forward pass at theta_old (``ClosedForm.forward``: ``core/fast/mlp.py``'s pass) and the
+  surrogate's gradient;
 - conjugate gradient, and inside it its Fisher-vector products (``cg_iters`` of them);
 - x^T F x: the one product after conjugate gradient;
 - the line search: its forward passes (``mean_kl``) and surrogates, per try;
@@ -75,12 +76,13 @@ class Timers:
 def instrument(timers: Timers, learner: trpo.FastTRPO) -> None:
     """Wrap what ``update_policy`` calls: module functions where ``_policy_step`` looks
     them up, the learner's own methods on the instance. A name an older checkout lacks
-    (``MlpPasses`` and ``surrogate_gradient`` came with issue 14) is left out: its time
-    falls in "the rest"."""
-    for name, label in (("MlpPasses", "forward at theta_old"),
-                        ("surrogate_gradient", "surrogate gradient")):
-        if hasattr(trpo, name):
-            setattr(trpo, name, timers.wrap(label, getattr(trpo, name)))
+    (``surrogate_gradient`` came with issue 14, ``ClosedForm`` with issue 41) is left out:
+    its time falls in "the rest"."""
+    if hasattr(trpo, "ClosedForm"):
+        trpo.ClosedForm.forward = timers.wrap(  # type: ignore[method-assign]
+            "forward at theta_old", trpo.ClosedForm.forward)
+    if hasattr(trpo, "surrogate_gradient"):
+        trpo.surrogate_gradient = timers.wrap("surrogate gradient", trpo.surrogate_gradient)
     trpo.conjugate_gradient = timers.wrap("conjugate gradient", trpo.conjugate_gradient)
     make_fvp = trpo.fisher_vector_product
 

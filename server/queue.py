@@ -20,8 +20,9 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import cast
 
-from sqlalchemy import CursorResult, and_, case, delete, func, or_, select, update
+from sqlalchemy import CursorResult, Table, and_, case, delete, func, or_, select, update
 from sqlalchemy.orm import Session
 
 from regrow.core.wire import ACTIVE_STATES, RunState
@@ -126,7 +127,7 @@ def advance(session: Session, run_id: int, attempt: int, iteration: int) -> Adva
     RETURNING``, which locks the row for the transaction as ``fence``'s SELECT FOR UPDATE
     does. The ingest's path (``POST /runs/{id}/iterations``); no row: 404 or 409 as
     ``fence`` answers."""
-    table = Run.__table__
+    table = cast(Table, Run.__table__)
     stmt = (update(table)
             .where(table.c.id == run_id, table.c.attempt == attempt,
                    table.c.state.in_([RunState.RUNNING, RunState.CANCELLED]))

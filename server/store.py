@@ -8,9 +8,9 @@ from __future__ import annotations
 import base64
 import binascii
 import functools
-from typing import Any
+from typing import Any, cast
 
-from sqlalchemy import func, select
+from sqlalchemy import Table, func, select
 from sqlalchemy.dialects import postgresql, sqlite
 from sqlalchemy.orm import Session
 
@@ -166,7 +166,7 @@ def _upsert_statement(dialect: str, model: type, columns: tuple[str, ...],
     and dialect: building ``excluded`` (an alias of the table, its column proxies and their
     event hooks) cost a twentieth of a post's CPU when done per post."""
     insert = postgresql.insert if dialect == "postgresql" else sqlite.insert
-    stmt = insert(model.__table__)
+    stmt = insert(cast(Table, model.__table__))  # type: ignore[attr-defined]
     updates = {c: stmt.excluded[c] for c in columns if c not in keys}
     return stmt.on_conflict_do_update(index_elements=list(keys), set_=updates)
 

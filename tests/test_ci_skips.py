@@ -1,5 +1,5 @@
-"""A CI run cannot pass by skipping (tests/conftest.py, .ci/skips-allowed), and the
-PostgreSQL tests fail where the database is required (tests/live_server.py)."""
+"""A CI run cannot pass by skipping (tests/conftest.py, tests/ci_skips.py, .ci/skips-allowed),
+and the PostgreSQL tests fail where the database is required (tests/live_server.py)."""
 
 import os
 import subprocess
@@ -7,7 +7,7 @@ import sys
 import textwrap
 
 import pytest
-from conftest import ALLOWED_SKIPS, allowed_skips
+from ci_skips import ALLOWED_SKIPS, allowed_skips
 from live_server import REPO
 
 pytestmark = pytest.mark.slow  # pytest in a subprocess, three times
@@ -18,6 +18,7 @@ def run_pytest(tmp_path, body: str, **env) -> subprocess.CompletedProcess:
     tests = tmp_path / "tests"
     tests.mkdir(exist_ok=True)
     (tests / "conftest.py").write_text((REPO / "tests" / "conftest.py").read_text())
+    (tests / "ci_skips.py").write_text((REPO / "tests" / "ci_skips.py").read_text())
     (tests / "test_it.py").write_text(textwrap.dedent(body))
     ci = tmp_path / ".ci"
     ci.mkdir(exist_ok=True)

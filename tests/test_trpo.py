@@ -8,7 +8,7 @@ from torch.nn.utils import parameters_to_vector
 from regrow.core import trpo as reference
 from regrow.core.config import TRPOConfig, ValueConfig
 from regrow.core.fast import tanh as tanh_module
-from regrow.core.fast.passes import MlpPasses
+from regrow.core.fast.mlp import Mlp
 from regrow.core.fast.tanh import tanh_
 from regrow.core.fast.trpo import (
     FastTRPO,
@@ -155,16 +155,19 @@ def test_trpo_step_respects_the_kl_bound_and_improves_the_surrogate(learner_clas
     assert stats["value/loss"] > 0.0
 
 
-def test_a_batch_without_log_prob_takes_it_from_the_current_policy_exactly():
+@BOTH
+def test_a_batch_without_log_prob_takes_it_from_the_current_policy(learner_class):
     """``Batch.log_prob`` None (the current policy collected the batch): the update is
-    that of the batch carrying ``policy.log_prob``, bit for bit."""
+    that of the batch carrying ``policy.log_prob``, bit for bit (both passes at theta_old
+    are in torch's arithmetic, the fast one by ``Mlp.of(net, torch=True)``)."""
     results = []
     for given in (True, False):
         policy, value, batch = fixed_batch(seed=3)
         if not given:
             batch = Batch(obs=batch.obs, actions=batch.actions, log_prob=None,
                           advantages=batch.advantages, returns=batch.returns)
-        learner = TRPO(policy, value, TRPOConfig(), torch.Generator().manual_seed(0))
+        learner = learner_class(policy, value, TRPOConfig(), VALUE,
+                                torch.Generator().manual_seed(0))
         stats = learner.update_policy(batch)
         results.append((stats, parameters_to_vector(policy.parameters()).detach()))
     (s1, p1), (s2, p2) = results
@@ -221,32 +224,6 @@ def double_mlp(seed=0, activation="tanh"):
     return policy
 
 
-@pytest.mark.parametrize("activation", ["tanh", "relu"])
-def test_mlp_passes_give_autograd_s_output_and_vjp(activation):
-    """(J v is checked through the Fisher product against the explicit matrix.)"""
-    policy = double_mlp(activation=activation)
-    net = policy.mean_net
-    x = torch.randn(9, 5, dtype=torch.float64)
-    passes = MlpPasses(net, x)
-    params = list(net.parameters())
-    u = torch.randn(9, 3, dtype=torch.float64)
-    jtu = torch.autograd.grad((net(x) * u).sum(), params)
-    np.testing.assert_allclose(passes.out.numpy(), net(x).detach().numpy(), rtol=1e-12)
-    for mine, ref in zip(passes.vjp(u), jtu, strict=True):
-        np.testing.assert_allclose(mine.numpy(), ref.numpy(), rtol=1e-10, atol=1e-12)
-
-
-@pytest.mark.parametrize("net", [
-    torch.nn.Sequential(torch.nn.Linear(2, 2), torch.nn.ELU(), torch.nn.Linear(2, 2)),
-    torch.nn.Sequential(torch.nn.Linear(2, 2), torch.nn.ReLU()),              # one after last
-    torch.nn.Sequential(torch.nn.Linear(2, 2), torch.nn.Linear(2, 2)),        # none between
-    torch.nn.Sequential(torch.nn.Linear(2, 2), torch.nn.Tanh(), torch.nn.Linear(2, 2)),
-], ids=["ELU", "trailing ReLU", "no nonlinearity", "torch's own Tanh"])
-def test_mlp_passes_refuse_a_network_they_do_not_mirror(net):
-    with pytest.raises(TypeError, match="mirror"):
-        MlpPasses(net, torch.zeros(1, 2))
-
-
 def test_surrogate_gradient_equals_autograd_s():
     policy = double_mlp(seed=3)
     obs = torch.randn(40, 5, dtype=torch.float64)
@@ -256,8 +233,8 @@ def test_surrogate_gradient_equals_autograd_s():
         logp = policy.log_prob(obs, actions) + 0.1 * torch.randn(40, dtype=torch.float64)
     adv = torch.randn(40, dtype=torch.float64)
     batch = Batch(obs=obs, actions=actions, log_prob=logp, advantages=adv, returns=adv)
-    value, grad = surrogate_gradient(MlpPasses(policy.mean_net, obs), policy.log_std.detach(),
-                                     batch, adv)
+    value, grad = surrogate_gradient(Mlp.of(policy.mean_net, torch=True).forward(obs),
+                                     policy.log_std.detach(), batch, adv)
     ref = reference.surrogate(policy, batch, adv)
     ref_grad = torch.autograd.grad(ref, list(policy.parameters()))
     assert value.item() == pytest.approx(ref.item(), rel=1e-12)
@@ -409,12 +386,14 @@ def test_passes_restricted_to_rows_are_the_passes_of_those_rows():
     policy = double_mlp(seed=5)
     x = torch.randn(23, 5, dtype=torch.float64)
     sub = slice(None, None, 5)
-    part, alone = MlpPasses(policy.mean_net, x).rows(sub), MlpPasses(policy.mean_net, x[sub])
-    np.testing.assert_allclose(part.out.numpy(), alone.out.numpy(), rtol=1e-12)
+    mlp = Mlp.of(policy.mean_net, torch=True)
+    part, alone = mlp.forward(x).numpy().rows(sub), mlp.forward(x[sub]).numpy()
+    np.testing.assert_allclose(part.out, alone.out, rtol=1e-12)
     log_std = policy.log_std.detach()
     v = torch.randn(sum(p.numel() for p in policy.parameters()), dtype=torch.float64)
-    sliced = fisher_vector_product(policy, x[sub], part.out, log_std, 0.1, passes=part)(v)
-    own = fisher_vector_product(policy, x[sub], alone.out, log_std, 0.1)(v)
+    sliced = fisher_vector_product(policy, x[sub], torch.from_numpy(part.out), log_std, 0.1,
+                                   passes=part)(v)
+    own = fisher_vector_product(policy, x[sub], torch.from_numpy(alone.out), log_std, 0.1)(v)
     np.testing.assert_allclose(sliced.numpy(), own.numpy(), rtol=1e-10, atol=1e-12)
 
 

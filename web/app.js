@@ -376,26 +376,35 @@ function updateCharts(curves) {
 
 // Region viewer -----------------------------------------------------------------
 
+// A viewer's run picker: its options are ``runs`` (kept when unchanged), the chosen run
+// stays chosen while it is offered; returns the chosen run's id (null: none offered).
+function pickRun(select, runs, state) {
+  const options = runs.map((run) => `${run.id}`);
+  if (select.dataset.options !== options.join(",")) {
+    select.replaceChildren(...runs.map((run) => el("option", { value: run.id }, `${run.variant} · seed ${run.seed}`)));
+    select.dataset.options = options.join(",");
+    if (state.runId && options.includes(String(state.runId))) select.value = state.runId;
+  }
+  return runs.length ? Number(select.value || runs[0].id) : null;
+}
+
+// A viewer's slider over ``iterations``: it follows the newest while it is at the end, or
+// when the run changed; otherwise it stays where the user put it.
+function followSlider(slider, state, iterations) {
+  const atEnd = slider.dataset.count === undefined || Number(slider.value) >= Number(slider.max);
+  state.iterations = iterations;
+  slider.max = Math.max(0, iterations.length - 1);
+  slider.dataset.count = iterations.length;
+  if (atEnd || state.followRun !== state.runId) slider.value = slider.max;
+  state.followRun = state.runId;
+}
+
 async function updateRegion(runs) {
   const r = view.region;
   const regionRuns = runs.filter((run) => view.regionVariants.has(run.variant) && run.iteration > 0);
-  const select = $("#region-run");
-  const options = regionRuns.map((run) => `${run.id}`);
-  if (select.dataset.options !== options.join(",")) {
-    select.replaceChildren(...regionRuns.map((run) => el("option", { value: run.id }, `${run.variant} · seed ${run.seed}`)));
-    select.dataset.options = options.join(",");
-    if (r.runId && options.includes(String(r.runId))) select.value = r.runId;
-  }
+  r.runId = pickRun($("#region-run"), regionRuns, r) ?? r.runId;
   if (!regionRuns.length) { drawRegion(null); $("#region-label").textContent = "No region snapshots yet."; return; }
-  r.runId = Number(select.value || regionRuns[0].id);
-  const list = await api(`/runs/${r.runId}/snapshots`);
-  const slider = $("#region-slider");
-  const atEnd = slider.dataset.count === undefined || Number(slider.value) >= Number(slider.max);
-  r.iterations = list.iterations;
-  slider.max = Math.max(0, list.iterations.length - 1);
-  slider.dataset.count = list.iterations.length;
-  if (atEnd || r.followRun !== r.runId) slider.value = slider.max;
-  r.followRun = r.runId;
+  followSlider($("#region-slider"), r, (await api(`/runs/${r.runId}/snapshots`)).iterations);
   await showSnapshot();
 }
 
@@ -478,23 +487,9 @@ const REACHED = "#1a9850", FAILED = "#d73027";
 
 async function updateFailures(runs) {
   const f = view.failures;
-  const started = runs.filter((run) => run.iteration > 0);
-  const select = $("#fail-run");
-  const options = started.map((run) => `${run.id}`);
-  if (select.dataset.options !== options.join(",")) {
-    select.replaceChildren(...started.map((run) => el("option", { value: run.id }, `${run.variant} · seed ${run.seed}`)));
-    select.dataset.options = options.join(",");
-    if (f.runId && options.includes(String(f.runId))) select.value = f.runId;
-  }
-  f.runId = started.length ? Number(select.value || started[0].id) : null;
+  f.runId = pickRun($("#fail-run"), runs.filter((run) => run.iteration > 0), f);
   const list = f.runId ? await api(`/runs/${f.runId}/evaluations`) : { iterations: [] };
-  const slider = $("#fail-slider");
-  const atEnd = slider.dataset.count === undefined || Number(slider.value) >= Number(slider.max);
-  f.iterations = list.iterations;
-  slider.max = Math.max(0, list.iterations.length - 1);
-  slider.dataset.count = list.iterations.length;
-  if (atEnd || f.followRun !== f.runId) slider.value = slider.max;
-  f.followRun = f.runId;
+  followSlider($("#fail-slider"), f, list.iterations);
   if (!list.iterations.length) {
     drawScene($("#fail-canvas"), [], []).landmarks();
     regrow.failures = null;

@@ -6,7 +6,7 @@ environment has thread lanes.
 Autograd's double backward costs some 15 small torch calls per Fisher-vector product, whose
 dispatch was a third of the time; here a product is the same number of NumPy matrix
 products on arrays kept from one forward pass. The update is the reference's to float32
-rounding (tested). The network is read off the module (``MlpPasses``): any other module
+rounding (tested). The network is read off the module (``core/fast/mlp.py``): any other module
 than the MLP's layers is a TypeError, never a different network.
 """
 
@@ -20,7 +20,7 @@ import torch
 
 from regrow.core import records as M
 from regrow.core.config import TRPOConfig, ValueConfig
-from regrow.core.fast.passes import MlpPasses, mlp_layers
+from regrow.core.fast.mlp import Mlp, MlpPass, mlp_layers
 from regrow.core.fast.threads import one_thread
 from regrow.core.fast.value_fit import FitProcess, ValueFit
 from regrow.core.learner import Batch, LearnerState, Vector
@@ -34,7 +34,7 @@ def fisher_vector_product(
     mean_old: torch.Tensor,
     log_std_old: torch.Tensor,
     damping: float,
-    passes: MlpPasses | None = None,
+    passes: MlpPass | None = None,
 ) -> Callable[[Vector], Vector]:
     """v -> (F + damping I) v, F the Fisher matrix of pi_old on ``obs``, in closed form.
 
@@ -45,34 +45,30 @@ def fisher_vector_product(
             [ 0                                      2 I ]    (log std)
 
     with J_s = d mu_theta(s) / d theta: one forward-mode pass (J v) and one reverse pass
-    (J^T u) by ``MlpPasses``' formulas. Takes and returns a torch tensor or a NumPy array.
+    (J^T u) of ``MlpPass``. Takes and returns a torch tensor or a NumPy array.
     ``passes``: the forward pass on ``obs`` if already made (``mean_old`` is then unused).
     """
     params = list(policy.parameters())
     if params[0] is not policy.log_std:  # a module's own parameters come before its children's
         raise ValueError("the flat parameter vector must start with log_std")
     if passes is None:
-        passes = MlpPasses(policy.mean_net, obs)
+        passes = Mlp.of(policy.mean_net, torch=True).forward(obs.detach())
     log_std = log_std_old.detach()
     return FisherProduct(passes, [p.shape for p in params],
-                         (torch.exp(-2.0 * log_std) / len(obs)).numpy(), damping)
+                         (torch.exp(-2.0 * log_std) / len(passes.out)).numpy(), damping)
 
 
 class FisherProduct:
-    """v -> (F + damping I) v of ``fisher_vector_product``, in NumPy on the passes' arrays:
-    J v forward through the layers, u = diag(1/std^2) J v / n, then J^T u back, and 2 v for
-    log std. Takes and returns a torch tensor or a NumPy array, whichever it is given."""
+    """v -> (F + damping I) v of ``fisher_vector_product``: J v by ``MlpPass.jvp``,
+    u = diag(1/std^2) J v / n, then J^T u by ``MlpPass.vjp``, and 2 v for log std. Takes
+    and returns a torch tensor or a NumPy array, whichever it is given."""
 
-    def __init__(self, passes: MlpPasses, shapes: list[torch.Size], weight: np.ndarray,
+    def __init__(self, passes: MlpPass, shapes: list[torch.Size], weight: np.ndarray,
                  damping: float):
-        self.weights = [W.numpy() for W in passes.weights]
-        self.inputs = [h.numpy() for h in passes.inputs]
-        self.slopes = [s.numpy() for s in passes.slopes]
-        dtype = self.inputs[0].dtype
+        self.passes = passes = passes.numpy()
         self.cuts = np.cumsum([0] + [int(np.prod(shape)) for shape in shapes]).tolist()
         self.shapes = [tuple(shape) for shape in shapes]
-        self.weight = weight.astype(dtype)      # diag(1 / std_old^2) / n
-        self.ones = np.ones(len(self.inputs[0]), dtype)
+        self.weight = weight.astype(passes.out.dtype)      # diag(1 / std_old^2) / n
         self.damping = damping
 
     def pieces(self, flat: np.ndarray) -> list[np.ndarray]:
@@ -81,25 +77,11 @@ class FisherProduct:
                 zip(self.cuts[:-1], self.cuts[1:], self.shapes, strict=True)]
 
     def product(self, v: np.ndarray) -> np.ndarray:
-        weights, inputs, slopes = self.weights, self.inputs, self.slopes
         dv, out = self.pieces(v), np.empty_like(v)
         grads = self.pieces(out)
-        dh = None
-        for k, W in enumerate(weights):      # J v, forward mode
-            dz = inputs[k] @ dv[1 + 2 * k].T
-            dz += dv[2 + 2 * k]
-            if dh is not None:
-                dz += dh @ W.T
-            if k < len(slopes):
-                dz *= slopes[k]
-                dh = dz
-        u = dz * self.weight
-        for k in range(len(weights) - 1, -1, -1):     # J^T u, reverse mode
-            np.matmul(u.T, inputs[k], out=grads[1 + 2 * k])
-            np.matmul(self.ones, u, out=grads[2 + 2 * k])
-            if k:
-                u = u @ weights[k]
-                u *= slopes[k - 1]
+        u = self.passes.jvp(dv[1:])
+        u *= self.weight
+        self.passes.vjp(u, out=grads[1:])
         np.multiply(dv[0], 2.0, out=grads[0])
         out += self.damping * v
         return out
@@ -110,12 +92,13 @@ class FisherProduct:
         return self.product(v)
 
 
-def surrogate_gradient(passes: MlpPasses, log_std: torch.Tensor, batch: Batch,
+def surrogate_gradient(passes: MlpPass, log_std: torch.Tensor, batch: Batch,
                        advantages: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """L(theta) = mean_i[rho_i A_i], rho_i = pi_theta(a_i|x_i) / pi_old(a_i|x_i), and its
-    gradient at theta, in closed form from the policy's forward pass ``passes``:
+    gradient at theta, in closed form from the policy's forward pass ``passes`` (in torch's
+    arithmetic, ``Mlp.of(net, torch=True)``):
 
-        dL/dmu_i       = rho_i A_i (a_i - mu_i) / std^2 / n      (then J^T, ``MlpPasses``)
+        dL/dmu_i       = rho_i A_i (a_i - mu_i) / std^2 / n      (then J^T, ``MlpPass``)
         dL/dlog std_j  = sum_i rho_i A_i ((a_ij - mu_ij)^2 / std_j^2 - 1) / n
 
     The flat gradient is laid out as ``policy.parameters()``: log std first.
@@ -133,15 +116,16 @@ def surrogate_gradient(passes: MlpPasses, log_std: torch.Tensor, batch: Batch,
 
 
 class ClosedForm:
-    """``trpo_step``'s products for an MLP policy: one forward pass (``MlpPasses``) kept for
-    g (``surrogate_gradient``) and F v (``FisherProduct``), in NumPy."""
+    """``trpo_step``'s products for an MLP policy: one forward pass (``MlpPass``, in torch's
+    arithmetic) kept for g (``surrogate_gradient``) and F v (``FisherProduct``, on NumPy
+    views of the pass)."""
 
     def __init__(self, policy: GaussianPolicy):
         self.policy = policy
-        self.passes: MlpPasses | None = None
+        self.passes: MlpPass | None = None
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        self.passes = MlpPasses(self.policy.mean_net, obs)
+        self.passes = Mlp.of(self.policy.mean_net, torch=True).forward(obs.detach())
         return self.passes.out
 
     def gradient(self, batch: Batch, advantages: torch.Tensor) -> tuple[float, Any]:
@@ -153,9 +137,9 @@ class ClosedForm:
                log_std_old: torch.Tensor, damping: float) -> Callable[[Any], Any]:
         assert self.passes is not None, "forward first"
         sub = torch.from_numpy(rows) if isinstance(rows, np.ndarray) else rows
-        part = self.passes.rows(sub)
-        return fisher_vector_product(self.policy, part.inputs[0], mean_old[sub], log_std_old,
-                                     damping, passes=part)
+        part = self.passes.numpy().rows(rows)
+        return fisher_vector_product(self.policy, torch.from_numpy(part.inputs[0]),
+                                     mean_old[sub], log_std_old, damping, passes=part)
 
 
 class FastTRPO(LearnerState):

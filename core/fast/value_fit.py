@@ -2,7 +2,7 @@
 
     loss(phi) = mean_i (V_phi(x_i) - R_i)^2,
 
-its gradient through the MLP by hand as ``MlpPasses`` does. Why NumPy: an epoch is a few
+its gradient through the MLP by ``core/fast/mlp.py``'s pass. Why NumPy: an epoch is a few
 dozen steps on (512, 64) arrays, where each torch call's dispatch costs microseconds (0.73x
 the torch version's time). The network stays a torch module and Adam's state stays in
 ``torch.optim.Adam``'s format, so checkpoints are the reference learner's. ``FitProcess``
@@ -19,7 +19,7 @@ from torch import nn
 
 from regrow.core.fast import child
 from regrow.core.fast.child import Child
-from regrow.core.fast.passes import BY_NAME, Nonlinearity, mlp_layers
+from regrow.core.fast.mlp import BY_NAME, Mlp, mlp_layers
 
 
 class AdamCore:
@@ -30,7 +30,6 @@ class AdamCore:
     def __init__(self, shapes: list[tuple[int, ...]], dtype: np.dtype,
                  activations: list[str]):
         """``activations``: each hidden layer's nonlinearity by name (``BY_NAME``)."""
-        self.activations: list[Nonlinearity] = [BY_NAME[a] for a in activations]
         sizes = [int(np.prod(shape)) for shape in shapes]
         cuts = np.cumsum([0, *sizes]).tolist()
         total = cuts[-1]
@@ -43,6 +42,8 @@ class AdamCore:
 
         self._phi, self._grad, self._m, self._v = (views(self.phi), views(self.grad),
                                                    views(self.m), views(self.v))
+        self.net = Mlp(self._phi[0::2], self._phi[1::2], [BY_NAME[a] for a in activations])
+        """The network on the flat parameters' views: Adam's steps move it in place."""
 
     def epochs(self, x_all: np.ndarray, r_all: np.ndarray, orders: np.ndarray,
                minibatch: int, t: int, adam: tuple[float, float, float, float]
@@ -70,27 +71,9 @@ class AdamCore:
     def _step(self, x: np.ndarray, r: np.ndarray, t: int,
               adam: tuple[float, float, float, float]) -> np.ndarray:
         """One Adam step on the minibatch (x, r); returns V(x) - r before the step."""
-        weights, biases = self._phi[0::2], self._phi[1::2]
-        inputs = [x]
-        h = x
-        for k, (W, b) in enumerate(zip(weights, biases, strict=True)):
-            h = h @ W.T
-            h += b
-            if k < len(weights) - 1:
-                self.activations[k].apply_(h)
-                inputs.append(h)
-        residual = h[:, 0] - r
-        u = (residual * np.float32(2.0 / len(r)))[:, None]
-        ones = np.ones(len(r), dtype=u.dtype)
-        for k in range(len(weights) - 1, -1, -1):
-            np.matmul(u.T, inputs[k], out=self._grad[2 * k])
-            np.matmul(ones, u, out=self._grad[2 * k + 1])   # sum over rows; 4 us, not 21
-            if k:
-                h = inputs[k]
-                # (n, 1) @ (1, m) is an outer product: NumPy's matmul takes 86 us for it
-                # at n = 512, m = 64, the broadcast product 5 us, with the same numbers
-                u = u * weights[k] if u.shape[1] == 1 else u @ weights[k]
-                u *= self.activations[k - 1].slope(h)
+        p = self.net.forward(x)
+        residual = p.out[:, 0] - r
+        p.vjp((residual * np.float32(2.0 / len(r)))[:, None], out=self._grad)
         self._adam(t, *adam)
         return residual
 
