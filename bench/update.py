@@ -39,6 +39,7 @@ from collections import defaultdict
 from collections.abc import Callable
 
 from regrow.core import records as M
+from regrow.core import trpo as reference
 from regrow.core.config import TrainConfig, Variant
 from regrow.core.fast import trpo
 from regrow.core.loop import Trainer
@@ -83,15 +84,26 @@ def instrument(timers: Timers, learner: trpo.FastTRPO) -> None:
             "forward at theta_old", trpo.ClosedForm.forward)
     if hasattr(trpo, "surrogate_gradient"):
         trpo.surrogate_gradient = timers.wrap("surrogate gradient", trpo.surrogate_gradient)
-    trpo.conjugate_gradient = timers.wrap("conjugate gradient", trpo.conjugate_gradient)
+    # The step itself: ``trpo_step`` in core/trpo.py since issue 41 (it looks up conjugate
+    # gradient, the KL and the surrogate there); the learner's own methods before it.
+    step = reference if hasattr(reference, "trpo_step") else None
+    owner = step if step is not None else trpo
+    owner.conjugate_gradient = timers.wrap(  # type: ignore[attr-defined]
+        "conjugate gradient", owner.conjugate_gradient)  # type: ignore[attr-defined]
     make_fvp = trpo.fisher_vector_product
 
     def fisher_vector_product(*args, **kwargs):
         return timers.wrap("Fisher-vector products", make_fvp(*args, **kwargs))
 
     trpo.fisher_vector_product = fisher_vector_product  # type: ignore[assignment]
-    learner.mean_kl = timers.wrap("line search: forward + KL", learner.mean_kl)  # type: ignore[method-assign]
-    learner.surrogate = timers.wrap("line search: surrogate", learner.surrogate)  # type: ignore[method-assign]
+    if step is not None:
+        step.mean_kl = timers.wrap("line search: forward + KL", step.mean_kl)  # type: ignore[assignment]
+        step.surrogate = timers.wrap("line search: surrogate", step.surrogate)  # type: ignore[assignment]
+    else:
+        learner.mean_kl = timers.wrap(  # type: ignore[attr-defined]
+            "line search: forward + KL", learner.mean_kl)  # type: ignore[attr-defined]
+        learner.surrogate = timers.wrap(  # type: ignore[attr-defined]
+            "line search: surrogate", learner.surrogate)  # type: ignore[attr-defined]
     learner._fit_value = timers.wrap("value fit", learner._fit_value)  # type: ignore[method-assign]
 
 
