@@ -126,6 +126,11 @@ class RegionSnapshot:
         )
 
 
+def pairs_nbytes(n: int, goal_dim: int) -> int:
+    """Size of a run's evaluation pairs' bytes: n rows of float32 start position and goal."""
+    return 4 * n * goal_dim * 2
+
+
 def outcome_nbytes(n: int) -> int:
     """Size of an evaluation's per-pair outcomes: two bit arrays of n pairs, each padded to
     whole bytes (sampled actions, then the mean action)."""
@@ -191,9 +196,9 @@ class EvalOutcomes:
     @classmethod
     def from_bytes(cls, pairs: bytes, outcomes: bytes, n: int, goal_dim: int
                    ) -> EvalOutcomes:
-        if len(pairs) != 8 * n * goal_dim:
+        if len(pairs) != pairs_nbytes(n, goal_dim):
             raise ValueError(f"{n} evaluation pairs of goal_dim {goal_dim} need "
-                             f"{8 * n * goal_dim} bytes, got {len(pairs)}")
+                             f"{pairs_nbytes(n, goal_dim)} bytes, got {len(pairs)}")
         if len(outcomes) != outcome_nbytes(n):
             raise ValueError(f"outcomes of {n} pairs need {outcome_nbytes(n)} bytes, "
                              f"got {len(outcomes)}")

@@ -14,7 +14,7 @@ from sqlalchemy import Table, func, select
 from sqlalchemy.dialects import postgresql, sqlite
 from sqlalchemy.orm import Session
 
-from regrow.core.records import EvalOutcomes, outcome_nbytes, snapshot_nbytes
+from regrow.core.records import EvalOutcomes, outcome_nbytes, pairs_nbytes, snapshot_nbytes
 from regrow.core.spec import ExperimentSpec
 from regrow.core.wire import (
     ExperimentDetail,
@@ -200,7 +200,7 @@ def store_iterations(session: Session, *, run_id: int, attempt: int, iterations_
     its: list[dict] = []
     metrics: list[dict] = []
     snaps: list[dict] = []
-    pairs: list[dict] = [{}]  # the run's fixed pairs, which every evaluation carries
+    pairs: dict | None = None   # the run's fixed pairs, which every evaluation carries
     outcomes: list[dict] = []
     seen: set[int] = set()
     for rec in records:
@@ -223,16 +223,16 @@ def store_iterations(session: Session, *, run_id: int, attempt: int, iterations_
                           "state_dim": s.state_dim, "goal_dim": s.goal_dim, "data": data})
         if rec.evaluation is not None:
             e = rec.evaluation
-            pairs[0] = {"run_id": run_id, "n": e.n, "goal_dim": e.goal_dim,
-                        "data": _decoded(e.pairs, f"evaluation pairs ({e.n})", rec.iteration,
-                                         8 * e.n * e.goal_dim)}
+            pairs = {"run_id": run_id, "n": e.n, "goal_dim": e.goal_dim,
+                     "data": _decoded(e.pairs, f"evaluation pairs ({e.n})", rec.iteration,
+                                      pairs_nbytes(e.n, e.goal_dim))}
             outcomes.append({"run_id": run_id, "iteration": rec.iteration, "n": e.n,
                              "data": _decoded(e.outcomes, f"outcomes of {e.n} pairs",
                                               rec.iteration, outcome_nbytes(e.n))})
     _upsert(session, IterationRow, its, ["run_id", "iteration"])
     _upsert(session, MetricRow, metrics, ["run_id", "name", "iteration"])
     _upsert(session, SnapshotRow, snaps, ["run_id", "iteration"])
-    _upsert(session, EvalPairsRow, [p for p in pairs if p], ["run_id"])
+    _upsert(session, EvalPairsRow, [pairs] if pairs else [], ["run_id"])
     _upsert(session, EvalOutcomeRow, outcomes, ["run_id", "iteration"])
     return len(its)
 
