@@ -89,6 +89,13 @@ def test_two_variants_two_seeds_complete_with_logs_matching_the_database(server_
             snap = api.http.get(f"/runs/{r['id']}/snapshots/8").json()
             np.testing.assert_allclose(snap["goals"][0], run.snapshots[8].goals[:, 0],
                                        atol=1e-5)
+        # each evaluation pair by pair, in the log and on the server alike
+        evaluated = sorted(run.evaluations)
+        assert evaluated and evaluated[-1] == 8
+        assert api.http.get(f"/runs/{r['id']}/evaluations").json()["iterations"] == evaluated
+        ev = api.http.get(f"/runs/{r['id']}/evaluations/8").json()
+        assert ev["reached"] == run.evaluations[8].reached.tolist()
+        assert ev["success_rate"] == pytest.approx(run.metrics["eval/success_rate"][-1])
     # and they are the same records the core loop gives for that seed
     assert_matches(api, runs[0]["id"], uninterrupted(body, runs[0]["variant"], runs[0]["seed"]))
 
