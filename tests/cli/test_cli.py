@@ -48,7 +48,8 @@ SMALL_PRESETS = {"demo": "a short demo", "sweep_demo": "3 seeds, as its study as
                  "study_obs_norm_min_std_reacher": "the second arm of that study, 4 seeds",
                  "probe_pointmaze": "a short probe of one learner setting, 2 seeds",
                  "probe_sb3_pointmaze_medium": "a probe of whether SB3's PPO learns at all",
-                 "study_sb3_pointmaze_medium": "4 seeds, sized to a session's SB3 budget"}
+                 "study_sb3_pointmaze_medium": "4 seeds, sized to a session's SB3 budget",
+                 "study_sb3_pointmaze_medium_long": "the same 4 seeds, five times the budget"}
 """Presets that are not a paper-sized comparison, and why."""
 
 
