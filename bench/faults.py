@@ -14,6 +14,10 @@ The set-up: PostgreSQL behind a TCP proxy (tests/fault_proxy.py), ``regrow serve
 6. worker 0 partitioned from the server for two leases (its run is taken over; when the
    partition ends its writes are refused and it leaves the run).
 
+The workers run with ``--burst``: each stops when nothing is claimable. If a run is still
+held by a killed worker's lease when they have all stopped, a worker is started again after
+the lease runs out, up to three times, and says so.
+
 Printed: when each fault was made and what the runs' attempts were after, the time to the
 end, and the check. Exit status 0 when every run succeeded with every iteration once.
 
@@ -201,6 +205,19 @@ def drive(args: argparse.Namespace, tmp: Path, db_url: str) -> int:
         say(f"   after the partition: {attempts(http, exp)}")
         statuses = fleet.wait(timeout=900)
         say(f"the workers ended with {statuses}; {attempts(http, exp)}")
+        # A --burst worker stops when nothing is claimable; a run whose holder was killed is
+        # claimable only once its lease runs out, which may be after the others stopped
+        # (on a fast machine all of them can be done first). Then a worker started later
+        # takes it over, as a cluster's next job would.
+        for _ in range(3):
+            if all(r["state"] in ("succeeded", "failed", "cancelled")
+                   for r in http.get(f"/experiments/{exp}/runs").json()):
+                break
+            time.sleep(args.lease + 1.0)
+            fleet.start(1)
+            status = fleet.procs[1].wait(timeout=900)
+            say(f"   a run was held by a dead worker's lease: worker 1 started after it ran "
+                f"out (exit {status}); {attempts(http, exp)}")
         problems = check(http, exp, args.iterations)
         for p in problems:
             print(f"  PROBLEM: {p}")
