@@ -3,9 +3,8 @@
 
 numpy and torch pick their SIMD kernels at import, by what the CPU offers. AVX-512 kernels
 sum a float32 reduction in another order, so a run of the same code and seed differs from
-one on an AVX2-only machine in the last bits of its TRPO step (seen 2026-12-24 on an AMD
-EPYC with AVX-512: ``trpo/kl`` at iteration 3 of the ``uniform`` fixture 0x1.308ce8p-7
-against the fixture's 0x1.308d8cp-7; iterations 1 and 2 equal). A bit-for-bit test against
+one on an AVX2-only machine in the last bits of its TRPO step, from its third iteration
+(the figures are in the commit that added this module). A bit-for-bit test against
 a fixture is a test of the code, not of the CPU: ``run_pinned`` runs it where both libraries
 use the AVX2 kernels (``NPY_DISABLE_CPU_FEATURES``, ``ATEN_CPU_CAPABILITY=avx2``), which
 reproduce the fixtures to the bit on both kinds of machine.

@@ -20,10 +20,9 @@ against autograd, for tanh and ReLU and two widths.
 The formulas are written once; the matrix products run on NumPy arrays (OpenBLAS) or, for
 TRPO's pass at theta_old and the surrogate's J^T u, on the torch module's own tensors
 (``torch=True``: MKL, ``addmm``), whose float32 rounding those two have always had. Moving
-them to NumPy changes nothing but that rounding, yet a paired comparison by the rule of
-docs/bench-log/2026-12-17-learner-fidelity.md found it learning measurably less (D = -0.029
-over 6 seeds, docs/bench-log/2026-12-24-one-mlp-pass.md), so they keep torch's, and a
-fixed-seed run yields its records of before bit for bit.
+them to NumPy changes nothing but that rounding, yet a paired learning comparison found it
+learning measurably less by the project's rule (docs/bench-log/, "one MLP pass"), so they
+keep torch's, and a fixed-seed run yields its records of before bit for bit.
 """
 
 from __future__ import annotations
@@ -118,17 +117,17 @@ class Mlp:
     @classmethod
     def of(cls, net: nn.Sequential, dtype: type | None = None, *, torch: bool = False) -> Mlp:
         layers = mlp_layers(net)
+        activations = [f for _, f in layers if f is not None]
         if torch:
             return cls([m.weight.detach() for m, _ in layers],
-                       [m.bias.detach() for m, _ in layers],
-                       [f for _, f in layers if f is not None], torch=True)
+                       [m.bias.detach() for m, _ in layers], activations, torch=True)
         if dtype is None:
             weights = [m.weight.detach().numpy() for m, _ in layers]
             biases = [m.bias.detach().numpy() for m, _ in layers]
         else:
             weights = [m.weight.detach().numpy().astype(dtype).T.copy().T for m, _ in layers]
             biases = [m.bias.detach().numpy().astype(dtype) for m, _ in layers]
-        return cls(weights, biases, [f for _, f in layers if f is not None])
+        return cls(weights, biases, activations)
 
     def _linear(self, h: Any, k: int) -> Any:
         """z_k = h W_k^T + b_k, a fresh array."""
