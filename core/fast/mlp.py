@@ -46,7 +46,8 @@ def relu_(x: np.ndarray) -> np.ndarray:
 
 def tanh_slope(h: np.ndarray) -> np.ndarray:
     """tanh'(z) = 1 - h^2 for h = tanh(z)."""
-    return 1.0 - h * h
+    slope = h * h
+    return np.subtract(1.0, slope, out=slope)
 
 
 def relu_slope(h: np.ndarray) -> np.ndarray:

@@ -41,8 +41,12 @@ def tanh_into(x: np.ndarray, out: np.ndarray) -> np.ndarray:
     """out <- tanh(x) by ``tanh_``'s form for the dtype (``out`` may be ``x``); returns out."""
     if NUMPY_TANH[x.dtype.type]:
         return np.tanh(x, out=out)
-    t = torch.from_numpy(out)
-    torch.mul(torch.from_numpy(x), 2.0, out=t).sigmoid_().mul_(2.0).sub_(1.0)
+    # Only the sigmoid is torch's: 2x, 2s and 2s - 1 are each one correctly rounded
+    # operation, the same in NumPy, whose calls cost a third of torch's here.
+    np.multiply(x, 2.0, out=out)
+    torch.from_numpy(out).sigmoid_()
+    out *= 2.0
+    out -= 1.0
     return out
 
 
