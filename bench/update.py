@@ -11,7 +11,8 @@ calls (nothing of the algorithm is copied here):
   surrogate's gradient;
 - conjugate gradient, and inside it its Fisher-vector products (``cg_iters`` of them);
 - x^T F x: the one product after conjugate gradient;
-- the line search: its forward passes (``mean_kl``) and surrogates, per try;
+- the line search: its forward passes (``policy(batch.obs)``), KLs (``mean_kl``) and
+  surrogates, per try;
 - the value fit (``vf_epochs`` passes of Adam).
 
 Printed: the median of each part in ms and the median whole update; and the iteration's
@@ -62,13 +63,21 @@ class Timers:
     def __init__(self) -> None:
         self.seconds: dict[str, float] = defaultdict(float)
         self.calls: dict[str, int] = defaultdict(int)
+        self.depth = 0
+        """How many timed calls are running: ``outermost`` wrappers count only at 0."""
 
-    def wrap(self, name: str, f: Callable) -> Callable:
+    def wrap(self, name: str, f: Callable, outermost: bool = False) -> Callable:
+        """f, its time added to ``name``; with ``outermost`` only where no other timed call
+        encloses it (a call an older checkout makes inside one already timed)."""
         def timed(*args, **kwargs):
+            if outermost and self.depth:
+                return f(*args, **kwargs)
+            self.depth += 1
             t0 = time.perf_counter()
             try:
                 return f(*args, **kwargs)
             finally:
+                self.depth -= 1
                 self.seconds[name] += time.perf_counter() - t0
                 self.calls[name] += 1
         return timed
@@ -104,6 +113,10 @@ def instrument(timers: Timers, learner: trpo.FastTRPO) -> None:
             "line search: forward + KL", learner.mean_kl)  # type: ignore[attr-defined]
         learner.surrogate = timers.wrap(  # type: ignore[attr-defined]
             "line search: surrogate", learner.surrogate)  # type: ignore[attr-defined]
+    # The line search's forward pass at each try, ``policy(batch.obs)`` (inside ``mean_kl``
+    # before issue 41, where the outermost rule leaves it to that timer).
+    learner.policy.forward = timers.wrap(  # type: ignore[method-assign]
+        "line search: forward", learner.policy.forward, outermost=True)
     learner._fit_value = timers.wrap("value fit", learner._fit_value)  # type: ignore[method-assign]
 
 
@@ -171,7 +184,8 @@ def main() -> None:
              ms("conjugate gradient")),
             ("x^T F x: one product", product),
             (f"line search: {tries} tr{'y' if tries == 1 else 'ies'}",
-             ms("line search: forward + KL") + ms("line search: surrogate")),
+             ms("line search: forward") + ms("line search: forward + KL")
+             + ms("line search: surrogate")),
             ("value fit", ms("value fit"))]
     rows.append(("the rest (normalising A, parameter copies)", total - sum(v for _, v in rows)))
     print(f"TRPO update on SparseReacher, iteration {args.iteration} of seed 0: "

@@ -164,6 +164,15 @@ class Mlp:
         return MlpPass(self, inputs, slopes, h)
 
 
+def _outer(u: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """u w for u of shape (n, 1) and w (1, m): each element one product u_i w_j. The same
+    numbers three ways; at n = 512, m = 64, NumPy's matmul took 86 us, NumPy's broadcast
+    product 16 us and torch's broadcast product 4 us."""
+    out = np.empty((len(u), w.shape[1]), np.result_type(u, w))
+    torch_.mul(torch_.from_numpy(u), torch_.from_numpy(w), out=torch_.from_numpy(out))
+    return out
+
+
 def _numpy(a: Any) -> np.ndarray:
     """A NumPy view of a CPU tensor's memory (or the array itself)."""
     return a.numpy() if isinstance(a, torch_.Tensor) else a
@@ -230,8 +239,6 @@ class MlpPass:
             np.matmul(u.T, self.inputs[k], out=grads[2 * k])
             np.matmul(self._ones, u, out=grads[2 * k + 1])   # the sum over rows; 4 us, not 21
             if k:
-                # (n, 1) @ (1, m) is an outer product: NumPy's matmul takes 86 us for it at
-                # n = 512, m = 64, the broadcast product 5 us, with the same numbers
-                u = u * weights[k] if u.shape[1] == 1 else u @ weights[k]
+                u = _outer(u, weights[k]) if u.shape[1] == 1 else u @ weights[k]
                 u *= self.slopes[k - 1]
         return grads

@@ -35,6 +35,7 @@ class AdamCore:
         total = cuts[-1]
         self.phi, self.grad = np.zeros(total, dtype), np.zeros(total, dtype)
         self.m, self.v = np.zeros(total, dtype), np.zeros(total, dtype)
+        self._a, self._b = np.empty(total, dtype), np.empty(total, dtype)   # Adam's scratch
 
         def views(flat: np.ndarray) -> list[np.ndarray]:
             return [flat[a:b].reshape(shape) for a, b, shape in
@@ -83,14 +84,22 @@ class AdamCore:
             m <- m + (1 - beta1) (g - m),   v <- beta2 v + (1 - beta2) g^2,
             phi <- phi - lr / (1 - beta1^t) * m / (sqrt(v) / sqrt(1 - beta2^t) + eps)
         """
-        g = self.grad
-        self.m += (1.0 - beta1) * (g - self.m)
-        self.v *= beta2
-        self.v += (1.0 - beta2) * (g * g)
-        denom = np.sqrt(self.v)
-        denom /= np.sqrt(1.0 - beta2**t)
-        denom += eps
-        self.phi -= (lr / (1.0 - beta1**t)) * self.m / denom
+        g, m, v, a, b = self.grad, self.m, self.v, self._a, self._b
+        # In two scratch arrays, the operations in the order written above: no array
+        # is made per step, and the numbers are those of the plain expressions.
+        np.subtract(g, m, out=a)
+        a *= 1.0 - beta1
+        m += a
+        v *= beta2
+        np.multiply(g, g, out=a)
+        a *= 1.0 - beta2
+        v += a
+        np.sqrt(v, out=b)
+        b /= np.sqrt(1.0 - beta2**t)
+        b += eps
+        np.multiply(m, lr / (1.0 - beta1**t), out=a)
+        a /= b
+        self.phi -= a
 
 
 class ValueFit:
