@@ -12,14 +12,17 @@ callback is process-wide and regrow's first engine installs it before sb3-contri
 repeat), which made ``gym.make("Reacher-v5")``'s own steps 1.30x as fast on the machine it
 was measured on: the reference is, if anything, faster here than in a process of its own.
 
-Three targets (issue 14), each printed with "meets" or "MISSES":
+Four targets (issues 14 and 49), each printed with "meets" or "MISSES":
 
 1. regrow (1 lane) >= 20x sb3-contrib TRPO: the two are timed alternately,
    ``--repeats`` times each, for ``--seconds`` each; medians are compared;
 2. the update under a quarter of an iteration: ``time/update`` over the iteration's
    wall time (sampling, rollouts, update, evaluation), the median over the 1-lane
    iterations of (1);
-3. 2 thread lanes (``env_kwargs.nthread = 2``) >= 1.3x the 1-lane rate, paired: 1 and 2
+3. regrow at >= 0.5 of the physics-only limit: MuJoCo's physics at least half of the
+   wall time of (1) (its median over the repeats), so all the rest together costs no
+   more than the physics;
+4. 2 thread lanes (``env_kwargs.nthread = 2``) >= 1.3x the 1-lane rate, paired: 1 and 2
    lanes alternate, ``--repeats`` pairs, the median of the pairs' ratios.
 
 With ``--ceiling`` each pair gets a third member: two independent 1-lane runs at once, in
@@ -123,7 +126,8 @@ def against_sb3(repeats: int, seconds: float) -> list[tuple[str, bool]]:
           f"time; with everything else free, regrow would run at most {a / p:,.0f} env steps/s "
           f"= {a / p / b:.0f}x sb3-contrib")
     return [(f"regrow / sb3-contrib >= 20x (measured {a / b:.1f}x)", a / b >= 20),
-            (f"update < 25% of an iteration (measured {100 * share:.1f}%)", share < 0.25)]
+            (f"update < 25% of an iteration (measured {100 * share:.1f}%)", share < 0.25),
+            (f"regrow >= 0.5 of the physics-only limit (measured {p:.2f})", p >= 0.5)]
 
 
 def _one_of_two(seconds: float, seed: int, barrier, rates) -> None:
