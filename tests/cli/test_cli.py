@@ -49,7 +49,8 @@ SMALL_PRESETS = {"demo": "a short demo", "sweep_demo": "3 seeds, as its study as
                  "probe_pointmaze": "a short probe of one learner setting, 2 seeds",
                  "probe_sb3_pointmaze_medium": "a probe of whether SB3's PPO learns at all",
                  "study_sb3_pointmaze_medium": "4 seeds, sized to a session's SB3 budget",
-                 "study_sb3_pointmaze_medium_long": "the same 4 seeds, five times the budget"}
+                 "study_sb3_pointmaze_medium_long": "the same 4 seeds, five times the budget",
+                 "study_sb3_sac_her_pointmaze_umaze": "3 seeds, sized to SAC's 60 steps/s"}
 """Presets that are not a paper-sized comparison, and why."""
 
 
