@@ -29,7 +29,7 @@ import os
 import sys
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from regrow.client import CliError, UserClient
 from regrow.progress import Bar, format_table
@@ -225,6 +225,21 @@ def _region_frames(args: argparse.Namespace) -> Regions:
     return regions.from_api(_client(args), args.experiment, args.regions, wanted)
 
 
+def _iteration_steps(spec: Any) -> str:
+    """One iteration's env steps: regrow's learners collect ``rollout.batch_size``; another
+    trainer's settings say theirs (``steps_per_iteration``, as SB3's do), or its registry
+    entry says what it is."""
+    from regrow.core.trainers import BUILT_IN, TrainerUnavailable, check_settings, lookup
+    if spec.learner in BUILT_IN:
+        return f"{spec.rollout.batch_size:,}"
+    try:
+        steps = getattr(check_settings(spec.learner, spec.trainer), "steps_per_iteration", None)
+        return f"{steps:,}" if isinstance(steps, int) else lookup(spec.learner).info(
+            ).steps_per_iteration
+    except (TrainerUnavailable, ValueError) as e:   # not installed here: say so, go on
+        return f"(unknown here: {e})"
+
+
 def cmd_presets(args: argparse.Namespace) -> int:
     from regrow.core.presets import is_record, load_spec, preset_names
     groups = (("The paper's experiments and the demo, with today's best-known settings "
@@ -238,7 +253,7 @@ def cmd_presets(args: argparse.Namespace) -> int:
             print(f"  {name}: {spec.name}")
             print(f"      {spec.env}, {spec.goal_mode}-goal, {len(spec.variants)} variants "
                   f"({', '.join(v.name for v in spec.variants)}) x {len(spec.seeds)} seeds, "
-                  f"{spec.iterations} iterations of {spec.rollout.batch_size} env steps")
+                  f"{spec.iterations} iterations of {_iteration_steps(spec)} env steps")
             print(f"      {spec.description}")
         print()
     return 0

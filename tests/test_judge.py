@@ -287,3 +287,26 @@ def test_pointmaze_readings_at_equal_env_steps_by_hand():
     assert rows["P2"][1] == "does not hold"
     assert rows["P3"][1] == "holds"          # sigma 1.0 passes 0.5 at 15k, uniform never
     assert judge.judge_p4(runs)[2] == "holds"
+
+
+def test_a_pointmaze_study_without_a_constant_sigma_is_judged_at_its_own_level():
+    """The SAC study (docs/sb3-pointmaze.md): uniform and adaptive only, so no P2; P3 at
+    0.8. Uniform reaches 0.8 at iteration 10 (20k env steps), adaptive at iteration 4
+    (8k), seeds within +/-0.01: uniform is slower by 12k, far more than 2 SE_ab."""
+    its = np.arange(1, 26)
+    runs = []
+    for seed, e in enumerate((-0.01, 0.0, 0.01)):
+        uni = np.minimum(0.08 * its, 0.85) + e            # 0.8 first at iteration 10
+        ada = np.minimum(0.2 * its, 0.85) + e             # 0.8 first at iteration 4
+        runs.append(RunSeries("uniform", seed, its, 2000.0 * its,
+                              {M.EVAL_SUCCESS: uni, M.SUCCESS_RATE: uni}))
+        runs.append(RunSeries("adaptive", seed, its, 2000.0 * its,
+                              {M.EVAL_SUCCESS: ada, M.SUCCESS_RATE: ada,
+                               M.SIGMA: np.full(25, 1.0)}))
+    rows = {c: (n, v) for c, n, v in judge.judge_pointmaze(runs, M.EVAL_SUCCESS, 2.0, 0.8)}
+    assert set(rows) == {"P1", "P3"}
+    assert rows["P1"][1] == "partly"           # both end at 0.85: level
+    # seed 0 (-0.01) first reaches 0.8 one iteration later than seeds 1 and 2
+    assert "S(0.8): uniform 20.7k, adaptive 8.7k env steps" in rows["P3"][0]
+    assert rows["P3"][1] == "holds"
+    assert judge.judge_p4(runs)[2] == "holds"

@@ -4,6 +4,7 @@
     python docs/reproduction/judge.py single EXPERIMENT --server URL   # C8
     python docs/reproduction/judge.py maze   EXPERIMENT --server URL   # C4a, C4b, C5, C6, C7
     python docs/reproduction/judge.py pointmaze EXPERIMENT --server URL  # docs/pointmaze.md
+        [--level 0.8]             # P3's level (docs/sb3-pointmaze.md's SAC study)
     python docs/reproduction/judge.py reference EXPERIMENT --server URL  # the dense reference
     python docs/reproduction/judge.py sensitivity EXPERIMENT --server URL  # docs/sweeps.md
     python docs/reproduction/judge.py obs_norm EXPERIMENT --server URL  # docs/algorithm.md
@@ -90,8 +91,11 @@ class Reading:
 
     @staticmethod
     def num(x: float) -> str:
-        """A success rate to 3 decimals; env steps (1,000 or more) in millions."""
-        return f"{x:.3f}" if abs(x) < 1000 else f"{x / 1e6:.2f}M"
+        """A success rate to 3 decimals; env steps (1,000 or more) in millions, or below
+        100,000 in thousands (the SAC study's budget is 50,000)."""
+        if abs(x) < 1000:
+            return f"{x:.3f}"
+        return f"{x / 1e6:.2f}M" if abs(x) >= 100_000 else f"{x / 1e3:.1f}k"
 
     def compare(self, a: Estimate, b: Estimate) -> tuple[int, str]:
         """(+1 a above b, -1 below, 0 level; the numbers): d against k SE_ab, or the 95%
@@ -284,9 +288,10 @@ def at_budget(runs: list[RunSeries], metric: str, budget: float) -> dict[str, Es
     return {v: Estimate.of(x) for v, x in per.items()}
 
 
-def judge_pointmaze(runs: list[RunSeries], metric: str,
-                    k: Reading | float = 2.0) -> list[tuple[str, str, str]]:
-    """docs/pointmaze.md's P1-P3 on ``metric``, at equal env steps."""
+def judge_pointmaze(runs: list[RunSeries], metric: str, k: Reading | float = 2.0,
+                    level: float = SPEED_LEVEL) -> list[tuple[str, str, str]]:
+    """docs/pointmaze.md's P1-P3 on ``metric``, at equal env steps; P3 at ``level``. A study
+    without a constant sigma (docs/sb3-pointmaze.md's SAC study) has no P2."""
     r = as_reading(k)
     B = common_budget(runs)
     F = at_budget(runs, metric, B)
@@ -296,15 +301,17 @@ def judge_pointmaze(runs: list[RunSeries], metric: str,
     rows.append(("P1", f"B = {B / 1e6:.2f}M env steps; F_B(best region: {region}) = "
                  f"{F[region]}, F_B(uniform) = {F[UNIFORM]}; {text}",
                  "holds" if sign > 0 else "partly" if sign == 0 else "does not hold"))
-    best = _best(F, [v for v in REGION_VARIANTS if v != ADAPTIVE], r)
-    sign, text = r.compare(F[ADAPTIVE], F[best])
-    rows.append(("P2", f"F_B(adaptive) = {F[ADAPTIVE]}, best constant ({best}) {F[best]}; "
-                 f"{text}", "does not hold" if sign < 0 else "holds"))
-    s_uni = steps_to(runs, UNIFORM, metric, SPEED_LEVEL, B)
-    s_reg = steps_to(runs, region, metric, SPEED_LEVEL, B)
+    constants = [v for v in REGION_VARIANTS if v != ADAPTIVE and v in F]
+    if constants:
+        best = _best(F, constants, r)
+        sign, text = r.compare(F[ADAPTIVE], F[best])
+        rows.append(("P2", f"F_B(adaptive) = {F[ADAPTIVE]}, best constant ({best}) "
+                     f"{F[best]}; {text}", "does not hold" if sign < 0 else "holds"))
+    s_uni = steps_to(runs, UNIFORM, metric, level, B)
+    s_reg = steps_to(runs, region, metric, level, B)
     sign, text = r.compare(s_uni, s_reg)
-    rows.append(("P3", f"S({SPEED_LEVEL:g}): uniform {s_uni.mean / 1e6:.2f}M, {region} "
-                 f"{s_reg.mean / 1e6:.2f}M env steps; uniform against {region}: {text}",
+    rows.append(("P3", f"S({level:g}): uniform {r.num(s_uni.mean)}, {region} "
+                 f"{r.num(s_reg.mean)} env steps; uniform against {region}: {text}",
                  "holds" if sign > 0 else "partly" if sign == 0 else "does not hold"))
     return rows
 
@@ -492,13 +499,13 @@ def load_runs(p: argparse.ArgumentParser, args: argparse.Namespace) -> list[RunS
     return runs
 
 
-def print_claims(which: str, runs: list[RunSeries]) -> None:
+def print_claims(which: str, runs: list[RunSeries], level: float = SPEED_LEVEL) -> None:
     """The reproduction's claims, each metric's table: the Maze's on evaluation success
     first (REPRODUCTION.md says why), SparseReacher's on training reward."""
     metrics = (M.EVAL_SUCCESS, M.SUCCESS_RATE) if which in ("maze", "pointmaze") else METRICS
     for metric in metrics:
         if which == "pointmaze":
-            columns = readings(judge_pointmaze, runs, metric)
+            columns = [judge_pointmaze(runs, metric, r, level) for r in READINGS]
             if metric == M.EVAL_SUCCESS:     # P4 compares with no SE: one reading
                 columns = [rows + [judge_p4(runs)] for rows in columns]
         elif which == "maze":
@@ -525,6 +532,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--logs", type=Path)
     p.add_argument("--also", nargs=2, action="append", metavar=("SERVER", "EXPERIMENT"),
                    help="join the runs of another experiment (another server's too)")
+    p.add_argument("--level", type=float, default=SPEED_LEVEL,
+                   help=f"pointmaze: P3's level of S(T) (default {SPEED_LEVEL:g}; the SAC "
+                        "study's is 0.8)")
     args = p.parse_args(argv)
     runs = load_runs(p, args)
     if args.which in ("reference", "sensitivity"):   # figures without seeds: two readings
@@ -534,7 +544,7 @@ def main(argv: list[str] | None = None) -> int:
         judge = {"obs_norm": judge_obs_norm, "obs_norm3": judge_obs_norm3}[args.which]
         print(f"\n### The {args.which}\n\n{table(readings(judge, runs))}")
     else:
-        print_claims(args.which, runs)
+        print_claims(args.which, runs, args.level)
     return 0
 
 

@@ -279,6 +279,10 @@ def test_cli_against_a_server(tmp_path):
         assert r.returncode == 0 and "no logs yet" in r.stdout
         r = run_cli("presets")
         assert r.returncode == 0 and all(n in r.stdout for n in preset_names())
+        # an iteration in env steps: SB3's SAC says its own, regrow's learners their batch
+        assert "2 variants (uniform, adaptive) x 3 seeds, 25 iterations of 2,000 env steps" \
+            in r.stdout
+        assert "iterations of 5,000 env steps" in r.stdout
 
 
 def test_logs_pull_downloads_every_run(tmp_path):
