@@ -229,15 +229,15 @@ def _iteration_steps(spec: Any) -> str:
     """One iteration's env steps: regrow's learners collect ``rollout.batch_size``; another
     trainer's settings say theirs (``steps_per_iteration``, as SB3's do), or its registry
     entry says what it is."""
-    from regrow.core.trainers import BUILT_IN, TrainerUnavailable, check_settings, lookup
+    from regrow.core.trainers import BUILT_IN, TrainerUnavailable, lookup
     if spec.learner in BUILT_IN:
         return f"{spec.rollout.batch_size:,}"
     try:
-        steps = getattr(check_settings(spec.learner, spec.trainer), "steps_per_iteration", None)
-        return f"{steps:,}" if isinstance(steps, int) else lookup(spec.learner).info(
-            ).steps_per_iteration
+        info = lookup(spec.learner).info()
+        steps = getattr(info.settings.model_validate(spec.trainer), "steps_per_iteration", None)
     except (TrainerUnavailable, ValueError) as e:   # not installed here: say so, go on
         return f"(unknown here: {e})"
+    return f"{steps:,}" if isinstance(steps, int) else info.steps_per_iteration
 
 
 def cmd_presets(args: argparse.Namespace) -> int:

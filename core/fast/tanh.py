@@ -2,9 +2,9 @@
 
 torch 2.13's CPU tanh was the slowest form, or next to it, on every machine measured.
 NumPy's tanh is the fastest where its loop runs AVX-512; elsewhere 2 sigmoid(2x) - 1 with
-torch's sigmoid is, its three exact-rounding steps in NumPy
-(docs/bench-log/2026-12-24-the-update-share-on-avx2.md). The form is fixed per machine from
-NumPy's own dispatch report, never by a timing, so a run stays a function of its seed.
+torch's sigmoid is, its three exact-rounding steps in NumPy (docs/bench-log/, "the update's
+share on a CPU without AVX-512"). The form is fixed per machine from NumPy's own dispatch
+report, never by a timing, so a run stays a function of its seed.
 """
 
 from __future__ import annotations

@@ -32,6 +32,7 @@ import math
 import statistics
 import sys
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -505,7 +506,7 @@ def print_claims(which: str, runs: list[RunSeries], level: float = SPEED_LEVEL) 
     metrics = (M.EVAL_SUCCESS, M.SUCCESS_RATE) if which in ("maze", "pointmaze") else METRICS
     for metric in metrics:
         if which == "pointmaze":
-            columns = [judge_pointmaze(runs, metric, r, level) for r in READINGS]
+            columns = readings(partial(judge_pointmaze, level=level), runs, metric)
             if metric == M.EVAL_SUCCESS:     # P4 compares with no SE: one reading
                 columns = [rows + [judge_p4(runs)] for rows in columns]
         elif which == "maze":
